@@ -1,0 +1,1 @@
+"""Link! fleet ground station: potential-field guidance and the linking mission."""

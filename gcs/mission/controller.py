@@ -1,0 +1,229 @@
+"""The linking mission's guidance tick: positions in, velocity commands and events out.
+
+Sans-I/O and clock-free: the caller passes the time and every vehicle's horizontal position
+(north, east, metres, one common frame) at each guidance tick. The controller sequences the
+phases with `LinkingPlan`, computes eq. 14 over the current agents, and gives every vehicle
+its agent's command (an ensemble flies as one). A pair that comes within delta is reported
+once (PAIR_LINKED, with a latch request for the backend); when every pair has linked, the
+next phase starts in the same tick.
+
+It also watches safety: the smallest separation between vehicles of different agents that are
+not mates, and collisions (such vehicles closer than collision_radius_m; mates are meant to
+meet, so they are not collisions).
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs.guidance import GuidanceParams, LinkingPlan, Phase, potential, velocity_command
+from gcs.guidance.phases import Ensemble
+from gcs.mission.events import EventKind, MissionEvent
+
+FloatArray = NDArray[np.float64]
+
+
+class MissionState(enum.Enum):
+    READY = "ready"
+    LINKING = "linking"
+    COMPLETED = "completed"
+    ABORTED = "aborted"
+
+
+@dataclass(frozen=True)
+class TickSample:
+    """What one guidance tick saw, for the figures (recorded by the edges)."""
+
+    t_s: float
+    phase: int
+    agent_pos_ne_m: FloatArray
+    agent_potential: FloatArray
+    pair_distance_m: FloatArray
+    agent_vel_cmd_ne_m_s: FloatArray
+
+
+@dataclass
+class TickOutput:
+    """The controller's answer to one tick."""
+
+    vel_cmd_ne_m_s: FloatArray  # (N, 2) in the order of vehicle_ids
+    events: list[MissionEvent] = field(default_factory=list)
+    latch_requests: list[tuple[Ensemble, Ensemble]] = field(default_factory=list)
+    sample: TickSample | None = None
+
+
+class LinkingController:
+    """Runs the linking phases over a fixed set of vehicles."""
+
+    def __init__(
+        self,
+        vehicle_ids: Sequence[int],
+        params: GuidanceParams,
+        phase_timeout_s: float = 600.0,
+        collision_radius_m: float = 0.3,
+    ) -> None:
+        if phase_timeout_s <= 0:
+            raise ValueError(f"phase timeout must be positive, got {phase_timeout_s}")
+        self.params = params
+        self.plan = LinkingPlan(vehicle_ids, params.delta)
+        self.phase_timeout_s = float(phase_timeout_s)
+        self.collision_radius_m = float(collision_radius_m)
+        self.state = MissionState.READY
+        self.abort_reason: str | None = None
+        self.phase_started_t_s = 0.0
+        self.phase_durations_s: list[float] = []
+        self.min_nonmate_separation_m = float("inf")
+        self.collisions = 0
+        self._in_contact: set[tuple[int, int]] = set()
+        self._n = len(self.plan.vehicle_ids)
+
+    @property
+    def vehicle_ids(self) -> tuple[int, ...]:
+        return self.plan.vehicle_ids
+
+    @property
+    def finished(self) -> bool:
+        return self.state in (MissionState.COMPLETED, MissionState.ABORTED)
+
+    def abort(self, t_s: float, reason: str) -> MissionEvent:
+        """Stop linking: every later tick commands zero velocity (hold)."""
+        self.state = MissionState.ABORTED
+        self.abort_reason = reason
+        return MissionEvent(t_s, EventKind.MISSION_ABORTED, {"reason": reason})
+
+    def tick(self, t_s: float, vehicle_pos_ne_m: FloatArray) -> TickOutput:
+        pos = np.asarray(vehicle_pos_ne_m, dtype=np.float64)
+        out = TickOutput(vel_cmd_ne_m_s=np.zeros((self._n, 2)))
+        if self.finished:
+            return out
+        if not np.all(np.isfinite(pos)):
+            out.events.append(self.abort(t_s, "non-finite vehicle position"))
+            return out
+        plan = self.plan
+        if self.state is MissionState.READY:
+            self.state = MissionState.LINKING
+            out.events.append(
+                MissionEvent(
+                    t_s,
+                    EventKind.MISSION_STARTED,
+                    {"vehicles": list(plan.vehicle_ids), "phases": plan.total_phases},
+                )
+            )
+        agent_pos = plan.agent_positions(pos)
+        if plan.phase is None and len(plan.agents) > 1:
+            out.events.append(self._start_phase(t_s, agent_pos))
+
+        # Link the pairs now within delta; close the phase (and open the next) when all are.
+        while plan.phase is not None:
+            phase = plan.phase
+            distances = plan.pair_distances(agent_pos)
+            for pair in plan.update(agent_pos):
+                a, b = phase.agents[pair[0]], phase.agents[pair[1]]
+                out.latch_requests.append((a, b))
+                d = float(distances[phase.pairs.index(pair)])
+                out.events.append(
+                    MissionEvent(
+                        t_s,
+                        EventKind.PAIR_LINKED,
+                        {"phase": phase.index, "pair": [list(a), list(b)], "distance_m": d},
+                    )
+                )
+            if not plan.is_phase_complete():
+                break
+            duration = t_s - self.phase_started_t_s
+            self.phase_durations_s.append(duration)
+            plan.finish_phase()
+            out.events.append(
+                MissionEvent(
+                    t_s, EventKind.PHASE_COMPLETED, {"phase": phase.index, "duration_s": duration}
+                )
+            )
+            agent_pos = plan.agent_positions(pos)
+            if len(plan.agents) > 1:
+                out.events.append(self._start_phase(t_s, agent_pos))
+
+        if plan.phase is None:
+            self.state = MissionState.COMPLETED
+            out.events.append(
+                MissionEvent(
+                    t_s,
+                    EventKind.MISSION_COMPLETED,
+                    {"phases": len(plan.history), "ensemble": sorted(plan.vehicle_ids)},
+                )
+            )
+            return out
+
+        phase = plan.phase
+        if t_s - self.phase_started_t_s > self.phase_timeout_s:
+            out.events.append(
+                self.abort(
+                    t_s,
+                    f"phase {phase.index} exceeded its timeout of {self.phase_timeout_s:g} s "
+                    f"({len(phase.pairs) - len(plan.linked)} pair(s) not linked)",
+                )
+            )
+            return out
+
+        mates = np.asarray(phase.mates, dtype=np.intp)
+        agent_cmd = velocity_command(agent_pos, mates, self.params)
+        rows = plan.agent_rows()
+        out.vel_cmd_ne_m_s = agent_cmd[rows]
+        out.events.extend(self._watch_separation(t_s, pos, rows, mates))
+        out.sample = TickSample(
+            t_s=t_s,
+            phase=phase.index,
+            agent_pos_ne_m=agent_pos,
+            agent_potential=potential(agent_pos, mates, self.params),
+            pair_distance_m=plan.pair_distances(agent_pos),
+            agent_vel_cmd_ne_m_s=agent_cmd,
+        )
+        return out
+
+    def _start_phase(self, t_s: float, agent_pos: FloatArray) -> MissionEvent:
+        phase: Phase = self.plan.start_phase(agent_pos)
+        self.phase_started_t_s = t_s
+        return MissionEvent(
+            t_s,
+            EventKind.PHASE_STARTED,
+            {
+                "phase": phase.index,
+                "of": self.plan.total_phases,
+                "agents": [list(a) for a in phase.agents],
+                "pairs": phase.pairs_as_ensembles(),
+                "unmated": [list(phase.agents[i]) for i in phase.unmated],
+            },
+        )
+
+    def _watch_separation(
+        self, t_s: float, pos: FloatArray, rows: NDArray[np.intp], mates: NDArray[np.intp]
+    ) -> list[MissionEvent]:
+        """Track the closest non-mated approach and report new collisions."""
+        dx = pos[:, 0, None] - pos[None, :, 0]
+        dy = pos[:, 1, None] - pos[None, :, 1]
+        dist = np.hypot(dx, dy)
+        agent_i, agent_j = rows[:, None], rows[None, :]
+        nonmate = (agent_i != agent_j) & (mates[agent_i] != agent_j)
+        if not nonmate.any():
+            return []
+        self.min_nonmate_separation_m = min(
+            self.min_nonmate_separation_m, float(dist[nonmate].min())
+        )
+        close = np.argwhere(np.triu(nonmate & (dist < self.collision_radius_m), 1))
+        touching = {(self.vehicle_ids[i], self.vehicle_ids[j]) for i, j in close}
+        events = []
+        for a, b in sorted(touching - self._in_contact):
+            self.collisions += 1
+            events.append(
+                MissionEvent(
+                    t_s,
+                    EventKind.COLLISION,
+                    {"vehicles": [a, b], "radius_m": self.collision_radius_m},
+                )
+            )
+        self._in_contact = touching
+        return events

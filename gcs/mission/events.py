@@ -1,0 +1,31 @@
+"""Mission events: what happened, when (simulated seconds), as JSON-ready records.
+
+Events are the mission's only output to the edges (events.jsonl, the terminal, MQTT): every
+event is one `MissionEvent` with a kind and a flat dict of details.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class EventKind(enum.Enum):
+    MISSION_STARTED = "mission_started"
+    PHASE_STARTED = "phase_started"
+    PAIR_LINKED = "pair_linked"
+    PHASE_COMPLETED = "phase_completed"
+    COLLISION = "collision"
+    MISSION_COMPLETED = "mission_completed"
+    MISSION_ABORTED = "mission_aborted"
+
+
+@dataclass(frozen=True)
+class MissionEvent:
+    t_s: float
+    kind: EventKind
+    details: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"t_s": round(self.t_s, 6), "event": self.kind.value, **self.details}

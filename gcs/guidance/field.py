@@ -57,16 +57,25 @@ def _mate_offsets(r: FloatArray, m: NDArray[np.intp]) -> FloatArray:
 
 
 def potential(
-    positions: FloatArray, mates: NDArray[np.intp], params: GuidanceParams
+    positions: FloatArray,
+    mates: NDArray[np.intp],
+    params: GuidanceParams,
+    *,
+    centre_ne_m: FloatArray | None = None,
 ) -> FloatArray:
-    """V_i = V1 + V2 + V3 of every agent (eq. 11-13), shape (n,)."""
+    """V_i = V1 + V2 + V3 of every agent (eq. 11-13), shape (n,).
+
+    centre_ne_m overrides the flock centre c (default: the agents' mean), so that V can be
+    evaluated with c held fixed, the convention of eq. 15.
+    """
     r, m = _check(positions, mates)
     if r.shape[0] == 0:
         return np.zeros(0)
+    centre = r.mean(axis=0) if centre_ne_m is None else np.asarray(centre_ne_m, dtype=np.float64)
     to_mate = _mate_offsets(r, m)
     v1 = 0.5 * params.Wa * np.einsum("ij,ij->i", to_mate, to_mate)
     v2 = 0.5 * params.Wr * _repulsion_weights(r, m, 2).sum(axis=1)
-    to_centre = r - r.mean(axis=0)
+    to_centre = r - centre
     v3 = 0.5 * params.Wf * np.einsum("ij,ij->i", to_centre, to_centre)
     result: FloatArray = v1 + v2 + v3
     return result

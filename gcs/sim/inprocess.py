@@ -19,35 +19,10 @@ from numpy.typing import NDArray
 from gcs.guidance import GuidanceParams
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
+from gcs.sim.positions import check_separation
 from vehicle_sim.dynamics import FleetCommand, QuadrotorFleet, VehicleParams
 
 FloatArray = NDArray[np.float64]
-
-#: The paper's start area: a 100 m x 100 m square.
-START_SQUARE_M = 100.0
-#: Start positions closer than this are refused (the repulsion term diverges at 0 m).
-MIN_START_SEPARATION_M = 0.5
-
-
-def start_positions(count: int, seed: int, square_m: float = START_SQUARE_M) -> FloatArray:
-    """Seeded uniform (north, east) positions in [0, square_m]^2, redrawn until no two are
-    closer than MIN_START_SEPARATION_M."""
-    if count < 1:
-        raise ValueError(f"--count must be at least 1, got {count}")
-    rng = np.random.default_rng(seed)
-    while True:
-        pos = rng.uniform(0.0, square_m, size=(count, 2))
-        if count == 1 or closest_pair(pos)[2] >= MIN_START_SEPARATION_M:
-            return pos
-
-
-def closest_pair(pos: FloatArray) -> tuple[int, int, float]:
-    """The two closest positions (indices) and their distance."""
-    d = np.hypot(pos[:, 0, None] - pos[None, :, 0], pos[:, 1, None] - pos[None, :, 1])
-    np.fill_diagonal(d, np.inf)
-    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
-    return int(min(i, j)), int(max(i, j)), float(d[i, j])
-
 
 @dataclass(frozen=True)
 class InProcessConfig:
@@ -100,6 +75,9 @@ def run_inprocess(
     """Fly the whole linking mission from the given start positions; vehicle k has id k+1."""
     cfg = config or InProcessConfig()
     start = np.asarray(start_ne_m, dtype=np.float64)
+    if start.ndim != 2 or start.shape[1] != 2 or start.shape[0] < 1:
+        raise ValueError(f"start positions must have shape (n, 2) with n >= 1, got {start.shape}")
+    check_separation(start, "start positions")
     n = start.shape[0]
     ids = list(range(1, n + 1))
     pos0 = np.column_stack([start, np.full(n, -cfg.altitude_m)])

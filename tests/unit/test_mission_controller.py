@@ -1,0 +1,79 @@
+"""The sans-I/O linking controller: event sequence, commands per vehicle, aborts, safety."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs.guidance import GuidanceParams, select_mates, velocity_command
+from gcs.mission import EventKind, LinkingController, MissionState
+
+
+def kinds(events: list) -> list[str]:  # type: ignore[type-arg]
+    return [e.kind.value for e in events]
+
+
+def test_ensemble_members_fly_their_agents_command() -> None:
+    ctrl = LinkingController([1, 2, 3, 4], GuidanceParams())
+    pos = np.array([[0.0, 0.0], [0.0, 0.04], [20.0, 0.0], [20.0, 0.03]])
+    out = ctrl.tick(0.0, pos)
+    assert kinds(out.events) == [
+        "mission_started", "phase_started", "pair_linked", "pair_linked",
+        "phase_completed", "phase_started",
+    ]
+    assert [list(map(list, r)) for r in out.latch_requests] == [[[1], [2]], [[3], [4]]]
+    # Phase 2 runs over the two ensembles: each vehicle flies its ensemble's command.
+    centroids = np.array([[0.0, 0.02], [20.0, 0.015]])
+    expected = velocity_command(centroids, select_mates(centroids), GuidanceParams())
+    np.testing.assert_allclose(out.vel_cmd_ne_m_s, expected[[0, 0, 1, 1]])
+    assert out.sample is not None and out.sample.phase == 2
+
+
+def test_mission_completes_when_one_agent_remains() -> None:
+    ctrl = LinkingController([5, 6], GuidanceParams())
+    out = ctrl.tick(0.0, np.array([[0.0, 0.0], [3.0, 0.0]]))
+    assert ctrl.state is MissionState.LINKING
+    assert out.vel_cmd_ne_m_s[0, 0] > 0 > out.vel_cmd_ne_m_s[1, 0]
+    out = ctrl.tick(1.0, np.array([[0.0, 0.0], [0.01, 0.0]]))
+    assert kinds(out.events) == ["pair_linked", "phase_completed", "mission_completed"]
+    assert ctrl.finished and ctrl.phase_durations_s == [1.0]
+    assert np.all(ctrl.tick(2.0, np.zeros((2, 2))).vel_cmd_ne_m_s == 0)
+
+
+def test_single_vehicle_mission_is_complete_at_once() -> None:
+    ctrl = LinkingController([1], GuidanceParams())
+    out = ctrl.tick(0.0, np.array([[4.0, 2.0]]))
+    assert kinds(out.events) == ["mission_started", "mission_completed"]
+    assert ctrl.state is MissionState.COMPLETED
+
+
+def test_phase_timeout_aborts_to_hold() -> None:
+    ctrl = LinkingController([1, 2], GuidanceParams(), phase_timeout_s=5.0)
+    pos = np.array([[0.0, 0.0], [10.0, 0.0]])
+    ctrl.tick(0.0, pos)
+    out = ctrl.tick(5.5, pos)
+    assert kinds(out.events) == ["mission_aborted"]
+    assert "phase 1 exceeded its timeout of 5 s" in out.events[0].details["reason"]
+    assert ctrl.state is MissionState.ABORTED
+    assert np.all(out.vel_cmd_ne_m_s == 0)
+
+
+def test_non_finite_position_aborts_instead_of_commanding() -> None:
+    ctrl = LinkingController([1, 2], GuidanceParams())
+    out = ctrl.tick(0.0, np.array([[0.0, np.nan], [10.0, 0.0]]))
+    assert kinds(out.events) == ["mission_aborted"]
+    assert np.all(out.vel_cmd_ne_m_s == 0)
+
+
+def test_separation_watch_ignores_mates_and_counts_collisions_once() -> None:
+    ctrl = LinkingController([1, 2, 3, 4], GuidanceParams(), collision_radius_m=0.3)
+    pos = np.array([[0.0, 0.0], [0.2, 0.0], [30.0, 0.0], [30.0, 5.0]])  # 1 and 2 are mates
+    out = ctrl.tick(0.0, pos)
+    assert EventKind.COLLISION not in [e.kind for e in out.events]
+    assert ctrl.min_nonmate_separation_m == pytest.approx(np.hypot(29.8, 0.0))
+    pos[2] = [0.3, 0.1]  # vehicle 3 (mate of 4) brushes vehicle 2
+    out = ctrl.tick(0.05, pos)
+    assert [e.details["vehicles"] for e in out.events if e.kind is EventKind.COLLISION] == [[2, 3]]
+    ctrl.tick(0.1, pos)  # still in contact: not a new collision
+    assert ctrl.collisions == 1
+    assert ctrl.min_nonmate_separation_m == pytest.approx(np.hypot(0.1, 0.1))

@@ -1,15 +1,18 @@
 """The potential field of eq. 11-13, its gradient (eq. 15) and the velocity command (eq. 14).
 
-All functions are vectorised over the n agents: the pairwise terms are (n, n) arrays, with no
-Python loop over pairs. Agent i's mate is mates[i] (NO_MATE = -1 for none); repulsion acts
-between every pair that is not (i, mates[i]). The flock centre c is the mean of the agents'
-positions and, as in eq. 15, is held constant when differentiating.
+All functions are vectorised over the n agents: the pairwise terms are (n, n) arrays, computed
+in cache-sized row blocks, with no Python loop over pairs. Agent i's mate is mates[i]
+(NO_MATE = -1 for none); repulsion acts between every pair that is not (i, mates[i]). The
+flock centre c is the mean of the agents' positions and, as in eq. 15, is held constant when
+differentiating.
 
 Coincident non-mated agents have an infinite potential; callers keep agents apart (the
 mission validates start positions, and repulsion keeps them apart in flight).
 """
 
 from __future__ import annotations
+
+from collections.abc import Iterator
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,22 +35,39 @@ def _check(positions: FloatArray, mates: NDArray[np.intp]) -> tuple[FloatArray, 
     return r, m
 
 
-def _repulsion_weights(r: FloatArray, m: NDArray[np.intp], power: int) -> FloatArray:
-    """w[i, k] = ||r_i - r_k||^-power (power 2 or 4) for the obstacles k of i, else 0.
+#: Pairwise terms are computed in row blocks of about this many (i, k) entries (512 KiB of
+#: float64... see below), so that each pass over a block stays in the CPU cache.
+_BLOCK_ENTRIES = 1 << 17
 
-    The obstacles of i are every k with k != i and k != mates[i].
+
+def _inverse_sq_distance_blocks(
+    r: FloatArray, m: NDArray[np.intp]
+) -> Iterator[tuple[slice, FloatArray]]:
+    """Yield (rows, w) with w[a, k] = ||r_i - r_k||^-2 for i = rows.start + a and every
+    obstacle k of i (k != i, k != mates[i]), and w = 0 for the others.
+
+    Squared distances come from the Gram matrix (one BLAS product per block), with the
+    positions centred first so that |r|^2 stays small and the subtraction stays exact
+    to ~1e-12 m^2 over kilometre-wide flocks.
     """
     n = r.shape[0]
-    dx = r[:, 0, None] - r[None, :, 0]
-    dy = r[:, 1, None] - r[None, :, 1]
-    d2 = dx * dx + dy * dy
-    obstacle = ~np.eye(n, dtype=bool)
-    has_mate = m != NO_MATE
-    obstacle[np.nonzero(has_mate)[0], m[has_mate]] = False
-    with np.errstate(divide="ignore"):
-        inv_d2 = np.where(obstacle, 1.0 / np.where(obstacle, d2, 1.0), 0.0)
-    w: FloatArray = inv_d2 if power == 2 else inv_d2 * inv_d2
-    return w
+    rc = r - r.mean(axis=0)
+    sq = np.einsum("ij,ij->i", rc, rc)
+    rows_per_block = max(1, _BLOCK_ENTRIES // n)
+    for start in range(0, n, rows_per_block):
+        stop = min(n, start + rows_per_block)
+        d2 = (-2.0 * rc[start:stop]) @ rc.T
+        d2 += sq[start:stop, None]
+        d2 += sq[None, :]
+        local = np.arange(stop - start)
+        d2[local, local + start] = np.inf  # not an obstacle of itself
+        mate = m[start:stop]
+        has_mate = mate != NO_MATE
+        d2[local[has_mate], mate[has_mate]] = np.inf  # nor of its mate
+        np.maximum(d2, 0.0, out=d2)
+        with np.errstate(divide="ignore"):
+            np.divide(1.0, d2, out=d2)
+        yield slice(start, stop), d2
 
 
 def _mate_offsets(r: FloatArray, m: NDArray[np.intp]) -> FloatArray:
@@ -74,7 +94,10 @@ def potential(
     centre = r.mean(axis=0) if centre_ne_m is None else np.asarray(centre_ne_m, dtype=np.float64)
     to_mate = _mate_offsets(r, m)
     v1 = 0.5 * params.Wa * np.einsum("ij,ij->i", to_mate, to_mate)
-    v2 = 0.5 * params.Wr * _repulsion_weights(r, m, 2).sum(axis=1)
+    v2 = np.empty(r.shape[0])
+    for rows, w in _inverse_sq_distance_blocks(r, m):
+        v2[rows] = w.sum(axis=1)
+    v2 *= 0.5 * params.Wr
     to_centre = r - centre
     v3 = 0.5 * params.Wf * np.einsum("ij,ij->i", to_centre, to_centre)
     result: FloatArray = v1 + v2 + v3
@@ -88,9 +111,13 @@ def potential_gradient(
     r, m = _check(positions, mates)
     if r.shape[0] == 0:
         return np.zeros((0, 2))
-    w4 = _repulsion_weights(r, m, 4)
-    # sum_k w_ik (r_i - r_k) = r_i * sum_k w_ik - (w @ r)_i
-    repulsion = r * w4.sum(axis=1)[:, None] - w4 @ r
+    repulsion = np.empty_like(r)
+    r_and_one = np.column_stack([r, np.ones(r.shape[0])])
+    for rows, inv_d2 in _inverse_sq_distance_blocks(r, m):
+        w4 = np.square(inv_d2, out=inv_d2)  # ||r_i - r_k||^-4
+        # sum_k w_ik (r_i - r_k) = r_i * sum_k w_ik - (w @ r)_i: one product gives both sums
+        sums = w4 @ r_and_one
+        repulsion[rows] = r[rows] * sums[:, 2:3] - sums[:, :2]
     grad: FloatArray = (
         params.Wa * _mate_offsets(r, m) - params.Wr * repulsion + params.Wf * (r - r.mean(axis=0))
     )

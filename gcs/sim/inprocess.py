@@ -100,8 +100,7 @@ def run_inprocess(
         if ctrl.finished:
             break
         cmd.vel_ne_cmd_m_s = out.vel_cmd_ne_m_s
-        for _ in range(cfg.steps_per_tick):
-            fleet.step(cmd)
+        fleet.advance(cmd, cfg.steps_per_tick)
     record.wall_time_s = time.perf_counter() - wall0
     record.sim_time_s = fleet.time_s
     return record

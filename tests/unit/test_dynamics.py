@@ -12,6 +12,7 @@ from vehicle_sim.dynamics import (
     QuadrotorFleet,
     VehicleParams,
     attitude_thrust_command,
+    kernel,
     rotation_body_to_ned,
 )
 
@@ -197,3 +198,36 @@ def test_latched_vehicles_move_as_one_rigid_body() -> None:
 def test_vehicle_params_validate_themselves(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
         VehicleParams(**{field: value})
+
+
+def test_compiled_kernel_equals_the_numpy_model() -> None:
+    """The numba kernel (step/advance) and step_numpy are the same arithmetic."""
+    if not kernel.AVAILABLE:
+        pytest.skip("numba is not installed: the fleet runs the numpy step")
+    rng = np.random.default_rng(21)
+    n = 7
+    start = np.column_stack([rng.uniform(0, 30, (n, 2)), rng.uniform(-12, -0.5, n)])
+    start[6, 2] = 0.0  # one vehicle starts on the ground
+    a, b = QuadrotorFleet(P, start.copy()), QuadrotorFleet(P, start.copy())
+    for fleet in (a, b):
+        fleet.att_rad[:, 2] = np.linspace(-3, 3, n)
+    cmd = FleetCommand.hold(n, start[:, 2] - 2.0, yaw_rad=rng.uniform(-3, 3, n))
+    for k in range(40):
+        cmd.vel_ne_cmd_m_s = rng.normal(0, 3, (n, 2))
+        cmd.down_cmd_m = np.where(rng.random(n) < 0.2, np.nan, rng.uniform(-15, 0, n))
+        cmd.vel_d_cmd_m_s = rng.normal(0, 0.5, n)
+        cmd.motors_on = rng.random(n) > 0.1
+        if k == 10:
+            for fleet in (a, b):
+                fleet.latch(0, 1)
+                fleet.latch(2, 1)
+        if k == 30:
+            for fleet in (a, b):
+                fleet.release(2)
+        a.advance(cmd, 25)
+        for _ in range(25):
+            b.step_numpy(cmd)
+    for name in ("pos_ned_m", "vel_ned_m_s", "att_rad", "rates_body_rad_s", "thrust_n"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-9, atol=1e-9,
+                                   err_msg=name)
+    assert a.time_s == pytest.approx(b.time_s)

@@ -4,6 +4,9 @@ Frames: the world frame is NED (x north, y east, z down, metres); body axes are 
 y right, z down, and thrust acts along -z body. Attitude is ZYX Euler (roll phi, pitch theta,
 yaw psi), rates are body rates (p, q, r).
 
+`step_numpy` states the model as numpy column operations; `step` and `advance` run the same
+arithmetic compiled by numba (vehicle_sim/dynamics/kernel.py) when it is installed.
+
 Each step holds the controls constant over dt (zero-order hold, as a flight controller does):
 1. velocity loop, eq. 16: u = Kv (v_cmd - v), saturated at u_max (horizontal);
 2. altitude hold (project design): climb rate from the altitude error, vertical acceleration
@@ -28,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from vehicle_sim.dynamics import kernel
 from vehicle_sim.dynamics.params import VehicleParams
 
 FloatArray = NDArray[np.float64]
@@ -149,6 +153,13 @@ class QuadrotorFleet:
         self._group_average: FloatArray | None = None  # (N, N) averaging matrix, cached
         self.time_s = 0.0
         self.steps = 0
+        self._kernel_gains = np.array([
+            p.mass_kg, p.gravity_m_s2, p.kv_1_s, p.u_max_m_s2, p.kp_alt_1_s, p.kv_alt_1_s,
+            p.max_climb_rate_m_s, p.max_vertical_accel_m_s2,
+            p.max_thrust_to_weight * p.mass_kg * p.gravity_m_s2, self.ground_down_m,
+            p.kp_roll, p.kp_pitch, p.kp_yaw, p.ki_roll, p.ki_pitch, p.kd_roll, p.kd_pitch,
+            p.kd_yaw, p.ixx_kg_m2, p.iyy_kg_m2, p.izz_kg_m2,
+        ])
 
     @property
     def count(self) -> int:
@@ -189,10 +200,34 @@ class QuadrotorFleet:
 
     # --- the step ----------------------------------------------------------------------------
     def step(self, cmd: FleetCommand, dt_s: float | None = None) -> None:
-        """Advance every vehicle by dt (default: the physics step of the parameters).
+        """Advance every vehicle by one step of dt (default: the parameters' physics step)."""
+        self.advance(cmd, 1, dt_s)
 
-        Written as whole-column numpy operations (about 80 calls whatever N is), so a small
-        fleet costs tens of microseconds a step and a large one scales linearly.
+    def advance(self, cmd: FleetCommand, n_steps: int, dt_s: float | None = None) -> None:
+        """Advance every vehicle n_steps times with the command held, the compiled kernel's
+        way when numba is there (one call for all the steps), else step_numpy's."""
+        dt = self.params.dt_s if dt_s is None else float(dt_s)
+        if not kernel.AVAILABLE:
+            for _ in range(n_steps):
+                self.step_numpy(cmd, dt)
+            return
+        as_f64 = np.ascontiguousarray
+        kernel.step_fleet(
+            self.pos_ned_m, self.vel_ned_m_s, self.att_rad, self.rates_body_rad_s,
+            self.att_err_int, self.att_err_prev, self.group, self._latched,
+            as_f64(cmd.vel_ne_cmd_m_s, dtype=np.float64), as_f64(cmd.down_cmd_m, np.float64),
+            as_f64(cmd.vel_d_cmd_m_s, np.float64), as_f64(cmd.yaw_cmd_rad, np.float64),
+            as_f64(cmd.motors_on, np.bool_), self._kernel_gains, dt, int(n_steps),
+            self.thrust_n, self.accel_cmd_ne_m_s2,
+        )
+        self.steps += int(n_steps)
+        self.time_s = self.steps * dt
+
+    def step_numpy(self, cmd: FleetCommand, dt_s: float | None = None) -> None:
+        """One step as whole-column numpy operations: the readable statement of the model.
+
+        About 150 numpy calls whatever N is, so a small fleet pays numpy's per-call overhead
+        (~150 us a step for 16 vehicles); `advance` runs the same arithmetic compiled.
         """
         p = self.params
         dt = p.dt_s if dt_s is None else float(dt_s)
@@ -205,7 +240,7 @@ class QuadrotorFleet:
         u = cmd.vel_ne_cmd_m_s - vel[:, :2]
         u *= p.kv_1_s
         u *= (p.u_max_m_s2 / np.maximum(np.hypot(u[:, 0], u[:, 1]), p.u_max_m_s2))[:, None]
-        self.accel_cmd_ne_m_s2 = u
+        self.accel_cmd_ne_m_s2[:] = u
 
         # 2. Altitude hold: climb rate from the altitude error, then vertical acceleration.
         alt_err = cmd.down_cmd_m - pos[:, 2]
@@ -280,6 +315,6 @@ class QuadrotorFleet:
             att[resting, :2] = 0.0
             rates[resting] = 0.0
 
-        self.thrust_n = -thrust
+        self.thrust_n[:] = -thrust
         self.steps += 1
         self.time_s = self.steps * dt

@@ -41,14 +41,16 @@ _BLOCK_ENTRIES = 1 << 17
 
 
 def _inverse_sq_distance_blocks(
-    r: FloatArray, m: NDArray[np.intp]
+    r: FloatArray, m: NDArray[np.intp], *, clamp_negative: bool
 ) -> Iterator[tuple[slice, FloatArray]]:
     """Yield (rows, w) with w[a, k] = ||r_i - r_k||^-2 for i = rows.start + a and every
     obstacle k of i (k != i, k != mates[i]), and w = 0 for the others.
 
     Squared distances come from the Gram matrix (one BLAS product per block), with the
     positions centred first so that |r|^2 stays small and the subtraction stays exact
-    to ~1e-12 m^2 over kilometre-wide flocks.
+    to ~1e-12 m^2 over kilometre-wide flocks. Only coincident agents can round to a tiny
+    negative d^2; clamp_negative makes their w +inf instead of hugely negative (the potential
+    needs the sign; the gradient squares w and skips this pass).
     """
     n = r.shape[0]
     rc = r - r.mean(axis=0)
@@ -64,7 +66,8 @@ def _inverse_sq_distance_blocks(
         mate = m[start:stop]
         has_mate = mate != NO_MATE
         d2[local[has_mate], mate[has_mate]] = np.inf  # nor of its mate
-        np.maximum(d2, 0.0, out=d2)
+        if clamp_negative:
+            np.maximum(d2, 0.0, out=d2)
         with np.errstate(divide="ignore"):
             np.divide(1.0, d2, out=d2)
         yield slice(start, stop), d2
@@ -95,7 +98,7 @@ def potential(
     to_mate = _mate_offsets(r, m)
     v1 = 0.5 * params.Wa * np.einsum("ij,ij->i", to_mate, to_mate)
     v2 = np.empty(r.shape[0])
-    for rows, w in _inverse_sq_distance_blocks(r, m):
+    for rows, w in _inverse_sq_distance_blocks(r, m, clamp_negative=True):
         v2[rows] = w.sum(axis=1)
     v2 *= 0.5 * params.Wr
     to_centre = r - centre
@@ -113,7 +116,7 @@ def potential_gradient(
         return np.zeros((0, 2))
     repulsion = np.empty_like(r)
     r_and_one = np.column_stack([r, np.ones(r.shape[0])])
-    for rows, inv_d2 in _inverse_sq_distance_blocks(r, m):
+    for rows, inv_d2 in _inverse_sq_distance_blocks(r, m, clamp_negative=False):
         w4 = np.square(inv_d2, out=inv_d2)  # ||r_i - r_k||^-4
         # sum_k w_ik (r_i - r_k) = r_i * sum_k w_ik - (w @ r)_i: one product gives both sums
         sums = w4 @ r_and_one

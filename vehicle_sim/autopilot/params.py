@@ -1,0 +1,201 @@
+"""Parameters of a simulated autopilot: the PARAM_* protocol's data.
+
+Each personality has its own table with PX4's or ArduCopter's names, types, defaults and
+ranges for the parameters this simulation uses (each one changes behaviour when set). The
+vehicle model's parameters (Table 1 of the paper and the project's altitude hold) appear under
+LNK_*; they belong to the world's one vehicle model, so a set on any vehicle applies to every
+vehicle of that fleet process (read-only ones refuse a set).
+
+Wire encoding: PX4 sends integer parameters bytewise in the float field
+(MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), ArduPilot casts them
+(MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from vehicle_sim.autopilot.modes import Personality
+
+REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+INT32 = mavlink.MAV_PARAM_TYPE_INT32
+INT16 = mavlink.MAV_PARAM_TYPE_INT16
+INT8 = mavlink.MAV_PARAM_TYPE_INT8
+_INT_TYPES = frozenset({INT32, INT16, INT8, mavlink.MAV_PARAM_TYPE_UINT8,
+                        mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_UINT32})
+_F32 = struct.Struct("<f")
+_I32 = struct.Struct("<i")
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name (at most 16 characters), MAV_PARAM_TYPE, default and range."""
+
+    name: str
+    param_type: int
+    default: float
+    minimum: float
+    maximum: float
+    description: str
+    model_field: str | None = None  # a VehicleParams field of the world's vehicle model
+    read_only: bool = False
+
+    def __post_init__(self) -> None:
+        if not 0 < len(self.name) <= 16:
+            raise ValueError(f"parameter name {self.name!r} must have 1-16 characters")
+
+    @property
+    def is_int(self) -> bool:
+        return self.param_type in _INT_TYPES
+
+
+def _model_specs() -> list[ParamSpec]:
+    m = [
+        ("LNK_KV", "kv_1_s", 0.0, 100.0, "Velocity loop gain Kv, eq. 16 (1/s)", False),
+        ("LNK_U_MAX", "u_max_m_s2", 0.0, 20.0, "Velocity loop saturation u_max (m/s^2)", False),
+        ("LNK_KP_ALT", "kp_alt_1_s", 0.0, 20.0, "Altitude hold P gain (1/s)", False),
+        ("LNK_KV_ALT", "kv_alt_1_s", 0.0, 50.0, "Climb-rate loop gain (1/s)", False),
+        ("LNK_CLIMB_MAX", "max_climb_rate_m_s", 0.0, 20.0, "Climb-rate limit (m/s)", False),
+        ("LNK_VACC_MAX", "max_vertical_accel_m_s2", 0.0, 9.0, "Vertical accel limit", False),
+        ("LNK_MASS", "mass_kg", 0.01, 100.0, "Vehicle mass (kg), Table 1", False),
+        ("LNK_KP_ROLL", "kp_roll", 0.0, 10.0, "Roll P gain, eq. 19, Table 1", True),
+        ("LNK_KD_ROLL", "kd_roll", 0.0, 10.0, "Roll D gain, eq. 19, Table 1", True),
+        ("LNK_KP_PITCH", "kp_pitch", 0.0, 10.0, "Pitch P gain, eq. 20, Table 1", True),
+        ("LNK_KD_PITCH", "kd_pitch", 0.0, 10.0, "Pitch D gain, eq. 20, Table 1", True),
+        ("LNK_IXX", "ixx_kg_m2", 0.0, 1.0, "Inertia Ix (kg m^2), Table 1", True),
+        ("LNK_IYY", "iyy_kg_m2", 0.0, 1.0, "Inertia Iy (kg m^2), Table 1", True),
+        ("LNK_IZZ", "izz_kg_m2", 0.0, 1.0, "Inertia Iz (kg m^2), Table 1", True),
+        ("LNK_PHYS_HZ", "physics_rate_hz", 1.0, 10000.0, "Physics rate (Hz)", True),
+    ]
+    return [
+        ParamSpec(name, REAL32, math.nan, lo, hi, desc, model_field=fld, read_only=ro)
+        for name, fld, lo, hi, desc, ro in m
+    ]
+
+
+def px4_specs(sysid: int) -> list[ParamSpec]:
+    return [
+        ParamSpec("MAV_SYS_ID", INT32, sysid, 1, 250, "MAVLink system id (applies at reboot)"),
+        ParamSpec("MIS_TAKEOFF_ALT", REAL32, 2.5, 0.0, 80.0, "Takeoff altitude (m)"),
+        ParamSpec("COM_OF_LOSS_T", REAL32, 1.0, 0.0, 60.0, "Offboard loss timeout (s)"),
+        ParamSpec("COM_OBL_RC_ACT", INT32, 0, 0, 7,
+                  "Offboard loss action: 0 Position (Hold without RC), 1 Altitude (Hold), "
+                  "2 Manual (Hold), 3 Return, 4 Land, 5 Hold, 6/7 Disarm"),
+        ParamSpec("COM_DISARM_LAND", REAL32, 2.0, -1.0, 20.0, "Auto-disarm after landing (s)"),
+        ParamSpec("COM_DISARM_PRFLT", REAL32, 10.0, -1.0, 30.0,
+                  "Auto-disarm when armed without takeoff (s)"),
+        ParamSpec("COM_RC_IN_MODE", INT32, 4, 0, 4,
+                  "Manual control input: 4 = none needed (SITL here has no RC)"),
+        ParamSpec("NAV_RCL_ACT", INT32, 0, 0, 6, "RC loss action (stored only)"),
+        ParamSpec("NAV_DLL_ACT", INT32, 0, 0, 6, "Data link loss action (stored only)"),
+        ParamSpec("COM_RCL_EXCEPT", INT32, 4, 0, 7, "RC loss exceptions (stored only)"),
+        ParamSpec("MPC_XY_VEL_MAX", REAL32, 12.0, 0.0, 20.0, "Horizontal speed limit (m/s)"),
+        ParamSpec("MPC_XY_CRUISE", REAL32, 5.0, 0.0, 20.0, "Horizontal speed in auto modes"),
+        ParamSpec("MPC_XY_P", REAL32, 0.95, 0.0, 2.0, "Horizontal position P gain (1/s)"),
+        ParamSpec("MPC_Z_VEL_MAX_UP", REAL32, 3.0, 0.5, 8.0, "Climb speed limit (m/s)"),
+        ParamSpec("MPC_Z_VEL_MAX_DN", REAL32, 1.5, 0.5, 4.0, "Descent speed limit (m/s)"),
+        ParamSpec("MPC_TKO_SPEED", REAL32, 1.5, 0.1, 5.0, "Takeoff climb speed (m/s)"),
+        ParamSpec("MPC_LAND_SPEED", REAL32, 0.7, 0.1, 3.0, "Landing descent speed (m/s)"),
+        ParamSpec("RTL_RETURN_ALT", REAL32, 60.0, 0.0, 150.0, "Return altitude (m)"),
+        *_model_specs(),
+    ]
+
+
+def ardupilot_specs(sysid: int) -> list[ParamSpec]:
+    return [
+        ParamSpec("SYSID_THISMAV", INT16, sysid, 1, 255, "MAVLink system id (at reboot)"),
+        ParamSpec("GUID_TIMEOUT", REAL32, 3.0, 0.1, 5.0,
+                  "GUIDED: stop when no velocity/acceleration target for this long (s)"),
+        ParamSpec("WPNAV_SPEED", REAL32, 1000.0, 20.0, 2000.0, "Horizontal speed (cm/s)"),
+        ParamSpec("WPNAV_SPEED_UP", REAL32, 250.0, 10.0, 1000.0, "Climb speed (cm/s)"),
+        ParamSpec("WPNAV_SPEED_DN", REAL32, 150.0, 10.0, 500.0, "Descent speed (cm/s)"),
+        ParamSpec("LAND_SPEED", INT16, 50, 30, 200, "Final landing speed (cm/s)"),
+        ParamSpec("RTL_ALT", INT32, 1500, 200, 300000, "Return altitude (cm)"),
+        ParamSpec("DISARM_DELAY", INT8, 10, 0, 127, "Auto-disarm on the ground (s)"),
+        ParamSpec("PSC_POSXY_P", REAL32, 1.0, 0.0, 2.0, "Horizontal position P gain (1/s)"),
+        ParamSpec("ARMING_CHECK", INT32, 1, 0, 0x7FFFFFFF, "Pre-arm checks (stored only)"),
+        *_model_specs(),
+    ]
+
+
+class ParamStore:
+    """A vehicle's parameter values, in table order, with the wire encodings."""
+
+    def __init__(
+        self,
+        personality: Personality,
+        sysid: int,
+        model_get: Callable[[str], float],
+        model_set: Callable[[str, float], None],
+    ) -> None:
+        specs = px4_specs(sysid) if personality is Personality.PX4 else ardupilot_specs(sysid)
+        self.personality = personality
+        self.specs = specs
+        self._index = {s.name: i for i, s in enumerate(specs)}
+        self._values: dict[str, float] = {s.name: float(s.default) for s in specs}
+        self._model_get = model_get
+        self._model_set = model_set
+        self.rejected_sets = 0
+
+    def __len__(self) -> int:
+        return len(self.specs)
+
+    def spec(self, name: str) -> ParamSpec | None:
+        i = self._index.get(name)
+        return None if i is None else self.specs[i]
+
+    def index(self, name: str) -> int:
+        return self._index[name]
+
+    def get(self, name: str) -> float:
+        spec = self.specs[self._index[name]]
+        if spec.model_field is not None:
+            return float(self._model_get(spec.model_field))
+        return self._values[name]
+
+    def set(self, name: str, value: float) -> str | None:
+        """Set a parameter; None on success, else why it was refused."""
+        spec = self.spec(name)
+        if spec is None:
+            return f"unknown parameter {name}"
+        if not math.isfinite(value):
+            self.rejected_sets += 1
+            return f"{name}: value must be finite"
+        if spec.read_only:
+            self.rejected_sets += 1
+            return f"{name} is read-only"
+        if spec.is_int:
+            value = float(round(value))
+        if not spec.minimum <= value <= spec.maximum:
+            self.rejected_sets += 1
+            return f"{name}: {value:g} out of range [{spec.minimum:g}, {spec.maximum:g}]"
+        if spec.model_field is not None:
+            try:
+                self._model_set(spec.model_field, value)
+            except ValueError as exc:
+                self.rejected_sets += 1
+                return f"{name}: {exc}"
+        else:
+            self._values[name] = value
+        return None
+
+    # --- wire encoding -------------------------------------------------------------------------
+    def encode_value(self, spec: ParamSpec, value: float) -> float:
+        """The float sent in PARAM_VALUE.param_value."""
+        if spec.is_int and self.personality is Personality.PX4:
+            return float(_F32.unpack(_I32.pack(int(value)))[0])
+        return float(value)
+
+    def decode_value(self, spec: ParamSpec, wire_value: float, wire_type: int) -> float:
+        """The value a PARAM_SET carries, decoded the way this autopilot encodes."""
+        if spec.is_int and self.personality is Personality.PX4 and wire_type in _INT_TYPES:
+            try:
+                return float(_I32.unpack(_F32.pack(wire_value))[0])
+            except (OverflowError, struct.error):
+                return math.nan
+        return float(wire_value)

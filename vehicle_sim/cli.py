@@ -1,0 +1,310 @@
+"""`link-sim`: a fleet of simulated PX4-SITL-style (or ArduCopter-style) autopilots over UDP.
+
+    link-sim fleet --count N [--seed S] [--positions FILE] [--speed X] ...
+    link-sim vehicle --instance I [...]
+
+Prints one line when every link is bound ("link-sim: 16 PX4 vehicles ready, ...") and one
+line when stopped (Ctrl-C or SIGTERM). Errors are one line on stderr and a non-zero exit;
+no Python traceback reaches the user.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import math
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NoReturn
+
+from vehicle_sim.autopilot.modes import Personality
+from vehicle_sim.codec import load_signing_key
+from vehicle_sim.dynamics import VehicleParams
+from vehicle_sim.faults import FaultConfig
+from vehicle_sim.positions import fleet_positions
+from vehicle_sim.udp import FleetServer, LinkPlan
+from vehicle_sim.world import MAX_SYSID, PX4_SITL_HOME, CollisionAction, World, WorldConfig
+
+PROG = "link-sim"
+EXIT_USAGE = 2
+EXIT_RUNTIME = 1
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{PROG}: error: {message} (see {PROG} --help)\n")
+
+
+class UsageError(Exception):
+    """A bad option or file: reported in one line, exit status 2."""
+
+
+def _speed(text: str) -> float:
+    if text.strip().lower() in ("max", "inf"):
+        return math.inf
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v > 0 or math.isnan(v):
+        raise argparse.ArgumentTypeError(f"must be positive (or 'max'), got {text!r}")
+    return v
+
+
+def _port(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be 0-65535, got {v}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must not be negative, got {v}")
+    return v
+
+
+def _finite(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return v
+
+
+def _home(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError("expected LAT,LON,ALT (degrees, degrees, metres AMSL)")
+    try:
+        lat, lon, alt = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three numbers, got {text!r}") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(alt)):
+        raise argparse.ArgumentTypeError(f"not a latitude, longitude and altitude: {text!r}")
+    return lat, lon, alt
+
+
+def _sysid_list(text: str) -> frozenset[int]:
+    try:
+        ids = frozenset(int(p) for p in text.split(",") if p.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected sysids like 1,2,5, got {text!r}") from None
+    if not ids or any(not 1 <= i <= MAX_SYSID for i in ids):
+        raise argparse.ArgumentTypeError(f"sysids must be 1-{MAX_SYSID}")
+    return ids
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Simulated PX4-SITL-style autopilots over MAVLink 2.")
+    sub = parser.add_subparsers(dest="command", metavar="{fleet,vehicle}")
+    sub.required = True
+    fleet = sub.add_parser("fleet", help="N vehicles in one world")
+    fleet.add_argument("--count", type=int, required=True, help="number of vehicles")
+    vehicle = sub.add_parser("vehicle", help="a single vehicle")
+    vehicle.add_argument("--instance", type=_nonneg_int, required=True,
+                         help="instance number I (sysid I+1, API port base+I)")
+    for p in (fleet, vehicle):
+        p.add_argument("--seed", type=int, default=1, help="start-layout seed (default 1)")
+        p.add_argument("--positions", type=Path, metavar="FILE",
+                       help="JSON list of [north_m, east_m] start positions (row k = instance k)")
+        p.add_argument("--speed", type=_speed, default=1.0, metavar="X",
+                       help="simulated seconds per wall second, or 'max' (default 1)")
+        p.add_argument("--autopilot", choices=[x.value for x in Personality], default="px4")
+        p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
+                       help="local address of the vehicle links (default 127.0.0.1)")
+        p.add_argument("--gcs-host", default="127.0.0.1", metavar="ADDR")
+        p.add_argument("--gcs-port", type=_port, default=14550, metavar="P",
+                       help="where every GCS link sends (default 14550)")
+        p.add_argument("--gcs-local-base-port", type=_port, default=18570, metavar="P",
+                       help="GCS link of instance i binds P+i (default 18570; 0 = ephemeral)")
+        p.add_argument("--api-host", default="127.0.0.1", metavar="ADDR")
+        p.add_argument("--api-base-port", type=_port, default=14540, metavar="P0",
+                       help="API link of instance i sends to P0+i (default 14540)")
+        p.add_argument("--api-local-base-port", type=_port, default=14580, metavar="P",
+                       help="API link of instance i binds P+i (default 14580; 0 = ephemeral)")
+        p.add_argument("--no-api-links", action="store_true", help="GCS links only")
+        if p is fleet:
+            p.add_argument("--first-instance", type=_nonneg_int, default=0, metavar="K",
+                           help="number this fleet's vehicles from instance K (sysid K+1)")
+        p.add_argument("--home", type=_home, default=PX4_SITL_HOME, metavar="LAT,LON,ALT",
+                       help="the world's origin (default PX4 SITL's 47.397742,8.545594,488)")
+        p.add_argument("--capture-distance", type=_finite, default=0.10, metavar="M",
+                       help="latch capture distance (default 0.10 m)")
+        p.add_argument("--collision-radius", type=_finite, default=0.3, metavar="M",
+                       help="collision radius (default 0.3 m)")
+        p.add_argument("--on-collision", choices=[x.value for x in CollisionAction],
+                       default="log", help="log (default) or stop (both vehicles' motors cut)")
+        p.add_argument("--signing-key", type=Path, metavar="FILE",
+                       help="MAVLink 2 signing key: 64 hex digits, 32 bytes, or a passphrase")
+        p.add_argument("--loss", type=_finite, default=0.0, metavar="PCT",
+                       help="packet loss in %% (both directions)")
+        p.add_argument("--latency-ms", type=_finite, default=0.0, metavar="MS",
+                       help="added latency, simulated ms")
+        p.add_argument("--duplicate", type=_finite, default=0.0, metavar="PCT",
+                       help="duplicated datagrams in %%")
+        p.add_argument("--fault-sysids", type=_sysid_list, metavar="LIST",
+                       help="apply the faults to these sysids only (default all)")
+        p.add_argument("--fault-seed", type=int, default=None,
+                       help="seed of the fault generators (default: --seed)")
+        p.add_argument("--duration", type=_finite, default=None, metavar="S",
+                       help="stop after S simulated seconds")
+    return parser
+
+
+def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
+    if args.command == "vehicle":
+        count, first = 1, args.instance
+    else:
+        count, first = args.count, args.first_instance
+    if count < 1:
+        raise UsageError(f"--count must be at least 1, got {count}")
+    if first + count > MAX_SYSID:
+        raise UsageError(
+            f"{count} vehicles from instance {first} need sysids {first + 1}-{first + count}, "
+            f"but MAVLink sysids stop at {MAX_SYSID} on one network: run several fleets, each "
+            "with its own --gcs-port and --first-instance"
+        )
+    personality = Personality(args.autopilot)
+    try:
+        start = fleet_positions(count, first, args.seed, args.positions)
+        cfg = WorldConfig(
+            personality=personality,
+            first_instance=first,
+            home=args.home,
+            capture_distance_m=args.capture_distance,
+            collision_radius_m=args.collision_radius,
+            on_collision=CollisionAction(args.on_collision),
+            vehicle=VehicleParams(),
+            unix_epoch_at_start_s=time.time(),
+        )
+        faults = FaultConfig(
+            loss_pct=args.loss,
+            latency_ms=args.latency_ms,
+            duplicate_pct=args.duplicate,
+            sysids=args.fault_sysids,
+            seed=args.seed if args.fault_seed is None else args.fault_seed,
+        )
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    key = None
+    if args.signing_key is not None:
+        try:
+            key = load_signing_key(args.signing_key.read_bytes())
+        except OSError as exc:
+            raise UsageError(
+                f"cannot read signing key {args.signing_key}: {exc.strerror or exc}"
+            ) from None
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    plan = LinkPlan(
+        bind_host=args.bind,
+        gcs_host=args.gcs_host,
+        gcs_port=args.gcs_port,
+        gcs_local_base_port=args.gcs_local_base_port,
+        api_host=args.api_host,
+        api_base_port=args.api_base_port,
+        api_local_base_port=args.api_local_base_port,
+        api_links=not args.no_api_links,
+    )
+    problems = plan.check(first, count)
+    if problems:
+        raise UsageError(problems[0])
+    world = World(start, cfg)
+    server = FleetServer(world, plan, speed=args.speed, signing_key=key, faults=faults)
+    label = personality.label
+    first_sysid, last_sysid = first + 1, first + count
+    sysids = f"sysid {first_sysid}" if count == 1 else f"sysids {first_sysid}-{last_sysid}"
+    api = [plan.api_remote_port(i) for i in range(first, first + count)
+           if plan.api_link_enabled(i)]
+    api_text = "no API links"
+    if api:
+        span = f"{api[0]}" if len(api) == 1 else f"{api[0]}..{api[-1]}"
+        api_text = f"API links -> {span}"
+    skipped = [i for i in range(first, first + count)
+               if plan.api_links and not plan.api_link_enabled(i)]
+    if skipped:
+        world.log(
+            f"instance {skipped[0]}'s API port {plan.api_remote_port(skipped[0])} is the GCS "
+            "port: that vehicle has no API link (move the range with --api-base-port)"
+        )
+    ready = (
+        f"{PROG}: {count} {label} vehicle{'s' if count != 1 else ''} ready, {sysids}, "
+        f"GCS link -> {plan.gcs_host}:{plan.gcs_port}, {api_text}"
+    )
+    if args.speed != 1.0:
+        ready += ", speed " + ("max" if math.isinf(args.speed) else f"{args.speed:g}x")
+    if key is not None:
+        ready += ", signing on"
+    return world, server, ready
+
+
+async def _serve(world: World, server: FleetServer, ready: str, duration: float | None) -> str:
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    received: list[str] = []
+
+    def on_signal(name: str) -> None:
+        received.append(name)
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, on_signal, sig.name)
+    try:
+        await server.open()
+    except OSError as exc:
+        raise UsageError(str(exc)) from None
+    print(ready, flush=True)
+    try:
+        await server.run(stop, duration)
+    finally:
+        server.close()
+    rx = server.rx_totals()
+    why = f"stopped by {received[0]}" if received else "finished"
+    return (
+        f"{PROG}: {why} at t={world.time_s:.1f} s simulated (x{server.realtime_factor():.1f} "
+        f"real time); rx {rx.messages} messages, {rx.dropped} dropped (bad frames "
+        f"{rx.bad_frames}, truncated {rx.truncated}, MAVLink 1 {rx.mavlink1}, unknown id "
+        f"{rx.unknown_id}, unsigned {rx.unsigned}, bad signature {rx.bad_signature}); "
+        f"tx {server.stats.messages_sent} messages; {world.collisions} collisions"
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        world, server, ready = _configure(args)
+        summary = asyncio.run(_serve(world, server, ready, args.duration))
+    except UsageError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr, flush=True)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"{PROG}: stopped", flush=True)
+        return 0
+    except Exception as exc:  # the last line of defence: one line, never a traceback
+        print(f"{PROG}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr,
+              flush=True)
+        return EXIT_RUNTIME
+    print(summary, flush=True)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

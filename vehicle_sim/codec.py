@@ -1,0 +1,309 @@
+"""MAVLink 2 framing for the simulated vehicles: outgoing message specs, a lean encoder, a
+hardened per-link parser.
+
+Outgoing messages stay as `OutMsg` specs (a pymavlink message class and its field values in
+declaration order) until a link encodes them, so one telemetry message sent on two links is
+built once and its payload packed once. The lean encoder writes the MAVLink 2 frame itself
+(header, zero-truncated payload, CRC with the message's CRC extra), about four times cheaper
+than pymavlink's `pack`; when signing is on it defers to pymavlink, which signs. Unit tests
+check the lean frames byte for byte against pymavlink's.
+
+Incoming datagrams are parsed by one pymavlink `MAVLink(None, ...)` per link with robust
+parsing on. Each datagram is parsed on its own: a truncated frame at the end of a datagram is
+dropped, never joined to the next datagram. Every drop is counted by reason in `RxCounters`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+try:  # pymavlink's own CRC backend; fall back to its class when fastcrc is absent
+    import fastcrc
+
+    _crc16: Callable[[bytes, int], int] | None = fastcrc.crc16.mcrf4xx
+except ImportError:  # pragma: no cover - depends on the environment
+    _crc16 = None
+
+MAVLINK2_MAGIC = mavlink.PROTOCOL_MARKER_V2
+MAVLINK1_MAGIC = mavlink.PROTOCOL_MARKER_V1
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+#: Largest UDP datagram the links send; several frames share one datagram, as PX4 does.
+MAX_DATAGRAM_BYTES = 1400
+#: Messages a signed link still accepts unsigned (PX4's accept_unsigned list).
+UNSIGNED_ALLOWED_IDS = frozenset(
+    {
+        mavlink.MAVLINK_MSG_ID_RADIO_STATUS,
+        mavlink.MAVLINK_MSG_ID_ADSB_VEHICLE,
+        mavlink.MAVLINK_MSG_ID_COLLISION,
+    }
+)
+
+
+def _wire_layout(cls: type[Any]) -> tuple[tuple[int, ...], tuple[bool, ...]]:
+    """Declaration index of each wire-order field, and whether it is a numeric array."""
+    names: list[str] = list(cls.fieldnames)
+    order = tuple(names.index(n) for n in cls.ordered_fieldnames)
+    # array_lengths follows the wire order, fieldtypes the declaration order
+    arrays = tuple(
+        cls.array_lengths[w] > 0 and cls.fieldtypes[j] != "char" for w, j in enumerate(order)
+    )
+    return order, arrays
+
+
+_LAYOUTS: dict[type[Any], tuple[tuple[int, ...], tuple[bool, ...]]] = {}
+
+
+def pack_payload(cls: type[Any], fields: Sequence[Any]) -> bytes:
+    """The full (untruncated) MAVLink payload of a message given in declaration order."""
+    layout = _LAYOUTS.get(cls)
+    if layout is None:
+        layout = _LAYOUTS[cls] = _wire_layout(cls)
+    order, arrays = layout
+    wire: list[Any] = []
+    for j, is_array in zip(order, arrays, strict=True):
+        if is_array:
+            wire.extend(fields[j])
+        else:
+            wire.append(fields[j])
+    payload: bytes = cls.unpacker.pack(*wire)
+    return payload
+
+
+class OutMsg:
+    """One outgoing message: its pymavlink class and field values in declaration order."""
+
+    __slots__ = ("_payload", "cls", "fields")
+
+    def __init__(self, cls: type[Any], *fields: Any) -> None:
+        self.cls = cls
+        self.fields = fields
+        self._payload: bytes | None = None
+
+    @property
+    def msg_id(self) -> int:
+        return int(self.cls.id)
+
+    @property
+    def payload(self) -> bytes:
+        """The payload with MAVLink 2's trailing-zero truncation (at least one byte)."""
+        if self._payload is None:
+            full = pack_payload(self.cls, self.fields)
+            self._payload = full.rstrip(b"\x00") or full[:1]
+        return self._payload
+
+    def to_message(self) -> Any:
+        """The equivalent pymavlink message object (for signing and for tests)."""
+        return self.cls(*self.fields)
+
+    def __repr__(self) -> str:
+        return f"OutMsg({self.cls.msgname}, {self.fields!r})"
+
+
+@dataclass
+class SigningConfig:
+    """MAVLink 2 signing for one link: the 32-byte secret key and the link id to sign with."""
+
+    secret_key: bytes
+    link_id: int = 0
+
+    def __post_init__(self) -> None:
+        if len(self.secret_key) != 32:
+            raise ValueError("a MAVLink 2 signing key has 32 bytes")
+
+
+@dataclass
+class RxCounters:
+    """What arrived on a link and what was dropped, by reason."""
+
+    datagrams: int = 0
+    messages: int = 0
+    bad_frames: int = 0  # bad prefix, CRC, length, header
+    truncated: int = 0  # a datagram ending inside a frame
+    mavlink1: int = 0  # MAVLink 1 frames (this vehicle speaks MAVLink 2 only)
+    unknown_id: int = 0
+    unsigned: int = 0  # unsigned frame on a signed link
+    bad_signature: int = 0
+    by_reason: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def dropped(self) -> int:
+        return (
+            self.bad_frames
+            + self.truncated
+            + self.mavlink1
+            + self.unknown_id
+            + self.unsigned
+            + self.bad_signature
+        )
+
+    def add(self, other: RxCounters) -> None:
+        for name in (
+            "datagrams",
+            "messages",
+            "bad_frames",
+            "truncated",
+            "mavlink1",
+            "unknown_id",
+            "unsigned",
+            "bad_signature",
+        ):
+            setattr(self, name, getattr(self, name) + getattr(other, name))
+
+
+class LinkCodec:
+    """Encoder and parser of one vehicle link (one peer at a time)."""
+
+    def __init__(self, sysid: int, compid: int, signing: SigningConfig | None = None) -> None:
+        self.sysid = sysid
+        self.compid = compid
+        self.seq = 0
+        self.rx = RxCounters()
+        self._mav = mavlink.MAVLink(None, sysid, compid)
+        self._mav.robust_parsing = True
+        self.signing = signing
+        if signing is not None:
+            sig = self._mav.signing
+            sig.secret_key = signing.secret_key
+            sig.link_id = signing.link_id
+            sig.sign_outgoing = True
+            sig.timestamp = _signing_timestamp_now()
+            sig.allow_unsigned_callback = _allow_unsigned
+
+    # --- encoding ------------------------------------------------------------------------------
+    def encode(self, msg: OutMsg) -> bytes:
+        """One MAVLink 2 frame with this link's sequence number."""
+        if self.signing is not None:
+            self._mav.seq = self.seq
+            frame: bytes = msg.to_message().pack(self._mav)
+            self.seq = (self.seq + 1) & 0xFF
+            return frame
+        payload = msg.payload
+        cls = msg.cls
+        mid = int(cls.id)
+        header = _HEADER.pack(
+            MAVLINK2_MAGIC, len(payload), 0, 0, self.seq, self.sysid, self.compid,
+            mid & 0xFFFF, mid >> 16,
+        )
+        self.seq = (self.seq + 1) & 0xFF
+        body = header[1:] + payload
+        crc = _crc_with_extra(body, int(cls.crc_extra))
+        return header + payload + _CRC.pack(crc)
+
+    def encode_datagrams(self, msgs: Sequence[OutMsg]) -> list[bytes]:
+        """Frames packed into as few datagrams as fit MAX_DATAGRAM_BYTES."""
+        out: list[bytes] = []
+        buf = bytearray()
+        for m in msgs:
+            frame = self.encode(m)
+            if buf and len(buf) + len(frame) > MAX_DATAGRAM_BYTES:
+                out.append(bytes(buf))
+                buf = bytearray()
+            buf += frame
+        if buf:
+            out.append(bytes(buf))
+        return out
+
+    # --- parsing -------------------------------------------------------------------------------
+    def parse_datagram(self, data: bytes) -> list[Any]:
+        """The valid MAVLink 2 messages in one datagram; everything else is counted and dropped."""
+        rx = self.rx
+        rx.datagrams += 1
+        mav = self._mav
+        try:
+            parsed = mav.parse_buffer(data) or []
+        except Exception as exc:  # robust parsing should not raise; count it if it does
+            parsed = []
+            self._count("bad_frames", f"parser: {type(exc).__name__}")
+        if mav.buf_len() > 0:
+            rx.truncated += 1
+            self._count_reason("truncated")
+        # Each datagram stands alone: reset the parser's partial-frame state.
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        good: list[Any] = []
+        for m in parsed:
+            kind = m.get_type()
+            if kind == "BAD_DATA":
+                reason = str(getattr(m, "reason", ""))
+                if "signature" in reason:
+                    if m.data and len(m.data) > 2 and m.data[2] & mavlink.MAVLINK_IFLAG_SIGNED:
+                        rx.bad_signature += 1
+                        self._count_reason("bad signature")
+                    else:
+                        rx.unsigned += 1
+                        self._count_reason("unsigned")
+                else:
+                    self._count("bad_frames", _reason_key(reason))
+                continue
+            if kind == "UNKNOWN" or m.get_msgId() < 0:
+                self._count("unknown_id", "unknown message id")
+                continue
+            buf = getattr(m, "_msgbuf", None)
+            if buf is not None and len(buf) > 0 and buf[0] == MAVLINK1_MAGIC:
+                self._count("mavlink1", "MAVLink 1 frame")
+                continue
+            rx.messages += 1
+            good.append(m)
+        return good
+
+    def _count(self, attr: str, reason: str) -> None:
+        setattr(self.rx, attr, getattr(self.rx, attr) + 1)
+        self._count_reason(reason)
+
+    def _count_reason(self, reason: str) -> None:
+        reasons = self.rx.by_reason
+        if len(reasons) < 64 or reason in reasons:
+            reasons[reason] = reasons.get(reason, 0) + 1
+
+
+def _reason_key(reason: str) -> str:
+    """A pymavlink error message without its numbers, so reasons group well."""
+    words: list[str] = []
+    for word in reason.split():
+        if any(ch.isdigit() for ch in word) or len(words) == 4:
+            break
+        words.append(word)
+    return " ".join(words) or "bad frame"
+
+
+def _crc_with_extra(body: bytes, crc_extra: int) -> int:
+    if _crc16 is not None:
+        return _crc16(body + bytes((crc_extra,)), 0xFFFF)
+    crc = mavlink.x25crc(body)  # pragma: no cover - depends on the environment
+    crc.accumulate(bytes((crc_extra,)))
+    return int(crc.crc)
+
+
+def _allow_unsigned(_mav: Any, msg_id: int) -> bool:
+    return msg_id in UNSIGNED_ALLOWED_IDS
+
+
+def _signing_timestamp_now() -> int:
+    """MAVLink 2 signing time: 10 us units since 2015-01-01 (as pymavlink and PX4)."""
+    epoch_2015 = 1420070400
+    return int(max(time.time() - epoch_2015, 0) * 100_000)
+
+
+def load_signing_key(text_or_bytes: bytes) -> bytes:
+    """A 32-byte key from a key file: 64 hex digits, 32 raw bytes, or a passphrase
+    (hashed with SHA-256, the MAVProxy convention)."""
+    stripped = text_or_bytes.strip()
+    if len(stripped) == 64:
+        try:
+            return bytes.fromhex(stripped.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    if len(text_or_bytes) == 32:
+        return bytes(text_or_bytes)
+    if not stripped:
+        raise ValueError("the signing key file is empty")
+    return hashlib.sha256(stripped).digest()

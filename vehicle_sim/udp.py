@@ -1,0 +1,367 @@
+"""The asyncio adapter: UDP endpoints of every vehicle, and the loop that paces the world.
+
+Each vehicle has a GCS link (sends to the GCS port, 14550 by default) and an offboard-API link
+(sends to api_base_port + instance, 14540 + i by default), as PX4 SITL. A link answers whoever
+last sent it a valid MAVLink message. Datagrams are parsed by the link's `LinkCodec`; the
+autopilot's replies and telemetry are encoded per link and sent as few datagrams as fit.
+
+Pacing: `run()` keeps simulated time at speed x wall time. When the world falls behind it
+steps as fast as it can, yielding to the event loop between ticks so that input is never
+starved; the lag is measured and reported.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, cast
+
+from vehicle_sim.autopilot.core import ALL_LINKS, Autopilot
+from vehicle_sim.codec import LinkCodec, OutMsg, RxCounters, SigningConfig
+from vehicle_sim.faults import FaultConfig, LinkFaults
+from vehicle_sim.world import World
+
+GCS_LINK_NAME = "GCS"
+API_LINK_NAME = "API"
+#: Ticks stepped back to back before yielding to the event loop when behind.
+MAX_TICKS_PER_SLICE = 8
+
+
+@dataclass(frozen=True)
+class LinkPlan:
+    """Where the links of a fleet bind and send."""
+
+    bind_host: str = "127.0.0.1"
+    gcs_host: str = "127.0.0.1"
+    gcs_port: int = 14550
+    gcs_local_base_port: int = 18570  # 0 = ephemeral
+    api_host: str = "127.0.0.1"
+    api_base_port: int = 14540
+    api_local_base_port: int = 14580  # 0 = ephemeral
+    api_links: bool = True
+
+    def gcs_local_port(self, instance: int) -> int:
+        return 0 if self.gcs_local_base_port == 0 else self.gcs_local_base_port + instance
+
+    def api_local_port(self, instance: int) -> int:
+        return 0 if self.api_local_base_port == 0 else self.api_local_base_port + instance
+
+    def api_remote_port(self, instance: int) -> int:
+        return self.api_base_port + instance
+
+    def api_link_enabled(self, instance: int) -> bool:
+        """False when instance's API port would be the GCS port (a second GCS feed)."""
+        return self.api_links and not (
+            self.api_host == self.gcs_host and self.api_remote_port(instance) == self.gcs_port
+        )
+
+    def check(self, first_instance: int, count: int) -> list[str]:
+        """Port problems of this plan (empty when fine), as one-line messages."""
+        problems: list[str] = []
+        instances = range(first_instance, first_instance + count)
+        local: dict[int, str] = {}
+        for i in instances:
+            for port, what in (
+                (self.gcs_local_port(i), f"instance {i}'s GCS link"),
+                (self.api_local_port(i) if self.api_link_enabled(i) else 0,
+                 f"instance {i}'s API link"),
+            ):
+                if port == 0:
+                    continue
+                if not 0 < port < 65536:
+                    problems.append(f"{what} would bind port {port}, outside 1-65535")
+                elif port in local:
+                    problems.append(f"{what} and {local[port]} would both bind port {port}")
+                else:
+                    local[port] = what
+        targets = {self.gcs_port: "the GCS port"}
+        for i in instances:
+            if self.api_link_enabled(i):
+                targets.setdefault(self.api_remote_port(i), f"instance {i}'s API port")
+        for port, what in targets.items():
+            if not 0 < port < 65536:
+                problems.append(f"{what} {port} is outside 1-65535")
+            elif port in local:
+                problems.append(
+                    f"{what} {port} is also {local[port]}'s local port (use "
+                    "--api-local-base-port 0 / --gcs-local-base-port 0 for ephemeral ports)"
+                )
+        return problems[:3]
+
+
+@dataclass
+class FleetStats:
+    wall_start_s: float = 0.0
+    sim_start_s: float = 0.0
+    max_lag_s: float = 0.0
+    lag_s: float = 0.0
+    datagrams_sent: int = 0
+    messages_sent: int = 0
+    send_errors: int = 0
+    rx: RxCounters = field(default_factory=RxCounters)
+
+
+class VehicleLink(asyncio.DatagramProtocol):
+    """One MAVLink endpoint of one vehicle."""
+
+    def __init__(
+        self,
+        server: FleetServer,
+        autopilot: Autopilot,
+        *,
+        link_index: int,
+        default_remote: tuple[str, int],
+        signing: SigningConfig | None,
+        faults: LinkFaults | None,
+    ) -> None:
+        self.server = server
+        self.autopilot = autopilot
+        self.link_index = link_index
+        self.remote = default_remote
+        self.codec = LinkCodec(autopilot.sysid, 1, signing)
+        self.faults = faults
+        self.transport: asyncio.DatagramTransport | None = None
+
+    # asyncio callbacks -------------------------------------------------------------------------
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = cast(asyncio.DatagramTransport, transport)
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        faults = self.faults
+        if faults is None:
+            self._receive(data, addr)
+            return
+        copies = faults.copies()
+        for _ in range(copies):
+            if faults.latency_s > 0:
+                self.server.later(faults.latency_s, self._receive, data, addr)
+            else:
+                self._receive(data, addr)
+
+    def error_received(self, exc: Exception) -> None:
+        self.server.stats.send_errors += 1
+
+    # the link ----------------------------------------------------------------------------------
+    def _receive(self, data: bytes, addr: Any) -> None:
+        try:
+            msgs = self.codec.parse_datagram(data)
+        except Exception:  # never let hostile input reach the event loop
+            self.codec.rx.bad_frames += 1
+            msgs = []
+        ap = self.autopilot
+        ap.comm_errors = self.server.vehicle_rx_dropped(ap)
+        if not msgs:
+            return
+        if isinstance(addr, tuple) and len(addr) >= 2:
+            self.remote = (str(addr[0]), int(addr[1]))
+        t = self.server.world.time_s
+        for m in msgs:
+            try:
+                ap.handle(m, self.link_index, t)
+            except Exception as exc:  # a bug must not take the fleet down; count and log once
+                self.server.handler_error(ap, m, exc)
+        self.server.flush(ap)
+
+    def send_msgs(self, msgs: list[OutMsg]) -> None:
+        transport = self.transport
+        if transport is None or transport.is_closing():
+            return
+        stats = self.server.stats
+        for dgram in self.codec.encode_datagrams(msgs):
+            copies = 1 if self.faults is None else self.faults.copies()
+            for _ in range(copies):
+                if self.faults is not None and self.faults.latency_s > 0:
+                    self.server.later(self.faults.latency_s, self._sendto, dgram)
+                else:
+                    self._sendto(dgram)
+            stats.datagrams_sent += 1
+        stats.messages_sent += len(msgs)
+
+    def _sendto(self, dgram: bytes) -> None:
+        transport = self.transport
+        if transport is None or transport.is_closing():
+            return
+        try:
+            transport.sendto(dgram, self.remote)
+        except OSError:
+            self.server.stats.send_errors += 1
+
+
+def _factory(link: VehicleLink) -> Callable[[], VehicleLink]:
+    return lambda: link
+
+
+class FleetServer:
+    """All vehicle links of one world, and the clock that paces it."""
+
+    def __init__(
+        self,
+        world: World,
+        plan: LinkPlan,
+        *,
+        speed: float = 1.0,
+        signing_key: bytes | None = None,
+        faults: FaultConfig | None = None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
+        if not speed > 0:
+            raise ValueError(f"--speed must be positive, got {speed:g}")
+        self.world = world
+        self.plan = plan
+        self.speed = speed
+        self.signing_key = signing_key
+        self.faults = faults or FaultConfig()
+        self.log = log or world.log
+        self.links: list[list[VehicleLink]] = []
+        self.stats = FleetStats()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._handler_errors = 0
+
+    # --- setup ---------------------------------------------------------------------------------
+    async def open(self) -> None:
+        """Bind every link (raises OSError with the port when one cannot bind)."""
+        loop = asyncio.get_running_loop()
+        self._loop = loop
+        plan = self.plan
+        first = self.world.cfg.first_instance
+        for row, ap in enumerate(self.world.autopilots):
+            instance = first + row
+            vehicle_links: list[VehicleLink] = []
+            endpoints: list[tuple[int, tuple[str, int], int]] = [
+                (0, (plan.gcs_host, plan.gcs_port), plan.gcs_local_port(instance))
+            ]
+            if plan.api_link_enabled(instance):
+                endpoints.append(
+                    (1, (plan.api_host, plan.api_remote_port(instance)),
+                     plan.api_local_port(instance))
+                )
+            for link_index, remote, local_port in endpoints:
+                signing = (
+                    SigningConfig(self.signing_key, link_id=link_index)
+                    if self.signing_key is not None
+                    else None
+                )
+                faults = (
+                    LinkFaults(self.faults, ap.sysid, link_index)
+                    if self.faults.applies_to(ap.sysid)
+                    else None
+                )
+                link = VehicleLink(self, ap, link_index=link_index, default_remote=remote,
+                                   signing=signing, faults=faults)
+                try:
+                    await loop.create_datagram_endpoint(
+                        _factory(link), local_addr=(plan.bind_host, local_port)
+                    )
+                except OSError as exc:
+                    self.close()
+                    raise OSError(
+                        f"cannot bind {plan.bind_host}:{local_port} for sysid {ap.sysid}: "
+                        f"{exc.strerror or exc}"
+                    ) from None
+                vehicle_links.append(link)
+            self.links.append(vehicle_links)
+
+    def close(self) -> None:
+        for vehicle_links in self.links:
+            for link in vehicle_links:
+                if link.transport is not None:
+                    link.transport.close()
+
+    def later(self, delay_wall_s_sim: float, fn: Callable[..., None], *args: Any) -> None:
+        """Run fn after a simulated delay (converted to wall time by the speed)."""
+        loop = self._loop
+        if loop is None:
+            return
+        delay = 0.0 if math.isinf(self.speed) else delay_wall_s_sim / self.speed
+        loop.call_later(delay, fn, *args)
+
+    # --- output --------------------------------------------------------------------------------
+    def flush(self, ap: Autopilot) -> None:
+        """Send what an autopilot queued, per link."""
+        out = ap.outbox
+        if not out:
+            return
+        ap.outbox = []
+        links = self.links[ap.row]
+        if len(links) == 1:
+            links[0].send_msgs([m for link, m in out if link in (ALL_LINKS, 0)])
+            return
+        per_link: list[list[OutMsg]] = [[] for _ in links]
+        for link, m in out:
+            if link == ALL_LINKS:
+                for lst in per_link:
+                    lst.append(m)
+            elif 0 <= link < len(per_link):
+                per_link[link].append(m)
+        for vl, lst in zip(links, per_link, strict=True):
+            if lst:
+                vl.send_msgs(lst)
+
+    def flush_all(self) -> None:
+        for ap in self.world.autopilots:
+            if ap.outbox:
+                self.flush(ap)
+
+    # --- accounting ----------------------------------------------------------------------------
+    def vehicle_rx_dropped(self, ap: Autopilot) -> int:
+        return sum(link.codec.rx.dropped for link in self.links[ap.row])
+
+    def rx_totals(self) -> RxCounters:
+        total = RxCounters()
+        for vehicle_links in self.links:
+            for link in vehicle_links:
+                total.add(link.codec.rx)
+        return total
+
+    def handler_error(self, ap: Autopilot, msg: Any, exc: Exception) -> None:
+        self._handler_errors += 1
+        if self._handler_errors <= 3:
+            self.log(f"sysid {ap.sysid}: error handling {msg.get_type()}: "
+                     f"{type(exc).__name__}: {exc}")
+
+    # --- the clock -----------------------------------------------------------------------------
+    async def run(self, stop: asyncio.Event, duration_sim_s: float | None = None) -> None:
+        """Pace the world at `speed` until `stop` is set (or a simulated duration passed)."""
+        loop = asyncio.get_running_loop()
+        world = self.world
+        tick = world.tick_dt_s
+        stats = self.stats
+        wall0 = loop.time()
+        sim0 = world.time_s
+        stats.wall_start_s = time.perf_counter()
+        stats.sim_start_s = sim0
+        speed = self.speed
+        self.flush_all()
+        while not stop.is_set():
+            if duration_sim_s is not None and world.time_s - sim0 >= duration_sim_s - 1e-9:
+                break
+            now = loop.time()
+            target = math.inf if math.isinf(speed) else sim0 + (now - wall0) * speed
+            n = 0
+            while world.time_s + 0.5 * tick <= target and n < MAX_TICKS_PER_SLICE:
+                world.tick()
+                self.flush_all()
+                n += 1
+                if duration_sim_s is not None and world.time_s - sim0 >= duration_sim_s - 1e-9:
+                    break
+            if not math.isinf(speed):
+                lag = target - world.time_s
+                stats.lag_s = lag
+                if world.time_s - sim0 > 1.0:
+                    stats.max_lag_s = max(stats.max_lag_s, lag)
+            if n == MAX_TICKS_PER_SLICE:
+                await asyncio.sleep(0)  # behind (or as fast as possible): let I/O in
+                continue
+            if math.isinf(speed):
+                await asyncio.sleep(0)
+                continue
+            wake = wall0 + (world.time_s + tick - sim0) / speed
+            await asyncio.sleep(max(wake - loop.time(), 0.0))
+
+    def realtime_factor(self) -> float:
+        wall = time.perf_counter() - self.stats.wall_start_s
+        sim = self.world.time_s - self.stats.sim_start_s
+        return sim / wall if wall > 0 else 0.0

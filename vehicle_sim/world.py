@@ -1,0 +1,348 @@
+"""The simulated world of one fleet process: simulated time, the vehicle model, the autopilots,
+latches and collisions.
+
+The world owns the clock: `tick()` steps every autopilot once (50 Hz by default), then the
+vectorised vehicle model (`QuadrotorFleet`) at its fixed physics rate until the next tick.
+Time is steps x dt; nothing here reads the wall clock.
+
+World frame: NED about the fleet's home (latitude, longitude, altitude; PX4 SITL's by
+default). GLOBAL_POSITION_INT comes from it through pymap3d, computed for all vehicles at once
+and at most once per tick. Vehicle row k is instance first_instance + k, sysid instance + 1.
+
+Latches (MAV_CMD_USER_1, see docs/mavlink.md): a vehicle arms its latch towards a mate; the
+latch engages as soon as the two come within the capture distance (checked as the closest
+approach over each tick, so a fast pass is not missed), and the two rigid groups merge in the
+vehicle model. Collisions: two vehicles of different rigid groups closer than the collision
+radius, unless a latch is armed between their groups.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+import pymap3d
+from numpy.typing import NDArray
+
+from vehicle_sim.autopilot.core import Autopilot, AutopilotConfig, VehicleState
+from vehicle_sim.autopilot.modes import Personality
+from vehicle_sim.dynamics import FleetCommand, QuadrotorFleet, VehicleParams
+
+FloatArray = NDArray[np.float64]
+
+#: PX4 SITL's default home (Zurich): latitude, longitude (deg), altitude AMSL (m).
+PX4_SITL_HOME = (47.397742, 8.545594, 488.0)
+#: MAVLink system ids run 1-254 on one network.
+MAX_SYSID = 254
+#: A contact ends when the pair is this factor beyond the collision radius (hysteresis).
+CONTACT_RELEASE_FACTOR = 1.2
+
+
+class CollisionAction(Enum):
+    LOG = "log"  # STATUSTEXT, counter, log line; the vehicles fly on
+    STOP = "stop"  # as LOG, and both vehicles' motors are cut (flight termination)
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Everything that defines a world except the start positions."""
+
+    personality: Personality = Personality.PX4
+    first_instance: int = 0
+    home: tuple[float, float, float] = PX4_SITL_HOME
+    capture_distance_m: float = 0.10
+    collision_radius_m: float = 0.3
+    on_collision: CollisionAction = CollisionAction.LOG
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    control_rate_hz: float = 50.0
+    unix_epoch_at_start_s: float = 1.7e9
+    link_count: int = 2
+
+    def __post_init__(self) -> None:
+        if self.first_instance < 0:
+            raise ValueError("--first-instance must not be negative")
+        lat, lon, alt = self.home
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and math.isfinite(alt)):
+            raise ValueError(f"home {self.home} is not a latitude, longitude and altitude")
+        if not self.capture_distance_m > 0:
+            raise ValueError("the capture distance must be positive")
+        if not self.collision_radius_m >= 0:
+            raise ValueError("the collision radius must not be negative")
+        ratio = self.vehicle.physics_rate_hz / self.control_rate_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError("the control rate must divide the physics rate")
+
+
+@dataclass
+class WorldEvent:
+    """A latch or collision event, for the log and for tests."""
+
+    t_s: float
+    kind: str  # "latch", "release", "collision"
+    sysids: tuple[int, int]
+    distance_m: float
+    text: str
+
+
+class World:
+    """N vehicles, their autopilots and the clock."""
+
+    def __init__(
+        self,
+        start_ne_m: FloatArray,
+        config: WorldConfig | None = None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
+        self.cfg = cfg = config or WorldConfig()
+        start = np.asarray(start_ne_m, dtype=np.float64).reshape(-1, 2)
+        n = start.shape[0]
+        if n < 1:
+            raise ValueError("a world needs at least one vehicle")
+        if cfg.first_instance + n > MAX_SYSID:
+            raise ValueError(
+                f"instances {cfg.first_instance}..{cfg.first_instance + n - 1} need sysids up to "
+                f"{cfg.first_instance + n}; MAVLink sysids stop at {MAX_SYSID} on one network "
+                "(run several fleets on separate GCS ports)"
+            )
+        self.count = n
+        self.log = log or _stderr_log
+        pos0 = np.column_stack([start, np.zeros(n)])
+        self.fleet = QuadrotorFleet(cfg.vehicle, pos0)
+        self.steps_per_tick = round(cfg.vehicle.physics_rate_hz / cfg.control_rate_hz)
+        self.tick_dt_s = self.steps_per_tick * cfg.vehicle.dt_s
+        self._cmd = FleetCommand(
+            vel_ne_cmd_m_s=np.zeros((n, 2)),
+            down_cmd_m=np.full(n, np.nan),
+            vel_d_cmd_m_s=np.zeros(n),
+            yaw_cmd_rad=np.zeros(n),
+            motors_on=np.zeros(n, dtype=bool),
+        )
+        self._geo: FloatArray | None = None
+        self.latch_armed: dict[int, int] = {}  # row -> mate row
+        self._contacts: set[tuple[int, int]] = set()
+        self.collisions = 0
+        self.events: list[WorldEvent] = []
+        self.ticks = 0
+        geo0 = self._geodetic_all(pos0)
+        self.autopilots = [
+            Autopilot(
+                AutopilotConfig(
+                    sysid=self.sysid(k),
+                    row=k,
+                    personality=cfg.personality,
+                    boot_pos_ned_m=(float(pos0[k, 0]), float(pos0[k, 1]), 0.0),
+                    home_geodetic=(float(geo0[k, 0]), float(geo0[k, 1]), float(geo0[k, 2])),
+                    unix_epoch_at_start_s=cfg.unix_epoch_at_start_s,
+                    link_count=cfg.link_count,
+                    control_rate_hz=cfg.control_rate_hz,
+                ),
+                self,
+            )
+            for k in range(n)
+        ]
+
+    # --- identities ----------------------------------------------------------------------------
+    def sysid(self, row: int) -> int:
+        return self.cfg.first_instance + row + 1
+
+    def row_of(self, sysid: int) -> int | None:
+        row = sysid - 1 - self.cfg.first_instance
+        return row if 0 <= row < self.count else None
+
+    @property
+    def time_s(self) -> float:
+        return self.fleet.time_s
+
+    # --- the tick ------------------------------------------------------------------------------
+    def tick(self) -> None:
+        """Step every autopilot once, then the vehicle model up to the next tick."""
+        fleet = self.fleet
+        t = fleet.time_s
+        pos = fleet.pos_ned_m.tolist()
+        vel = fleet.vel_ned_m_s.tolist()
+        att = fleet.att_rad.tolist()
+        rates = fleet.rates_body_rad_s.tolist()
+        ground = fleet.on_ground.tolist()
+        cmd = self._cmd
+        vel_cmd: list[list[float]] = []
+        down: list[float] = []
+        vel_d: list[float] = []
+        yaw: list[float] = []
+        motors: list[bool] = []
+        for k, ap in enumerate(self.autopilots):
+            ap.step(t, VehicleState(pos[k], vel[k], att[k], rates[k], ground[k]))
+            c = ap.control
+            vel_cmd.append(c.vel_ne_m_s)
+            down.append(c.down_m)
+            vel_d.append(c.vel_d_m_s)
+            yaw.append(c.yaw_rad)
+            motors.append(c.motors_on)
+        cmd.vel_ne_cmd_m_s = np.array(vel_cmd, dtype=np.float64)
+        cmd.down_cmd_m = np.array(down, dtype=np.float64)
+        cmd.vel_d_cmd_m_s = np.array(vel_d, dtype=np.float64)
+        cmd.yaw_cmd_rad = np.array(yaw, dtype=np.float64)
+        cmd.motors_on = np.array(motors, dtype=bool)
+        prev = fleet.pos_ned_m.copy() if self.latch_armed else None
+        for _ in range(self.steps_per_tick):
+            fleet.step(cmd)
+        self._geo = None
+        self.ticks += 1
+        if prev is not None:
+            self._check_latches(prev)
+        if self.count > 1:
+            self._check_collisions()
+
+    # --- geodesy -------------------------------------------------------------------------------
+    def _geodetic_all(self, pos: FloatArray) -> FloatArray:
+        lat0, lon0, alt0 = self.cfg.home
+        lat, lon, alt = pymap3d.ned2geodetic(pos[:, 0], pos[:, 1], pos[:, 2], lat0, lon0, alt0)
+        return np.column_stack([lat, lon, alt])
+
+    def geodetic(self, row: int) -> tuple[float, float, float]:
+        """(latitude deg, longitude deg, altitude m AMSL) of a vehicle now."""
+        if self._geo is None:
+            self._geo = self._geodetic_all(self.fleet.pos_ned_m)
+        g = self._geo[row]
+        return float(g[0]), float(g[1]), float(g[2])
+
+    # --- the vehicle model's parameters --------------------------------------------------------
+    def model_param(self, field_name: str) -> float:
+        return float(getattr(self.fleet.params, field_name))
+
+    def set_model_param(self, field_name: str, value: float) -> None:
+        """Replace one VehicleParams field of the world's vehicle model (validated)."""
+        self.fleet.params = dataclasses.replace(self.fleet.params, **{field_name: value})
+
+    # --- latches -------------------------------------------------------------------------------
+    def group_rows(self, row: int) -> list[int]:
+        g = self.fleet.group
+        return [int(k) for k in np.flatnonzero(g == g[row])]
+
+    def latch_leader_sysid(self, row: int) -> int:
+        return self.sysid(min(self.group_rows(row)))
+
+    def latch_command(self, row: int, mate_sysid: int, arm: bool) -> tuple[bool, str]:
+        """Arm (or release) the latch of vehicle `row` towards a mate; (accepted, text)."""
+        mate = self.row_of(mate_sysid)
+        if mate is None or mate == row:
+            return False, f"Latch: no mate vehicle {mate_sysid} in this world"
+        if not arm:
+            self.latch_armed.pop(row, None)
+            if len(self.group_rows(row)) > 1:
+                old = self.group_rows(row)
+                self.fleet.release(row)
+                self._record("release", row, mate, 0.0, "released")
+                for k in old:
+                    leader = self.latch_leader_sysid(k)
+                    text = "Latch released" if k == row else ""
+                    self.autopilots[k].on_latch_change(leader, text)
+                return True, ""
+            return True, "Latch disarmed"
+        if self.fleet.group[row] == self.fleet.group[mate]:
+            return True, f"Latch: already latched to {mate_sysid}"
+        self.latch_armed[row] = mate
+        d = float(np.linalg.norm(self.fleet.pos_ned_m[row] - self.fleet.pos_ned_m[mate]))
+        if d <= self.cfg.capture_distance_m:
+            self._engage(row, mate, d)
+            return True, ""
+        return True, f"Latch armed towards {mate_sysid}"
+
+    def _check_latches(self, prev: FloatArray) -> None:
+        cur = self.fleet.pos_ned_m
+        cap = self.cfg.capture_distance_m
+        for a, b in list(self.latch_armed.items()):
+            if self.latch_armed.get(a) != b:
+                continue
+            r0 = prev[a] - prev[b]
+            r1 = cur[a] - cur[b]
+            d = r1 - r0
+            dd = float(d @ d)
+            s = 0.0 if dd < 1e-18 else min(max(-float(r0 @ d) / dd, 0.0), 1.0)
+            closest = float(np.linalg.norm(r0 + s * d))
+            if closest <= cap:
+                self._engage(a, b, float(np.linalg.norm(r1)))
+
+    def _engage(self, a: int, b: int, distance_m: float) -> None:
+        self.fleet.latch(a, b)
+        group = self.group_rows(a)
+        for k in [k for k, m in self.latch_armed.items() if k in group and m in group]:
+            del self.latch_armed[k]
+        leader = self.sysid(min(group))
+        sa, sb = self.sysid(a), self.sysid(b)
+        self._record("latch", a, b, distance_m, f"group of {len(group)}, leader {leader}")
+        for k in group:
+            if k == a:
+                text = f"Latch engaged with {sb}: group of {len(group)}"
+            elif k == b:
+                text = f"Latch engaged with {sa}: group of {len(group)}"
+            else:
+                text = ""
+            self.autopilots[k].on_latch_change(leader, text)
+
+    # --- collisions ----------------------------------------------------------------------------
+    def _exempt_groups(self) -> set[tuple[int, int]]:
+        g = self.fleet.group
+        pairs: set[tuple[int, int]] = set()
+        for a, b in self.latch_armed.items():
+            ga, gb = int(g[a]), int(g[b])
+            pairs.add((ga, gb))
+            pairs.add((gb, ga))
+        return pairs
+
+    def _check_collisions(self) -> None:
+        r = self.cfg.collision_radius_m
+        if r <= 0:
+            return
+        pos = self.fleet.pos_ned_m
+        release = r * CONTACT_RELEASE_FACTOR
+        north = pos[:, 0]
+        # Cheap prefilter on the north axis, then exact distances for the candidates.
+        order = np.argsort(north)
+        gaps = np.diff(north[order])
+        if not self._contacts and (gaps.size == 0 or float(gaps.min()) > release):
+            return
+        diff = pos[:, None, :] - pos[None, :, :]
+        dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+        near = np.argwhere(np.triu(dist < release, k=1))
+        group = self.fleet.group
+        exempt = self._exempt_groups() if self.latch_armed else set()
+        still: set[tuple[int, int]] = set()
+        for i, j in near.tolist():
+            if group[i] == group[j]:
+                continue
+            d = float(dist[i, j])
+            pair = (i, j)
+            if pair in self._contacts:
+                still.add(pair)
+                continue
+            if d < r and (int(group[i]), int(group[j])) not in exempt:
+                still.add(pair)
+                self._collide(i, j, d)
+        self._contacts = still
+
+    def _collide(self, i: int, j: int, d: float) -> None:
+        self.collisions += 1
+        si, sj = self.sysid(i), self.sysid(j)
+        stop = self.cfg.on_collision is CollisionAction.STOP
+        self._record("collision", i, j, d, "motors stopped" if stop else "")
+        self.autopilots[i].on_collision(sj, d, stop)
+        self.autopilots[j].on_collision(si, d, stop)
+
+    def _record(self, kind: str, a: int, b: int, d: float, detail: str) -> None:
+        sa, sb = self.sysid(a), self.sysid(b)
+        text = f"{kind}: vehicles {sa} and {sb} at {d:.3f} m, t={self.time_s:.2f} s"
+        if detail:
+            text += f" ({detail})"
+        self.events.append(WorldEvent(self.time_s, kind, (sa, sb), d, text))
+        if len(self.events) > 10_000:
+            del self.events[:5_000]
+        self.log(text)
+
+
+def _stderr_log(text: str) -> None:
+    print(f"link-sim: {text}", file=sys.stderr, flush=True)

@@ -582,8 +582,7 @@ class Autopilot:
     def _on_timesync(self, msg: Any, link: int) -> None:
         if msg.tc1 != 0:
             return
-        self._send(link, OutMsg(mavlink.MAVLink_timesync_message, self._time_ns(), msg.ts1,
-                                msg.get_srcSystem(), msg.get_srcComponent()))
+        self._send(link, OutMsg(mavlink.MAVLink_timesync_message, self._time_ns(), msg.ts1))
 
     def _on_ping(self, msg: Any, link: int) -> None:
         if msg.target_system != 0:

@@ -1,0 +1,126 @@
+"""The vehicle's MAVLink framing: lean frames equal pymavlink's, and the hardened parser drops
+and counts every kind of bad input."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from vehicle_sim.autopilot.streams import STREAMABLE
+from vehicle_sim.codec import LinkCodec, OutMsg, SigningConfig, load_signing_key
+from vehicle_sim.world import World, WorldConfig
+
+KEY = bytes(range(32))
+
+
+def telemetry_messages() -> list[OutMsg]:
+    w = World(np.array([[3.0, 4.0]]), WorldConfig(link_count=1), log=lambda _t: None)
+    ap = w.autopilots[0]
+    w.tick()
+    msgs = [ap._build(m) for m in sorted(STREAMABLE)] + [ap._autopilot_version()]
+    ap.statustext(mavlink.MAV_SEVERITY_INFO, "hello")
+    ap.outbox.append((0, OutMsg(mavlink.MAVLink_command_ack_message, 400, 0, 0, 0, 255, 190)))
+    ap.outbox.append((0, ap._param_value(0)))
+    return msgs + [m for _link, m in ap.outbox]
+
+
+@pytest.mark.parametrize("msg", telemetry_messages(), ids=lambda m: m.cls.msgname)
+def test_lean_frame_equals_pymavlink(msg: OutMsg) -> None:
+    codec = LinkCodec(7, 1)
+    mav = mavlink.MAVLink(None, 7, 1)
+    for seq in (0, 1, 255):
+        codec.seq = seq
+        mav.seq = seq
+        assert codec.encode(msg) == msg.to_message().pack(mav)
+
+
+def test_frames_share_datagrams_up_to_the_limit() -> None:
+    codec = LinkCodec(1, 1)
+    msgs = [OutMsg(mavlink.MAVLink_heartbeat_message, 2, 12, 1, 0, 3, 3)] * 200
+    grams = codec.encode_datagrams(msgs)
+    assert len(grams) > 1 and all(len(g) <= 1400 for g in grams)
+    parser = LinkCodec(255, 190)
+    assert sum(len(parser.parse_datagram(g)) for g in grams) == 200
+
+
+def client_frame(msg: object, signing_key: bytes | None = None) -> bytes:
+    mav = mavlink.MAVLink(None, 255, 190)
+    if signing_key is not None:
+        mav.signing.secret_key = signing_key
+        mav.signing.sign_outgoing = True
+        mav.signing.link_id = 1
+        mav.signing.timestamp = LinkCodec(1, 1, SigningConfig(signing_key))._mav.signing.timestamp
+    return bytes(msg.pack(mav))  # type: ignore[attr-defined]
+
+
+def hb() -> object:
+    return mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+
+
+def test_parser_counts_each_kind_of_bad_input() -> None:
+    codec = LinkCodec(1, 1)
+    good = client_frame(hb())
+    assert len(codec.parse_datagram(good)) == 1
+    bad_crc = bytearray(good)
+    bad_crc[-1] ^= 0xFF
+    wrong_len = bytearray(good)
+    wrong_len[1] = max(wrong_len[1] - 2, 0)
+    mav1 = mavlink.MAVLink(None, 255, 190)
+    v1 = bytes(hb().pack(mav1, force_mavlink1=True))  # type: ignore[attr-defined]
+    unknown = bytearray(good)
+    unknown[7] = 0xF0  # an id no dialect defines
+    unknown[8] = 0xFF
+    assert codec.parse_datagram(bytes(bad_crc)) == []
+    assert codec.parse_datagram(good[:7]) == []
+    assert codec.parse_datagram(v1) == []
+    assert codec.parse_datagram(bytes(unknown)) == []
+    assert codec.parse_datagram(b"\x00\x01garbage") == []
+    rx = codec.rx
+    assert rx.truncated == 1 and rx.mavlink1 == 1 and rx.unknown_id == 1
+    assert rx.bad_frames >= 2
+    codec.parse_datagram(bytes(wrong_len))
+    assert rx.dropped >= 6
+    # a truncated frame never swallows the next datagram
+    assert len(codec.parse_datagram(good)) == 1
+    assert rx.messages == 2
+
+
+def test_random_bytes_never_raise() -> None:
+    rng = random.Random(3)
+    codec = LinkCodec(1, 1)
+    for _ in range(3000):
+        n = rng.randrange(0, 300)
+        data = bytes(rng.getrandbits(8) for _ in range(n))
+        if rng.random() < 0.5 and n > 2:
+            data = b"\xfd" + data[1:]
+        codec.parse_datagram(data)
+    assert codec.rx.datagrams == 3000
+
+
+def test_signing_drops_unsigned_and_wrongly_signed_frames() -> None:
+    codec = LinkCodec(1, 1, SigningConfig(KEY))
+    assert codec.parse_datagram(client_frame(hb())) == []
+    assert codec.parse_datagram(client_frame(hb(), bytes(32))) == []
+    assert len(codec.parse_datagram(client_frame(hb(), KEY))) == 1
+    assert codec.rx.unsigned == 1 and codec.rx.bad_signature == 1
+    # outgoing frames are signed
+    frame = codec.encode(OutMsg(mavlink.MAVLink_heartbeat_message, 2, 12, 1, 0, 3, 3))
+    assert frame[2] & mavlink.MAVLINK_IFLAG_SIGNED
+
+
+def test_signing_key_file_formats() -> None:
+    assert load_signing_key(KEY.hex().encode() + b"\n") == KEY
+    assert load_signing_key(KEY) == KEY
+    assert len(load_signing_key(b"my passphrase")) == 32
+    with pytest.raises(ValueError, match="empty"):
+        load_signing_key(b"  \n")
+
+
+def test_nan_fields_encode() -> None:
+    codec = LinkCodec(1, 1)
+    m = OutMsg(mavlink.MAVLink_attitude_message, 0, math.nan, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert len(codec.encode(m)) > 12

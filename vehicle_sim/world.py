@@ -236,6 +236,11 @@ class World:
             if len(self.group_rows(row)) > 1:
                 old = self.group_rows(row)
                 self.fleet.release(row)
+                # A released vehicle starts beside its former mates: that is no collision
+                # until they have separated (and meet again).
+                for k in old:
+                    if k != row:
+                        self._contacts.add((min(row, k), max(row, k)))
                 self._record("release", row, mate, 0.0, "released")
                 for k in old:
                     leader = self.latch_leader_sysid(k)

@@ -2,6 +2,7 @@
 
 Subcommands:
 - `simulate`: the paper's experiment in process (no network), writing a run directory;
+- `run`: the mission over MAVLink with real or simulated vehicles (gcs.station);
 - `report DIR`: redraw a run directory's figures from its recorded data.
 
 Every user error ends in one line on stderr and exit status 2; an interrupted run exits 130.
@@ -11,15 +12,22 @@ No traceback reaches the user unless LINK_DEBUG=1 is set.
 from __future__ import annotations
 
 import argparse
+import asyncio
 import math
 import os
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from gcs.guidance import GuidanceParams
-from gcs.mission import EventKind, MissionEvent
+from gcs.link.codec import load_signing_key
+from gcs.link.transport import LinkError
+from gcs.link.urls import Endpoint, UrlError, parse_url
+from gcs.mission import LinkingController, MissionEvent
+from gcs.mission.controller import TickSample
+from gcs.report.console import progress_printer
 from gcs.report.rundir import (
     RunData,
     RunDirError,
@@ -29,9 +37,14 @@ from gcs.report.rundir import (
 )
 from gcs.sim import InProcessConfig, PositionsError, load_positions, random_positions
 from gcs.sim.inprocess import run_inprocess
+from gcs.station.runner import RunConfig, run_mission
 
 PROG = "link-gcs"
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def _say(text: str) -> None:
+    print(text, flush=True)
 
 
 class UserError(Exception):
@@ -58,7 +71,9 @@ def _finite_float(text: str) -> float:
     return value
 
 
-def _add_guidance_options(p: argparse.ArgumentParser) -> None:
+def _add_guidance_options(
+    p: argparse.ArgumentParser, max_speed_default: float | None = None
+) -> None:
     d = GuidanceParams()
     g = p.add_argument_group("guidance (paper Table 1 defaults)")
     g.add_argument("--wa", type=_finite_float, default=d.Wa, help="attraction weight W_a")
@@ -66,8 +81,91 @@ def _add_guidance_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--wf", type=_finite_float, default=d.Wf, help="flock-centring weight W_f")
     g.add_argument("--k-gain", type=_finite_float, default=d.K, help="descent gain K")
     g.add_argument("--delta-m", type=_finite_float, default=d.delta, help="linking distance")
-    g.add_argument("--max-speed-m-s", type=_finite_float, default=None,
-                   help="clamp commanded speed (off by default, as in the paper)")
+    g.add_argument("--max-speed-m-s", type=_finite_float, default=max_speed_default,
+                   help="clamp the commanded horizontal speed (default "
+                   + ("off, as in the paper)" if max_speed_default is None
+                      else f"{max_speed_default:g} m/s)"))
+
+
+def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
+    """The options of `link-gcs run` (and, where they apply, of `link-demo`)."""
+    if not demo:
+        p.add_argument("--count", type=_positive_int, required=True,
+                       help="number of vehicles to discover and fly")
+        p.add_argument("--connect", action="append", metavar="URL", default=None,
+                       help="MAVSDK-style URL, repeatable: udpin://0.0.0.0:14550 (default), "
+                       "udpout://HOST:PORT; each URL is one network")
+        p.add_argument("--speed", type=_finite_float, default=1.0,
+                       help="simulated seconds per wall second of the fleet (1 for real vehicles)")
+    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/*)")
+    p.add_argument("--rate", type=_finite_float, default=20.0, help="guidance rate, Hz")
+    p.add_argument("--altitude-m", type=_finite_float, default=10.0,
+                   help="common flight altitude above the first vehicle's home")
+    p.add_argument("--land", action="store_true", help="land everyone at the end")
+    p.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file (64 hex digits, 32 bytes or a passphrase)")
+    p.add_argument("--preflight-timeout-s", type=_finite_float, default=60.0)
+    p.add_argument("--phase-timeout-s", type=_finite_float, default=300.0)
+    p.add_argument("--lost-timeout-s", type=_finite_float, default=3.0,
+                   help="a vehicle silent this long is dropped from the mission")
+    p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
+    p.add_argument("--quiet", action="store_true", help="print only the final lines")
+    _add_guidance_options(p, max_speed_default=5.0)
+
+
+def run_config_from(args: argparse.Namespace, endpoints: list[Endpoint], speed: float,
+                    out: Path) -> RunConfig:
+    key = None
+    if args.signing_key is not None:
+        try:
+            key = load_signing_key(args.signing_key.read_bytes())
+        except OSError as exc:
+            raise UserError(f"cannot read signing key {args.signing_key}: "
+                            f"{exc.strerror or exc}") from None
+        except ValueError as exc:
+            raise UserError(f"signing key {args.signing_key}: {exc}") from None
+    try:
+        return RunConfig(
+            count=args.count, endpoints=tuple(endpoints), out_dir=out, speed=speed,
+            rate_hz=args.rate, altitude_m=args.altitude_m, land=args.land, signing_key=key,
+            guidance=_guidance_from(args), preflight_timeout_s=args.preflight_timeout_s,
+            phase_timeout_s=args.phase_timeout_s, lost_timeout_s=args.lost_timeout_s,
+        )
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+
+
+def fly_over_mavlink(cfg: RunConfig, args: argparse.Namespace) -> int:
+    """Run the mission, write the run directory, print the outcome; the exit status."""
+    wall0 = time.perf_counter()
+    if not args.quiet:
+        print(f"{PROG} run: waiting for {cfg.count} vehicles on "
+              f"{', '.join(map(str, cfg.endpoints))}", flush=True)
+    try:
+        result = asyncio.run(run_mission(cfg, progress_printer(args.quiet, _say),
+                                         None if args.quiet else _say))
+    except LinkError as exc:
+        raise UserError(str(exc)) from None
+    wall = time.perf_counter() - wall0
+    if result.controller is None:
+        print(f"{PROG}: {result.error}", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED if result.interrupted else EXIT_FAILED
+    meta = {**result.meta, "wall_time_s": round(wall, 3)}
+    summary = write_outputs(cfg.out_dir, result.controller, result.events, result.samples,
+                            result.total_time_s, meta=meta, figures=not args.no_figures)
+    if result.error and summary["linked"]:
+        print(f"{PROG}: linked, but: {result.error}", file=sys.stderr, flush=True)
+    status = report_outcome(summary, cfg.out_dir, wall)
+    return EXIT_INTERRUPTED if result.interrupted else status
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    try:
+        endpoints = [parse_url(u) for u in (args.connect or ["udpin://0.0.0.0:14550"])]
+    except UrlError as exc:
+        raise UserError(str(exc)) from None
+    out = args.out or Path("runs") / time.strftime("run-%Y%m%d-%H%M%S")
+    return fly_over_mavlink(run_config_from(args, endpoints, args.speed, out), args)
 
 
 def _guidance_from(args: argparse.Namespace) -> GuidanceParams:
@@ -106,34 +204,19 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--quiet", action="store_true", help="print only the final line")
     _add_guidance_options(sim)
 
+    run = sub.add_parser(
+        "run",
+        help="fly the linking mission with real or simulated vehicles over MAVLink",
+        description="Connect (default: listen on udp 14550, where every PX4 SITL vehicle "
+        "sends), discover --count vehicles by heartbeat, arm, take off, fly the linking "
+        "phases in OFFBOARD (PX4) or GUIDED (ArduPilot), hold (or land). Writes a run "
+        "directory with telemetry.tlog.",
+    )
+    add_run_options(run)
+
     rep = sub.add_parser("report", help="redraw the figures of a run directory")
     rep.add_argument("run_dir", type=Path, help="a run directory written by simulate or run")
     return parser
-
-
-def _progress_printer(quiet: bool) -> Callable[[MissionEvent], None]:
-
-    def on_event(event: MissionEvent) -> None:
-        if quiet:
-            return
-        d = event.details
-        if event.kind is EventKind.PHASE_STARTED:
-            print(f"[{event.t_s:7.1f} s] phase {d['phase']}/{d['of']}: "
-                  f"{len(d['agents'])} agents, {len(d['pairs'])} pair(s)", flush=True)
-        elif event.kind is EventKind.PAIR_LINKED:
-            a, b = d["pair"]
-            print(f"[{event.t_s:7.1f} s]   linked {a} + {b} at {d['distance_m'] * 100:.1f} cm",
-                  flush=True)
-        elif event.kind is EventKind.PHASE_COMPLETED:
-            print(f"[{event.t_s:7.1f} s] phase {d['phase']} complete in {d['duration_s']:.1f} s",
-                  flush=True)
-        elif event.kind is EventKind.COLLISION:
-            print(f"[{event.t_s:7.1f} s] COLLISION: vehicles {d['vehicles']} closer than "
-                  f"{d['radius_m']} m", flush=True)
-        elif event.kind is EventKind.MISSION_ABORTED:
-            print(f"[{event.t_s:7.1f} s] mission aborted: {d['reason']}", flush=True)
-
-    return on_event
 
 
 def _draw(run: RunData) -> list[Path]:
@@ -169,11 +252,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"{PROG} simulate: {n} vehicles ({source}), guidance {config.rate_hz:g} Hz, "
               f"physics {config.vehicle.physics_rate_hz:g} Hz, in process", flush=True)
-    record = run_inprocess(start, config, on_event=_progress_printer(args.quiet),
+    record = run_inprocess(start, config, on_event=progress_printer(args.quiet, _say),
                            seed=None if args.positions else args.seed)
     ctrl = record.controller
     assert ctrl is not None
-    meta = {
+    meta: dict[str, Any] = {
         "backend": record.backend,
         "seed": record.seed,
         "positions_file": str(args.positions) if args.positions else None,
@@ -183,23 +266,49 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "wall_time_s": round(record.wall_time_s, 3),
         "vehicle": config.vehicle.as_dict(),
     }
-    summary = build_summary(ctrl, record.events, record.samples, record.sim_time_s, meta)
+    summary = write_outputs(out, ctrl, record.events, record.samples, record.sim_time_s,
+                            meta=meta, figures=not args.no_figures)
+    return report_outcome(summary, out, record.wall_time_s)
+
+
+def write_outputs(
+    out: Path,
+    ctrl: LinkingController,
+    events: list[MissionEvent],
+    samples: list[TickSample],
+    total_time_s: float,
+    *,
+    meta: dict[str, Any],
+    figures: bool,
+) -> dict[str, Any]:
+    """Write the run directory and (unless told not to) draw its figures; returns the summary."""
+    summary = build_summary(ctrl, events, samples, total_time_s, meta)
     try:
-        write_run_dir(out, summary, record.events, record.samples)
-        figures = [] if args.no_figures else _draw(load_run_dir(out))
+        write_run_dir(out, summary, events, samples)
+        summary["figures"] = [p.name for p in _draw(load_run_dir(out))] if figures else []
     except RunDirError as exc:
         raise UserError(str(exc)) from None
-    drawn = f", {len(figures)} figures" if figures else ""
+    return summary
+
+
+def report_outcome(summary: dict[str, Any], out: Path, wall_time_s: float) -> int:
+    """The last lines a user reads: what happened and where the files are."""
+    files = ["summary.json", "events.jsonl", "trace.jsonl"]
+    if (out / "telemetry.tlog").exists():
+        files.append("telemetry.tlog")
+    drawn = f", {len(summary['figures'])} figures" if summary.get("figures") else ""
+    n = len(summary["vehicles"])
     if summary["linked"]:
         sep = summary["min_nonmate_separation_m"]
         sep_text = f", closest non-mates {sep:.2f} m" if sep is not None else ""
         print(f"linked: {n} vehicles in {len(summary['phases'])} phase(s), "
-              f"{summary['total_time_s']:.1f} s simulated in {record.wall_time_s:.1f} s wall"
+              f"{summary['total_time_s']:.1f} s simulated in {wall_time_s:.1f} s wall"
               f"{sep_text}, {summary['collisions']} collision(s)")
-        print(f"run directory: {out} (summary.json, events.jsonl, trace.jsonl{drawn})")
+        print(f"run directory: {out} ({', '.join(files)}{drawn})", flush=True)
         return EXIT_OK
-    print(f"{PROG}: mission not linked: {summary['abort_reason']} (run directory: {out})",
-          file=sys.stderr)
+    reason = summary.get("error") or summary["abort_reason"]
+    print(f"{PROG}: mission not linked: {reason} (run directory: {out})", file=sys.stderr,
+          flush=True)
     return EXIT_FAILED
 
 
@@ -218,24 +327,30 @@ def cmd_report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    handlers = {"simulate": cmd_simulate, "report": cmd_report}
+def guarded(prog: str, action: Callable[[], int]) -> int:
+    """Run a command: a user error is one line and status 2, Ctrl-C status 130, anything
+    unexpected one line and status 1; the traceback only with LINK_DEBUG=1."""
     try:
-        return handlers[args.command](args)
+        return action()
     except UserError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
         if os.environ.get("LINK_DEBUG") == "1":
             raise
-        print(f"{PROG}: internal error: {type(exc).__name__}: {exc} "
+        print(f"{prog}: internal error: {type(exc).__name__}: {exc} "
               "(set LINK_DEBUG=1 for the traceback)", file=sys.stderr)
         return EXIT_FAILED
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handlers = {"simulate": cmd_simulate, "report": cmd_report, "run": cmd_run}
+    return guarded(PROG, lambda: handlers[args.command](args))
 
 
 if __name__ == "__main__":

@@ -78,6 +78,7 @@ class LinkingPlan:
         self._row = {vid: k for k, vid in enumerate(ids)}
         self.agents: list[Ensemble] = [(vid,) for vid in ids]
         self._membership: tuple[NDArray[np.float64], NDArray[np.intp]] | None = None
+        self.dropped: set[int] = set()
         self.phase: Phase | None = None
         self.history: list[Phase] = []
         self.linked: set[tuple[int, int]] = set()
@@ -90,14 +91,16 @@ class LinkingPlan:
         return PhaseState.DONE if len(self.agents) <= 1 else PhaseState.IDLE
 
     def _agent_membership(self) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
-        """(averaging matrix (agents x vehicles), agent row of each vehicle), cached."""
+        """(averaging matrix (agents x vehicles), agent row of each vehicle or -1 for a dropped
+        vehicle), cached."""
         if self._membership is None:
-            rows = np.empty(len(self.vehicle_ids), dtype=np.intp)
+            rows = np.full(len(self.vehicle_ids), -1, dtype=np.intp)
             for k, ensemble in enumerate(self.agents):
                 for vid in ensemble:
                     rows[self._row[vid]] = k
             average = np.zeros((len(self.agents), len(self.vehicle_ids)))
-            average[rows, np.arange(rows.size)] = 1.0
+            member = rows >= 0
+            average[rows[member], np.flatnonzero(member)] = 1.0
             average /= average.sum(axis=1, keepdims=True)
             self._membership = (average, rows)
         return self._membership
@@ -107,11 +110,14 @@ class LinkingPlan:
         pos = np.asarray(vehicle_positions, dtype=np.float64)
         if pos.shape != (len(self.vehicle_ids), 2):
             raise ValueError(f"expected ({len(self.vehicle_ids)}, 2) positions, got {pos.shape}")
-        centroids: NDArray[np.float64] = self._agent_membership()[0] @ pos
+        average, rows = self._agent_membership()
+        if self.dropped:  # a dropped vehicle's position (maybe NaN) must not leak into sums
+            pos = np.where((rows >= 0)[:, None], pos, 0.0)
+        centroids: NDArray[np.float64] = average @ pos
         return centroids
 
     def agent_rows(self) -> NDArray[np.intp]:
-        """For each vehicle (in `vehicle_ids` order), the index of the agent it belongs to."""
+        """For each vehicle (in `vehicle_ids` order), the index of its agent (-1: dropped)."""
         return self._agent_membership()[1]
 
     def start_phase(self, agent_positions: NDArray[np.float64]) -> Phase:
@@ -179,6 +185,43 @@ class LinkingPlan:
         self.phase = None
         self.linked = set()
         return merged
+
+    def drop_vehicle(self, vehicle_id: int) -> None:
+        """Take a lost vehicle out of the plan; the mission goes on without it.
+
+        Its ensemble continues with its other members; an agent left empty disappears, and its
+        mate in the current phase becomes unmated (it carries over to the next phase, where it
+        pairs again). Pairs already linked stay linked.
+        """
+        if vehicle_id not in self._row or vehicle_id in self.dropped:
+            return
+        self.dropped.add(vehicle_id)
+        self._membership = None
+
+        def without(agent: Ensemble) -> Ensemble:
+            return tuple(v for v in agent if v != vehicle_id)
+
+        if self.phase is None:
+            self.agents = [a for a in map(without, self.agents) if a]
+            return
+        old = self.phase
+        keep = [i for i, a in enumerate(old.agents) if without(a)]
+        new_index = {old_i: new_i for new_i, old_i in enumerate(keep)}
+        mates = tuple(
+            new_index.get(old.mates[i], NO_MATE) if old.mates[i] != NO_MATE else NO_MATE
+            for i in keep
+        )
+        self.phase = Phase(
+            index=old.index,
+            agents=tuple(without(old.agents[i]) for i in keep),
+            mates=mates,
+            pairs=tuple((i, j) for i, j in enumerate(mates) if j > i),
+        )
+        self.agents = list(self.phase.agents)
+        self.linked = {
+            (new_index[i], new_index[j]) for i, j in self.linked
+            if i in new_index and j in new_index
+        }
 
     def _require_phase(self) -> Phase:
         if self.phase is None:

@@ -81,6 +81,7 @@ class LinkingController:
         self.collisions = 0
         self._in_contact: set[tuple[int, int]] = set()
         self._n = len(self.plan.vehicle_ids)
+        self._last_pair_distance: dict[tuple[int, int], float] = {}
 
     @property
     def vehicle_ids(self) -> tuple[int, ...]:
@@ -96,12 +97,34 @@ class LinkingController:
         self.abort_reason = reason
         return MissionEvent(t_s, EventKind.MISSION_ABORTED, {"reason": reason})
 
+    def drop_vehicle(self, t_s: float, vehicle_id: int, reason: str) -> MissionEvent:
+        """A vehicle is lost: the mission goes on without it (see LinkingPlan.drop_vehicle)."""
+        self.plan.drop_vehicle(vehicle_id)
+        return MissionEvent(t_s, EventKind.VEHICLE_LOST, {"vehicle": vehicle_id, "reason": reason})
+
+    def report_linked(self, t_s: float, a: Ensemble, b: Ensemble) -> list[MissionEvent]:
+        """A physical latch joined agents a and b: their pair is linked (once), whatever the
+        distance the last tick measured."""
+        phase = self.plan.phase
+        if phase is None or a not in phase.agents or b not in phase.agents:
+            return []
+        i, j = sorted((phase.agents.index(a), phase.agents.index(b)))
+        if (i, j) not in phase.pairs or (i, j) in self.plan.linked:
+            return []
+        self.plan.mark_linked((i, j))
+        d = self._last_pair_distance.get((i, j), float("nan"))
+        return [MissionEvent(t_s, EventKind.PAIR_LINKED,
+                             {"phase": phase.index, "pair": [list(a), list(b)],
+                              "distance_m": d, "by": "latch"})]
+
     def tick(self, t_s: float, vehicle_pos_ne_m: FloatArray) -> TickOutput:
+        """One guidance tick. Rows of dropped vehicles are ignored (they may be NaN)."""
         pos = np.asarray(vehicle_pos_ne_m, dtype=np.float64)
         out = TickOutput(vel_cmd_ne_m_s=np.zeros((self._n, 2)))
         if self.finished:
             return out
-        if not np.all(np.isfinite(pos)):
+        active = self.plan.agent_rows() >= 0
+        if not np.all(np.isfinite(pos[active])):
             out.events.append(self.abort(t_s, "non-finite vehicle position"))
             return out
         plan = self.plan
@@ -130,7 +153,8 @@ class LinkingController:
                     MissionEvent(
                         t_s,
                         EventKind.PAIR_LINKED,
-                        {"phase": phase.index, "pair": [list(a), list(b)], "distance_m": d},
+                        {"phase": phase.index, "pair": [list(a), list(b)], "distance_m": d,
+                         "by": "distance"},
                     )
                 )
             if not plan.is_phase_complete():
@@ -149,11 +173,12 @@ class LinkingController:
 
         if plan.phase is None:
             self.state = MissionState.COMPLETED
+            ensemble = sorted(plan.agents[0]) if plan.agents else []
             out.events.append(
                 MissionEvent(
                     t_s,
                     EventKind.MISSION_COMPLETED,
-                    {"phases": len(plan.history), "ensemble": sorted(plan.vehicle_ids)},
+                    {"phases": len(plan.history), "ensemble": ensemble},
                 )
             )
             return out
@@ -172,14 +197,16 @@ class LinkingController:
         mates = np.asarray(phase.mates, dtype=np.intp)
         agent_cmd = velocity_command(agent_pos, mates, self.params)
         rows = plan.agent_rows()
-        out.vel_cmd_ne_m_s = agent_cmd[rows]
+        out.vel_cmd_ne_m_s[active] = agent_cmd[rows[active]]
         out.events.extend(self._watch_separation(t_s, pos, rows, mates))
+        pair_distance = plan.pair_distances(agent_pos)
+        self._last_pair_distance = dict(zip(phase.pairs, map(float, pair_distance), strict=True))
         out.sample = TickSample(
             t_s=t_s,
             phase=phase.index,
             agent_pos_ne_m=agent_pos,
             agent_potential=potential(agent_pos, mates, self.params),
-            pair_distance_m=plan.pair_distances(agent_pos),
+            pair_distance_m=pair_distance,
             agent_vel_cmd_ne_m_s=agent_cmd,
         )
         return out
@@ -207,7 +234,8 @@ class LinkingController:
         dy = pos[:, 1, None] - pos[None, :, 1]
         dist = np.hypot(dx, dy)
         agent_i, agent_j = rows[:, None], rows[None, :]
-        nonmate = (agent_i != agent_j) & (mates[agent_i] != agent_j)
+        both_active = (agent_i >= 0) & (agent_j >= 0)
+        nonmate = both_active & (agent_i != agent_j) & (mates[agent_i] != agent_j)
         if not nonmate.any():
             return []
         self.min_nonmate_separation_m = min(

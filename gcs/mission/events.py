@@ -19,6 +19,18 @@ class EventKind(enum.Enum):
     COLLISION = "collision"
     MISSION_COMPLETED = "mission_completed"
     MISSION_ABORTED = "mission_aborted"
+    # Over MAVLink (gcs.station):
+    PREFLIGHT_OK = "preflight_ok"
+    TAKEOFF_COMPLETE = "takeoff_complete"
+    OFFBOARD_ENTERED = "offboard_entered"
+    LATCH_ENGAGED = "latch_engaged"
+    VIRTUAL_LINK = "virtual_link"
+    VEHICLE_LOST = "vehicle_lost"
+    VEHICLE_BACK = "vehicle_back"
+    VEHICLE_HELD = "vehicle_held"
+    FAILSAFE = "failsafe"
+    HOLD = "hold"
+    LANDED = "landed"
 
 
 @dataclass(frozen=True)

@@ -94,3 +94,34 @@ def test_misuse_is_refused() -> None:
         plan.finish_phase()
     with pytest.raises(ValueError, match="not a pair"):
         plan.mark_linked((0, 3))
+
+
+def test_dropped_vehicle_leaves_its_mate_unmated_and_the_plan_goes_on() -> None:
+    pos = np.array([[0.0, 0.0], [0.0, 1.0], [30.0, 0.0], [30.0, 1.0]])
+    plan = LinkingPlan([1, 2, 3, 4], delta_m=0.05)
+    plan.start_phase(plan.agent_positions(pos))  # pairs (1,2) and (3,4)
+    plan.drop_vehicle(2)
+    assert plan.phase is not None
+    assert plan.phase.agents == ((1,), (3,), (4,))
+    assert plan.phase.mates == (-1, 2, 1)
+    assert plan.phase.pairs == ((1, 2),)
+    pos[1] = np.nan  # the lost vehicle's position is unknown
+    centroids = plan.agent_positions(pos)
+    assert np.all(np.isfinite(centroids))
+    assert plan.agent_rows().tolist() == [0, -1, 1, 2]
+    pos[3] = pos[2]
+    plan.update(plan.agent_positions(pos))
+    assert plan.finish_phase() == [(1,), (3, 4)]
+    phase = plan.start_phase(plan.agent_positions(pos))
+    assert phase.pairs_as_ensembles() == [[[1], [3, 4]]]
+
+
+def test_dropping_a_member_keeps_its_ensemble() -> None:
+    pos = np.array([[0.0, 0.0], [0.0, 0.04], [30.0, 0.0], [30.0, 0.04]])
+    plan = LinkingPlan([1, 2, 3, 4], delta_m=0.05)
+    plan.start_phase(plan.agent_positions(pos))
+    plan.update(plan.agent_positions(pos))
+    plan.finish_phase()
+    plan.drop_vehicle(4)
+    assert plan.agents == [(1, 2), (3,)]
+    np.testing.assert_allclose(plan.agent_positions(pos)[1], [30.0, 0.0])

@@ -77,3 +77,24 @@ def test_separation_watch_ignores_mates_and_counts_collisions_once() -> None:
     ctrl.tick(0.1, pos)  # still in contact: not a new collision
     assert ctrl.collisions == 1
     assert ctrl.min_nonmate_separation_m == pytest.approx(np.hypot(0.1, 0.1))
+
+
+def test_lost_vehicle_is_dropped_and_its_nan_position_ignored() -> None:
+    ctrl = LinkingController([1, 2, 3, 4], GuidanceParams())
+    pos = np.array([[0.0, 0.0], [0.0, 5.0], [30.0, 0.0], [30.0, 5.0]])
+    ctrl.tick(0.0, pos)
+    event = ctrl.drop_vehicle(0.5, 2, "silent for 3 s")
+    assert event.kind is EventKind.VEHICLE_LOST and event.details["vehicle"] == 2
+    pos[1] = np.nan
+    out = ctrl.tick(1.0, pos)
+    assert ctrl.state is MissionState.LINKING
+    assert np.all(np.isfinite(out.vel_cmd_ne_m_s))
+    assert np.all(out.vel_cmd_ne_m_s[1] == 0.0)  # nothing is commanded to the lost vehicle
+    assert np.isfinite(ctrl.min_nonmate_separation_m)
+    pos[3] = pos[2]  # 3 and 4 meet; 1 is alone now and carries over
+    out = ctrl.tick(1.5, pos)
+    assert "phase_completed" in kinds(out.events)
+    pos[0] = pos[2] + [0.0, 0.01]
+    out = ctrl.tick(2.0, pos)
+    done = [e for e in out.events if e.kind is EventKind.MISSION_COMPLETED]
+    assert done and done[0].details["ensemble"] == [1, 3, 4]

@@ -1,0 +1,148 @@
+"""`link-demo`: a simulated fleet and the ground station over real UDP on loopback, one command.
+
+It starts `link-sim fleet` as a real subprocess (GCS link only, on a free loopback port),
+waits for its ready line, flies the linking mission with `link-gcs run`'s code against it,
+writes the run directory with its figures, prints where they are and stops the fleet.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from gcs import cli
+from gcs.link.urls import Endpoint, LinkMode
+
+PROG = "link-demo"
+#: 10x real time: the paper's 16 vehicles link in ~100 simulated seconds, ~15 s of wall time.
+DEFAULT_SPEED = 10.0
+READY_TIMEOUT_S = 120.0  # the first run on a machine also compiles the vehicle kernel
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def sim_command() -> list[str]:
+    """`link-sim` beside this Python (the venv's console script), else the module."""
+    exe = Path(sys.executable).with_name("link-sim")
+    if exe.exists():
+        return [str(exe)]
+    found = shutil.which("link-sim")
+    return [found] if found else [sys.executable, "-m", "vehicle_sim.cli"]
+
+
+class Fleet:
+    """The `link-sim fleet` subprocess: started, waited for, and always stopped."""
+
+    def __init__(self, argv: list[str]) -> None:
+        self.argv = argv
+        self.proc: subprocess.Popen[str] | None = None
+        self.lines: list[str] = []
+
+    def start(self) -> None:
+        self.proc = subprocess.Popen(
+            self.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            start_new_session=True,
+        )
+        ready = threading.Event()
+
+        def pump() -> None:
+            assert self.proc is not None and self.proc.stdout is not None
+            for line in self.proc.stdout:
+                self.lines.append(line.rstrip())
+                if " ready" in line:
+                    ready.set()
+            ready.set()
+
+        threading.Thread(target=pump, daemon=True).start()
+        if not ready.wait(READY_TIMEOUT_S) or self.proc.poll() is not None:
+            last = self.lines[-1] if self.lines else "no output"
+            self.stop()
+            raise cli.UserError(f"link-sim fleet did not start: {last}")
+
+    def stop(self) -> None:
+        if self.proc is None or self.proc.poll() is not None:
+            return
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(timeout=5)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Start a simulated fleet (link-sim) and fly the linking mission against it "
+        "over real UDP on loopback; write the run directory and its figures.",
+    )
+    p.add_argument("--count", type=cli._positive_int, default=16, help="vehicles (default 16)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the random start positions")
+    p.add_argument("--positions", type=Path, default=None,
+                   help="JSON array of [north_m, east_m] pairs; vehicle k is sysid k+1")
+    p.add_argument("--speed", type=cli._finite_float, default=DEFAULT_SPEED,
+                   help=f"simulated seconds per wall second (default {DEFAULT_SPEED:g})")
+    p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
+    p.add_argument("--loss", type=cli._finite_float, default=0.0, metavar="PCT",
+                   help="packet loss on every vehicle link, percent")
+    cli.add_run_options(p, demo=True)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.positions is not None and not args.positions.exists():
+        raise cli.UserError(f"positions file {args.positions} not found")
+    port = free_udp_port()
+    argv = [*sim_command(), "fleet", "--count", str(args.count), "--seed", str(args.seed),
+            "--speed", f"{args.speed:g}", "--autopilot", args.autopilot,
+            "--gcs-port", str(port), "--gcs-local-base-port", "0", "--no-api-links",
+            # The paper links a pair at delta: the simulated latch captures at the same distance.
+            "--capture-distance", f"{args.delta_m:g}"]
+    if args.positions is not None:
+        argv += ["--positions", str(args.positions)]
+    if args.loss:
+        argv += ["--loss", f"{args.loss:g}"]
+    if args.signing_key is not None:
+        argv += ["--signing-key", str(args.signing_key)]
+    out = args.out or Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")
+    endpoint = Endpoint(LinkMode.LISTEN, "127.0.0.1", port)
+    cfg = cli.run_config_from(args, [endpoint], args.speed, out)
+    fleet = Fleet(argv)
+    if not args.quiet:
+        print(f"{PROG}: starting {args.count} simulated {args.autopilot.upper()} vehicles "
+              f"at {args.speed:g}x (GCS link on udp 127.0.0.1:{port})", flush=True)
+    fleet.start()
+    try:
+        if not args.quiet:
+            print(fleet.lines[-1], flush=True)
+        status = cli.fly_over_mavlink(cfg, args)
+    finally:
+        fleet.stop()
+    if not args.quiet and fleet.lines:
+        print(fleet.lines[-1], flush=True)
+    if status == cli.EXIT_OK and not args.quiet:
+        figures = sorted(out.glob("fig*.png"))
+        if figures:
+            print(f"figures: {', '.join(str(f) for f in figures)}")
+    return status
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return cli.guarded(PROG, lambda: run(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,111 @@
+"""A sans-I/O MAVLink 2 codec for one peer: datagrams in, messages out; messages in, bytes out.
+
+One pymavlink `MAVLink(None, ...)` per peer address, so sequence numbers and partial frames
+never mix between vehicles. Parsing is robust (bad frames are skipped, not raised) and every
+drop is counted. With a signing key every outgoing frame is signed and unsigned or wrongly
+signed incoming frames are dropped and counted.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+#: The ground station's MAVLink identity (QGroundControl's convention).
+GCS_SYSID = 255
+GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER
+
+
+def load_signing_key(raw: bytes) -> bytes:
+    """A 32-byte key from a key file: 64 hex digits, 32 raw bytes, or a passphrase
+    (SHA-256 of it, as MAVProxy's `signing setup` does)."""
+    text = raw.strip()
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    if len(raw) == 32:
+        return raw
+    if not text:
+        raise ValueError("the signing key file is empty")
+    return hashlib.sha256(text).digest()
+
+
+@dataclass
+class CodecStats:
+    datagrams_in: int = 0
+    messages_in: int = 0
+    dropped: int = 0
+    dropped_by_reason: dict[str, int] = field(default_factory=dict)
+    messages_out: int = 0
+
+    def drop(self, reason: str) -> None:
+        self.dropped += 1
+        self.dropped_by_reason[reason] = self.dropped_by_reason.get(reason, 0) + 1
+
+
+def _signing_timestamp() -> int:
+    """MAVLink 2 signing time: 10 us units since 2015-01-01."""
+    return int((time.time() - 1420070400) * 100_000)
+
+
+class PeerCodec:
+    """Encoder and parser for the traffic with one remote address."""
+
+    def __init__(
+        self,
+        signing_key: bytes | None = None,
+        sysid: int = GCS_SYSID,
+        compid: int = GCS_COMPID,
+        link_id: int = 0,
+    ) -> None:
+        self.mav: Any = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+        self.stats = CodecStats()
+        self.signed = signing_key is not None
+        if signing_key is not None:
+            sig = self.mav.signing
+            sig.secret_key = signing_key
+            sig.link_id = link_id
+            sig.timestamp = _signing_timestamp()
+            sig.sign_outgoing = True
+            sig.allow_unsigned_callback = None
+
+    def parse(self, data: bytes) -> list[Any]:
+        """Every valid message of one datagram; the rest is counted as dropped."""
+        self.stats.datagrams_in += 1
+        before = self._signing_failures()
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except Exception:
+            self.stats.drop("unparseable")
+            self.mav.buf = bytearray()
+            self.mav.buf_index = 0
+            return []
+        good = [msg for msg in msgs if msg.get_type() != "BAD_DATA"]
+        rejected = self._signing_failures() - before
+        for _ in range(rejected):
+            self.stats.drop("signature")
+        for _ in range(max(0, len(msgs) - len(good) - rejected)):
+            self.stats.drop("bad_data")
+        # A frame cut off at the end of a datagram is never joined to the next one.
+        if self.mav.buf_len() > 0:
+            self.stats.drop("truncated")
+            self.mav.buf = bytearray()
+            self.mav.buf_index = 0
+        self.stats.messages_in += len(good)
+        return good
+
+    def encode(self, msg: Any) -> bytes:
+        self.stats.messages_out += 1
+        data: bytes = msg.pack(self.mav)
+        return data
+
+    def _signing_failures(self) -> int:
+        sig = self.mav.signing
+        return int(sig.badsig_count + sig.unsigned_count + sig.reject_count)

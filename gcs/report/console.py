@@ -1,0 +1,61 @@
+"""Live progress on the terminal: one line per mission event worth a person's attention."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from gcs.mission import EventKind, MissionEvent
+
+
+def _fmt(event: MissionEvent) -> str | None:  # noqa: PLR0911 - one return per event kind
+    d = event.details
+    k = event.kind
+    if k is EventKind.PHASE_STARTED:
+        return f"phase {d['phase']}/{d['of']}: {len(d['agents'])} agents, {len(d['pairs'])} pair(s)"
+    if k is EventKind.PAIR_LINKED:
+        a, b = d["pair"]
+        return f"  linked {a} + {b} at {d['distance_m'] * 100:.1f} cm"
+    if k is EventKind.PHASE_COMPLETED:
+        return f"phase {d['phase']} complete in {d['duration_s']:.1f} s"
+    if k is EventKind.COLLISION:
+        return f"COLLISION: vehicles {d['vehicles']} closer than {d['radius_m']} m"
+    if k is EventKind.MISSION_ABORTED:
+        return f"mission aborted: {d['reason']}"
+    if k is EventKind.VEHICLE_LOST:
+        return f"LOST vehicle {d['vehicle']}: {d['reason']}; the mission goes on without it"
+    if k is EventKind.VEHICLE_BACK:
+        return f"vehicle {d['vehicle']} is back ({d['note']})"
+    if k is EventKind.VEHICLE_HELD:
+        return f"holding vehicle {d['vehicle']}: {d['reason']}"
+    if k is EventKind.FAILSAFE:
+        why = f": {d['statustext']}" if d.get("statustext") else ""
+        return f"FAILSAFE: vehicle {d['vehicle']} left offboard control (now {d['mode']}){why}"
+    if k is EventKind.VIRTUAL_LINK:
+        return f"  virtual link {d['pair'][0]} + {d['pair'][1]} ({d['reason']})"
+    if k is EventKind.PREFLIGHT_OK:
+        return f"preflight OK: {len(d['vehicles'])} vehicles, GPS, home and pre-arm checks"
+    if k is EventKind.TAKEOFF_COMPLETE:
+        return f"every vehicle at {d['altitude_m']:g} m"
+    if k is EventKind.OFFBOARD_ENTERED:
+        return "every vehicle follows the ground station's setpoints"
+    if k is EventKind.HOLD:
+        failed = f" (not acknowledged: {'; '.join(d['failed'])})" if d.get("failed") else ""
+        return f"HOLD: {d['reason']}{failed}"
+    if k is EventKind.LANDED:
+        return f"landed and disarmed: {len(d['vehicles'])} vehicles"
+    return None
+
+
+def progress_printer(quiet: bool, out: Callable[[str], None] = print) -> Callable[
+    [MissionEvent], None
+]:
+    """An on_event callback printing `[   t s] what happened` lines (nothing when quiet)."""
+
+    def on_event(event: MissionEvent) -> None:
+        if quiet:
+            return
+        text = _fmt(event)
+        if text is not None:
+            out(f"[{event.t_s:7.1f} s] {text}")
+
+    return on_event

@@ -1,0 +1,114 @@
+"""COMMAND_LONG with COMMAND_ACK futures: retries, a timeout, and refusals that name the
+vehicle, the command and the reason (its latest STATUSTEXT when it sent one).
+
+Timeouts are wall-clock: an acknowledgement is a property of the link, not of the physics.
+A retry repeats the command with `confirmation` incremented, as the MAVLink command protocol
+asks.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.link.transport import VehicleKey
+
+_RESULT_NAMES: dict[int, str] = {
+    value: entry.name.removeprefix("MAV_RESULT_")
+    for value, entry in mavlink.enums["MAV_RESULT"].items()
+    if not entry.name.endswith("ENUM_END")
+}
+
+
+def command_name(command: int) -> str:
+    entry = mavlink.enums["MAV_CMD"].get(command)
+    if entry is None:
+        return f"command {command}"
+    name: str = entry.name
+    return str(name.removeprefix("MAV_CMD_"))
+
+
+def result_name(result: int) -> str:
+    return _RESULT_NAMES.get(result, f"result {result}")
+
+
+class CommandError(Exception):
+    """A command that failed; the message names the vehicle, the command and the reason."""
+
+
+class CommandClient:
+    """Sends commands and resolves them with the matching COMMAND_ACK."""
+
+    def __init__(
+        self,
+        send: Callable[[VehicleKey, Any], bool],
+        vehicle_name: Callable[[VehicleKey], str],
+        last_statustext: Callable[[VehicleKey], str | None],
+        attempts: int = 4,
+        attempt_timeout_s: float = 0.6,
+    ) -> None:
+        self._send = send
+        self._name = vehicle_name
+        self._statustext = last_statustext
+        self.attempts = attempts
+        self.attempt_timeout_s = attempt_timeout_s
+        self._pending: dict[tuple[VehicleKey, int], asyncio.Future[int]] = {}
+        self.acks = 0
+
+    def on_ack(self, key: VehicleKey, msg: Any) -> None:
+        fut = self._pending.get((key, int(msg.command)))
+        self.acks += 1
+        if fut is None or fut.done():
+            return
+        if msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
+            return  # keep waiting for the final answer
+        fut.set_result(int(msg.result))
+
+    async def send(
+        self,
+        key: VehicleKey,
+        command: int,
+        *params: float,
+        accept: tuple[int, ...] = (mavlink.MAV_RESULT_ACCEPTED,),
+    ) -> int:
+        """Send until acknowledged; return the result if it is in `accept`, else raise."""
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[int] = loop.create_future()
+        slot = (key, command)
+        previous = self._pending.get(slot)
+        if previous is not None and not previous.done():
+            previous.cancel()
+        self._pending[slot] = fut
+        try:
+            for confirmation in range(self.attempts):
+                msg = mavlink.MAVLink_command_long_message(
+                    key[1], 1, command, confirmation, *p
+                )
+                if not self._send(key, msg):
+                    raise CommandError(
+                        f"{self._name(key)}: no route to send {command_name(command)}"
+                    )
+                try:
+                    result = await asyncio.wait_for(asyncio.shield(fut), self.attempt_timeout_s)
+                    break
+                except TimeoutError:
+                    continue
+            else:
+                raise CommandError(
+                    f"{self._name(key)} did not acknowledge {command_name(command)} "
+                    f"({self.attempts} tries, {self.attempts * self.attempt_timeout_s:.1f} s)"
+                )
+        finally:
+            if self._pending.get(slot) is fut:
+                del self._pending[slot]
+        if result not in accept:
+            why = self._statustext(key)
+            reason = f": {why}" if why else ""
+            raise CommandError(
+                f"{self._name(key)} refused {command_name(command)} ({result_name(result)}){reason}"
+            )
+        return result

@@ -1,0 +1,67 @@
+"""One common frame for the fleet, never by assuming that local frames coincide.
+
+Each vehicle's LOCAL_POSITION_NED is relative to its own origin (where it booted, as on a real
+PX4). The common frame is a local tangent plane (NED) at a reference point, the home of the
+first vehicle. For every vehicle the station estimates where its origin sits in that frame:
+offset = NED(GLOBAL_POSITION_INT) - LOCAL_POSITION_NED, converted with pymap3d's
+geodetic2ned and averaged over the samples taken while the fleet waits on the ground (which
+averages away the 1e-7 degree (~1 cm) quantisation of GLOBAL_POSITION_INT). From then on a
+vehicle's common-frame position is its precise local position plus its offset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymap3d
+from numpy.typing import NDArray
+
+from gcs.station.vehicles import GlobalFix, LocalFix
+
+
+@dataclass
+class OriginEstimate:
+    samples: list[tuple[float, float, float]] = field(default_factory=list)
+
+    def add(self, offset_ned_m: tuple[float, float, float]) -> None:
+        self.samples.append(offset_ned_m)
+
+    @property
+    def offset_ned_m(self) -> NDArray[np.float64]:
+        mean: NDArray[np.float64] = np.mean(np.array(self.samples), axis=0)
+        return mean
+
+
+class CommonFrame:
+    def __init__(self, reference: GlobalFix) -> None:
+        self.reference = reference
+        self.origins: dict[int, OriginEstimate] = {}
+
+    def ned_of(self, fix: GlobalFix) -> tuple[float, float, float]:
+        n, e, d = pymap3d.geodetic2ned(
+            fix.lat_deg, fix.lon_deg, fix.alt_m,
+            self.reference.lat_deg, self.reference.lon_deg, self.reference.alt_m,
+        )
+        return float(n), float(e), float(d)
+
+    def add_sample(self, vehicle_id: int, global_fix: GlobalFix, local_fix: LocalFix) -> None:
+        n, e, d = self.ned_of(global_fix)
+        offset = (n - local_fix.north_m, e - local_fix.east_m, d - local_fix.down_m)
+        self.origins.setdefault(vehicle_id, OriginEstimate()).add(offset)
+
+    def samples(self, vehicle_id: int) -> int:
+        est = self.origins.get(vehicle_id)
+        return len(est.samples) if est else 0
+
+    def to_common(self, vehicle_id: int, local_fix: LocalFix) -> NDArray[np.float64]:
+        """(north, east, down) of the vehicle in the common frame."""
+        off = self.origins[vehicle_id].offset_ned_m
+        ned: NDArray[np.float64] = np.array(
+            [local_fix.north_m, local_fix.east_m, local_fix.down_m]
+        ) + off
+        return ned
+
+    def local_down_for(self, vehicle_id: int, common_down_m: float) -> float:
+        """The vehicle's LOCAL_POSITION_NED z that puts it at a common-frame down."""
+        return float(common_down_m - self.origins[vehicle_id].offset_ned_m[2])

@@ -1,0 +1,556 @@
+"""The linking mission over MAVLink: preflight, arm, take off, offboard, phases, hold or land.
+
+The phase sequencing is `gcs.mission.LinkingController`, the same code as the in-process
+backend's; this module feeds it common-frame positions at `rate_hz` and turns its output into
+SET_POSITION_TARGET_LOCAL_NED, latch commands and events.
+
+Safety rules (issue 4):
+- every message is addressed to one vehicle's sysid; the station sends a 1 Hz heartbeat;
+- a vehicle silent for `lost_timeout_s` is dropped from the mission (its mate pairs again in
+  the next phase) and reported; one that comes back is reported;
+- a setpoint is only built from telemetry younger than `stale_s`, else that vehicle is held
+  (zero velocity); setpoints are sent only from the guidance tick, so a stalled loop stops
+  streaming (the autopilot's offboard-loss failsafe then holds) instead of repeating them;
+- a phase over its timeout, a failure, Ctrl-C or SIGTERM ends in HOLD for every vehicle.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import signal
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.guidance import GuidanceParams
+from gcs.link.tlog import TlogWriter
+from gcs.link.urls import Endpoint
+from gcs.mission import EventKind, LinkingController, MissionEvent
+from gcs.mission.controller import TickSample
+from gcs.station.autopilots import Autopilot, offboard_mode
+from gcs.station.commands import CommandError, result_name
+from gcs.station.frame import CommonFrame
+from gcs.station.station import Station
+from gcs.station.vehicles import GPS_3D_FIX, VehicleTrack
+
+#: ArduCopter's climb-rate loop from the altitude error (it rejects "velocity xy + position z").
+ARDUPILOT_ALT_GAIN_1_S = 1.0
+ARDUPILOT_MAX_VD_M_S = 1.5
+ORIGIN_SAMPLES = 10
+
+
+class MissionError(Exception):
+    """The mission cannot go on; the message is one line naming the vehicle and the reason."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    count: int
+    endpoints: tuple[Endpoint, ...]
+    out_dir: Path
+    speed: float = 1.0
+    rate_hz: float = 20.0
+    altitude_m: float = 10.0
+    land: bool = False
+    signing_key: bytes | None = None
+    guidance: GuidanceParams = field(default_factory=lambda: GuidanceParams(speed_limit_m_s=5.0))
+    preflight_timeout_s: float = 60.0
+    takeoff_timeout_s: float = 60.0
+    phase_timeout_s: float = 300.0
+    lost_timeout_s: float = 3.0
+    stale_s: float = 0.5
+    position_rate_hz: float = 50.0
+    progress_every_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.count < 1:
+            raise ValueError(f"--count must be at least 1, got {self.count}")
+        for name in ("speed", "rate_hz", "altitude_m", "preflight_timeout_s", "phase_timeout_s",
+                     "lost_timeout_s", "stale_s", "takeoff_timeout_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name.replace('_', '-')} must be a positive number, got {value}")
+
+
+@dataclass
+class RunResult:
+    controller: LinkingController | None
+    events: list[MissionEvent]
+    samples: list[TickSample]
+    total_time_s: float
+    meta: dict[str, Any]
+    error: str | None = None
+    interrupted: bool = False
+
+
+class MissionRunner:
+    def __init__(
+        self,
+        cfg: RunConfig,
+        station: Station,
+        on_event: Callable[[MissionEvent], None] | None = None,
+        say: Callable[[str], None] | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.station = station
+        self.on_event = on_event
+        self.say = say or (lambda _text: None)
+        self.events: list[MissionEvent] = []
+        self.samples: list[TickSample] = []
+        self.fleet: list[VehicleTrack] = []
+        self.frame: CommonFrame | None = None
+        self.controller: LinkingController | None = None
+        self.abort_requested: str | None = None
+        self.mission_t0_s = 0.0
+        self.missed_ticks = 0
+        self.latches = {"physical": 0, "virtual": 0, "refused": 0}
+        self._latch_tasks: set[asyncio.Task[None]] = set()
+        Pair = tuple[tuple[int, ...], tuple[int, ...]]
+        self._armed: dict[Pair, tuple[VehicleTrack, VehicleTrack]] = {}
+        self._engaged: set[Pair] = set()
+        self._virtual: set[Pair] = set()
+        self._failsafe_reported: set[int] = set()
+        self._held: set[int] = set()
+        self._back_reported: set[int] = set()
+
+    # --- events ---------------------------------------------------------------------------
+    def emit(self, kind: EventKind, **details: Any) -> None:
+        self._record(MissionEvent(self.station.clock.now_s(), kind, details))
+
+    def _record(self, event: MissionEvent) -> None:
+        self.events.append(event)
+        if self.on_event is not None:
+            self.on_event(event)
+
+    def request_abort(self, reason: str) -> None:
+        if self.abort_requested is None:
+            self.abort_requested = reason
+
+    # --- preflight --------------------------------------------------------------------------
+    async def discover(self) -> None:
+        cfg, clock, table = self.cfg, self.station.clock, self.station.table
+        deadline = clock.now_s() + cfg.preflight_timeout_s
+        while True:
+            known = sorted(k for k, t in table.vehicles.items() if t.autopilot is not None)
+            if len(known) >= cfg.count:
+                break
+            if clock.now_s() > deadline:
+                heard = ", ".join(table.vehicles[k].name for k in known) or "none"
+                where = ", ".join(str(e) for e in cfg.endpoints)
+                raise MissionError(
+                    f"preflight: heard {len(known)} of {cfg.count} vehicles on {where} after "
+                    f"{cfg.preflight_timeout_s:g} s (heard: {heard}); {cfg.count - len(known)} "
+                    "missing"
+                )
+            await clock.sleep(0.1)
+        self.fleet = [table.vehicles[k] for k in known[: cfg.count]]
+        if len(known) > cfg.count:
+            extra = ", ".join(table.vehicles[k].name for k in known[cfg.count:])
+            self.say(f"flying the first {cfg.count} vehicles; ignoring {extra}")
+        self.say(f"connected: {len(self.fleet)} vehicles ("
+                 f"{', '.join(sorted({t.autopilot.value for t in self.fleet if t.autopilot}))})")
+
+    async def preflight(self) -> None:
+        cfg, clock, st = self.cfg, self.station.clock, self.station
+        await asyncio.gather(*(self._request_streams(t) for t in self.fleet))
+        deadline = clock.now_s() + cfg.preflight_timeout_s
+        while True:
+            problems = [p for p in map(self._not_ready, self.fleet) if p]
+            if not problems:
+                break
+            if clock.now_s() > deadline:
+                raise MissionError(f"preflight: not ready after {cfg.preflight_timeout_s:g} s: "
+                                   + "; ".join(problems[:6]))
+            for t in self.fleet:
+                if t.home is None:
+                    with contextlib.suppress(CommandError):
+                        await st.request_message(t.key, mavlink.MAVLINK_MSG_ID_HOME_POSITION)
+            await clock.sleep(0.25)
+        reference = self.fleet[0].home
+        assert reference is not None
+        self.frame = CommonFrame(reference)
+        for _ in range(ORIGIN_SAMPLES):
+            for t in self.fleet:
+                assert t.global_fix is not None and t.local_fix is not None
+                self.frame.add_sample(t.vehicle_id, t.global_fix, t.local_fix)
+            await clock.sleep(0.1)
+        self.emit(EventKind.PREFLIGHT_OK, vehicles=[t.vehicle_id for t in self.fleet],
+                  reference=[reference.lat_deg, reference.lon_deg, reference.alt_m])
+
+    async def _request_streams(self, t: VehicleTrack) -> None:
+        st = self.station
+        await st.set_message_interval(t.key, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                                      self.cfg.position_rate_hz)
+        await st.set_message_interval(t.key, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10.0)
+        await st.set_message_interval(t.key, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 2.0)
+
+    @staticmethod
+    def _not_ready(t: VehicleTrack) -> str | None:
+        why = []
+        if t.gps_fix_type < GPS_3D_FIX:
+            why.append("no 3D GPS fix")
+        if t.home is None:
+            why.append("no home position")
+        if not t.prearm_ok:
+            text = t.last_statustext
+            why.append("pre-arm checks failing" + (f" ({text})" if text else ""))
+        if t.global_fix is None or t.local_fix is None:
+            why.append("no position")
+        return f"{t.name}: {', '.join(why)}" if why else None
+
+    # --- take-off and offboard --------------------------------------------------------------
+    def _common_ned(self, t: VehicleTrack) -> NDArray[np.float64]:
+        assert self.frame is not None and t.local_fix is not None
+        return self.frame.to_common(t.vehicle_id, t.local_fix)
+
+    async def take_off(self) -> None:
+        cfg, st, clock = self.cfg, self.station, self.station.clock
+        assert self.frame is not None
+        amsl = self.frame.reference.alt_m + cfg.altitude_m
+
+        async def one(t: VehicleTrack) -> None:
+            if t.autopilot is Autopilot.ARDUPILOT:  # ArduCopter: GUIDED, arm, then take off
+                await st.set_mode(t.key, offboard_mode(Autopilot.ARDUPILOT))
+            await st.arm(t.key)
+            await st.takeoff(t, amsl, cfg.altitude_m)
+
+        await self._all(one)
+        deadline = clock.now_s() + cfg.takeoff_timeout_s
+        while True:
+            low = [t for t in self.fleet
+                   if not t.lost and -self._common_ned(t)[2] < cfg.altitude_m - 0.5]
+            if not low:
+                break
+            if clock.now_s() > deadline:
+                names = ", ".join(f"{t.name} at {-self._common_ned(t)[2]:.1f} m" for t in low[:6])
+                raise MissionError(f"take-off: not at {cfg.altitude_m:g} m after "
+                                   f"{cfg.takeoff_timeout_s:g} s: {names}")
+            await clock.sleep(0.2)
+        self.emit(EventKind.TAKEOFF_COMPLETE, altitude_m=cfg.altitude_m)
+
+    async def enter_offboard(self) -> None:
+        """Stream hold setpoints for 1 s (PX4 needs > 2 Hz before OFFBOARD), then switch."""
+        clock = self.station.clock
+        t_end = clock.now_s() + 1.0
+        while clock.now_s() < t_end:
+            for t in self.fleet:
+                self._send_hold_setpoint(t)
+            await clock.sleep(1.0 / self.cfg.rate_hz)
+
+        async def one(t: VehicleTrack) -> None:
+            if t.autopilot is Autopilot.PX4:
+                await self.station.set_mode(t.key, offboard_mode(Autopilot.PX4))
+
+        stream = asyncio.create_task(self._stream_hold_until_cancelled())
+        try:
+            await self._all(one)
+            deadline = clock.now_s() + 5.0
+            while not all(t.in_offboard for t in self.fleet):
+                if clock.now_s() > deadline:
+                    names = ", ".join(f"{t.name} in {t.mode}" for t in self.fleet
+                                      if not t.in_offboard)
+                    raise MissionError(f"offboard: not following setpoints: {names}")
+                await clock.sleep(0.1)
+        finally:
+            stream.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await stream
+        self.emit(EventKind.OFFBOARD_ENTERED)
+
+    async def _stream_hold_until_cancelled(self) -> None:
+        while True:
+            for t in self.fleet:
+                self._send_hold_setpoint(t)
+            await self.station.clock.sleep(1.0 / self.cfg.rate_hz)
+
+    def _target_local_down(self, t: VehicleTrack) -> float:
+        assert self.frame is not None
+        return self.frame.local_down_for(t.vehicle_id, -self.cfg.altitude_m)
+
+    def _send_velocity(self, t: VehicleTrack, vel_ne: tuple[float, float]) -> None:
+        z_target = self._target_local_down(t)
+        vd = 0.0
+        if t.autopilot is Autopilot.ARDUPILOT and t.local_fix is not None:
+            vd = float(np.clip(ARDUPILOT_ALT_GAIN_1_S * (z_target - t.local_fix.down_m),
+                               -ARDUPILOT_MAX_VD_M_S, ARDUPILOT_MAX_VD_M_S))
+        self.station.send_velocity(t, vel_ne, z_target, vd)
+
+    def _send_hold_setpoint(self, t: VehicleTrack) -> None:
+        self._send_velocity(t, (0.0, 0.0))
+
+    async def _all(self, action: Callable[[VehicleTrack], Any]) -> None:
+        """Run an action on every vehicle at once; the first failure names its vehicle."""
+        results = await asyncio.gather(*(action(t) for t in self.fleet if not t.lost),
+                                       return_exceptions=True)
+        for r in results:
+            if isinstance(r, CommandError):
+                raise MissionError(str(r))
+            if isinstance(r, BaseException):
+                raise r
+
+    # --- the phases -------------------------------------------------------------------------
+    async def fly_phases(self) -> None:
+        cfg, clock = self.cfg, self.station.clock
+        ids = [t.vehicle_id for t in self.fleet]
+        self.controller = ctrl = LinkingController(ids, cfg.guidance, cfg.phase_timeout_s)
+        period = 1.0 / cfg.rate_hz
+        self.mission_t0_s = clock.now_s()
+        next_tick = self.mission_t0_s
+        next_progress = self.mission_t0_s
+        last_pos = np.full((len(ids), 2), np.nan)
+        while not ctrl.finished:
+            await clock.sleep_until(next_tick)
+            now = clock.now_s()
+            if now - next_tick > period:  # fell behind: skip the missed ticks, never burst
+                self.missed_ticks += int((now - next_tick) / period)
+                next_tick = now
+            next_tick += period
+            if self.abort_requested is not None:
+                self._record(ctrl.abort(now, self.abort_requested))
+                break
+            self._watch_links(now)
+            fresh = np.zeros(len(ids), dtype=bool)
+            for k, t in enumerate(self.fleet):
+                if t.lost or t.local_fix is None:
+                    continue
+                last_pos[k] = self._common_ned(t)[:2]
+                fresh[k] = now - t.local_fix.received_s <= cfg.stale_s
+            self._confirm_latches(now)
+            out = ctrl.tick(now, last_pos)
+            for event in out.events:
+                self._record(event)
+            if out.sample is not None:
+                self.samples.append(out.sample)
+            for event in out.events:
+                if event.kind is EventKind.PHASE_STARTED:
+                    for a, b in event.details["pairs"]:
+                        self._start_latch(tuple(a), tuple(b), last_pos)
+            for a, b in out.latch_requests:  # within delta: re-arm if not engaged yet
+                if (a, b) not in self._engaged:
+                    self._start_latch(a, b, last_pos)
+            if ctrl.finished:
+                break
+            for k, t in enumerate(self.fleet):
+                if t.lost:
+                    continue
+                if not fresh[k]:
+                    if t.vehicle_id not in self._held:
+                        self._held.add(t.vehicle_id)
+                        self.emit(EventKind.VEHICLE_HELD, vehicle=t.vehicle_id,
+                                  reason=f"telemetry older than {cfg.stale_s:g} s")
+                    self._send_hold_setpoint(t)
+                    continue
+                self._held.discard(t.vehicle_id)
+                v = out.vel_cmd_ne_m_s[k]
+                self._send_velocity(t, (float(v[0]), float(v[1])))
+            if now >= next_progress:
+                next_progress = now + cfg.progress_every_s
+                self.say(self._progress_line(now, out.sample))
+        if self._latch_tasks:
+            await asyncio.wait(self._latch_tasks, timeout=2.0 / cfg.speed + 1.0)
+
+    def _watch_links(self, now: float) -> None:
+        assert self.controller is not None
+        for t in self.fleet:
+            silent = now - t.last_message_s
+            if not t.lost and silent > self.cfg.lost_timeout_s:
+                t.lost = True
+                self._record(self.controller.drop_vehicle(
+                    now, t.vehicle_id, f"silent for {silent:.1f} s"))
+            elif t.lost and silent < 1.0 and t.vehicle_id not in self._back_reported:
+                self._back_reported.add(t.vehicle_id)
+                self.emit(EventKind.VEHICLE_BACK, vehicle=t.vehicle_id,
+                          note="not rejoined: it stays out of the mission")
+            if (not t.lost and not t.in_offboard and t.heartbeat_s > self.mission_t0_s
+                    and t.vehicle_id not in self._failsafe_reported):
+                self._failsafe_reported.add(t.vehicle_id)
+                self.emit(EventKind.FAILSAFE, vehicle=t.vehicle_id, mode=t.mode,
+                          statustext=t.last_statustext)
+
+    def _progress_line(self, now: float, sample: TickSample | None) -> str:
+        assert self.controller is not None
+        plan = self.controller.plan
+        lost = sum(t.lost for t in self.fleet)
+        phase = plan.phase.index if plan.phase else len(plan.history)
+        dists = ""
+        if sample is not None and sample.pair_distance_m.size:
+            shown = ", ".join(f"{d:.2f}" for d in sample.pair_distance_m[:8])
+            more = " ..." if sample.pair_distance_m.size > 8 else ""
+            dists = f" | pair distances (m): {shown}{more}"
+        return (f"[{now:7.1f} s] phase {phase}/{plan.total_phases}"
+                f"{dists} | {len(self.fleet) - lost} connected, {lost} lost")
+
+    def _start_latch(
+        self, a: tuple[int, ...], b: tuple[int, ...], pos: NDArray[np.float64]
+    ) -> None:
+        """Arm the latch of the two closest members of a pair's ensembles, each towards the
+        other: it engages by itself within the vehicle's capture distance, and an armed pair
+        is not a collision (docs/mavlink.md). Vehicles that answered UNSUPPORTED once are
+        flown as a virtual link and not asked again."""
+        pair = (a, b)
+        if pair in self._virtual or pair in self._engaged:
+            return
+        by_id = {t.vehicle_id: k for k, t in enumerate(self.fleet)}
+        members_a = [v for v in a if not self.fleet[by_id[v]].lost]
+        members_b = [v for v in b if not self.fleet[by_id[v]].lost]
+        if not members_a or not members_b:
+            return
+        va, vb = min(((x, y) for x in members_a for y in members_b),
+                     key=lambda xy: float(np.hypot(*(pos[by_id[xy[0]]] - pos[by_id[xy[1]]]))))
+        ta, tb = self.fleet[by_id[va]], self.fleet[by_id[vb]]
+        self._armed[pair] = (ta, tb)
+        task = asyncio.create_task(self._latch(ta, tb, pair))
+        self._latch_tasks.add(task)
+        task.add_done_callback(self._latch_tasks.discard)
+
+    async def _latch(self, ta: VehicleTrack, tb: VehicleTrack,
+                     pair: tuple[tuple[int, ...], tuple[int, ...]]) -> None:
+        ensembles = [list(pair[0]), list(pair[1])]
+        try:
+            results = await asyncio.gather(self.station.latch(ta.key, tb.sysid),
+                                           self.station.latch(tb.key, ta.sysid))
+        except CommandError as exc:
+            self.latches["refused"] += 1
+            self.emit(EventKind.VIRTUAL_LINK, pair=ensembles, reason=str(exc))
+            return
+        if mavlink.MAV_RESULT_UNSUPPORTED in results:
+            self._virtual.add(pair)
+            self.latches["virtual"] += 1
+            self.emit(EventKind.VIRTUAL_LINK, pair=ensembles,
+                      reason="no physical latch (UNSUPPORTED): the pair flies one command")
+        elif any(r != mavlink.MAV_RESULT_ACCEPTED for r in results):
+            self.latches["refused"] += 1
+            self.emit(EventKind.VIRTUAL_LINK, pair=ensembles, reason="latch answered "
+                      + "/".join(result_name(r) for r in results))
+
+    def _confirm_latches(self, now: float) -> None:
+        """A latch report that puts both armed vehicles in one rigid group links the pair."""
+        assert self.controller is not None
+        for pair, (ta, tb) in list(self._armed.items()):
+            if pair in self._engaged or ta.latch_group_sysid is None:
+                continue
+            if ta.latch_group_sysid == tb.latch_group_sysid:
+                self._engaged.add(pair)
+                self.latches["physical"] += 1
+                self.emit(EventKind.LATCH_ENGAGED, pair=[list(pair[0]), list(pair[1])],
+                          vehicles=[ta.vehicle_id, tb.vehicle_id])
+                for event in self.controller.report_linked(now, pair[0], pair[1]):
+                    self._record(event)
+
+    # --- the end ----------------------------------------------------------------------------
+    async def hold_all(self, reason: str) -> None:
+        results = await asyncio.gather(*(self.station.hold(t) for t in self.fleet if not t.lost),
+                                       return_exceptions=True)
+        failed = [str(r) for r in results if isinstance(r, BaseException)]
+        self.emit(EventKind.HOLD, reason=reason, failed=failed)
+
+    async def land_all(self) -> None:
+        clock = self.station.clock
+        await self._all(self.station.land)
+        deadline = clock.now_s() + self.cfg.takeoff_timeout_s + self.cfg.altitude_m
+        while any(t.armed for t in self.fleet if not t.lost):
+            if clock.now_s() > deadline:
+                names = ", ".join(t.name for t in self.fleet if t.armed and not t.lost)
+                raise MissionError(f"land: still armed after the landing timeout: {names}")
+            await clock.sleep(0.25)
+        self.emit(EventKind.LANDED, vehicles=[t.vehicle_id for t in self.fleet if not t.lost])
+
+    async def run(self) -> RunResult:
+        error: str | None = None
+        airborne = False
+        try:
+            await self.discover()
+            await self.preflight()
+            airborne = True
+            await self.take_off()
+            await self.enter_offboard()
+            await self.fly_phases()
+            ctrl = self.controller
+            assert ctrl is not None
+            if ctrl.state.value == "completed":
+                await self.hold_all("mission complete")
+                if self.cfg.land:
+                    await self.land_all()
+            else:
+                error = ctrl.abort_reason
+                await self.hold_all(f"mission aborted: {error}")
+        except MissionError as exc:
+            error = str(exc)
+            if airborne and self.fleet:
+                await self.hold_all(f"mission failed: {error}")
+        except asyncio.CancelledError:
+            error = "interrupted"
+            if airborne and self.fleet:
+                await self.hold_all("interrupted")
+            raise
+        return self.result(error)
+
+    def result(self, error: str | None) -> RunResult:
+        stats = self.station.links.stats
+        meta = {
+            "backend": "mavlink",
+            "connections": [str(e) for e in self.cfg.endpoints],
+            "speed": self.cfg.speed,
+            "rate_hz": self.cfg.rate_hz,
+            "altitude_m": self.cfg.altitude_m,
+            "signed": self.cfg.signing_key is not None,
+            "autopilots": {str(t.vehicle_id): t.autopilot.value if t.autopilot else None
+                           for t in self.fleet},
+            "lost_vehicles": [t.vehicle_id for t in self.fleet if t.lost],
+            "latches": self.latches,
+            "missed_ticks": self.missed_ticks,
+            "mavlink": {"messages_in": stats.messages_in, "messages_out": stats.messages_out,
+                        "dropped": stats.dropped, "dropped_by_reason": stats.dropped_by_reason},
+            "error": error,
+        }
+        total = self.samples[-1].t_s - self.samples[0].t_s if self.samples else 0.0
+        return RunResult(self.controller, self.events, self.samples, total, meta, error)
+
+
+def install_signal_handlers(runner: MissionRunner, task: asyncio.Task[Any]) -> None:
+    """Ctrl-C or SIGTERM: abort to HOLD at the next tick (never leave vehicles in OFFBOARD
+    without setpoints); a second signal cancels at once (the runner still sends HOLD)."""
+    loop = asyncio.get_running_loop()
+
+    def on_signal(signame: str) -> None:
+        if runner.abort_requested is None and runner.controller is not None:
+            runner.request_abort(f"{signame} from the operator")
+        else:
+            task.cancel()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, on_signal, sig.name)
+
+
+async def run_mission(
+    cfg: RunConfig,
+    on_event: Callable[[MissionEvent], None] | None = None,
+    say: Callable[[str], None] | None = None,
+) -> RunResult:
+    """Connect, fly the whole mission, and return what happened (the caller writes it)."""
+    cfg.out_dir.mkdir(parents=True, exist_ok=True)
+    tlog = TlogWriter(cfg.out_dir / "telemetry.tlog")
+    try:
+        async with Station(cfg.endpoints, cfg.speed, cfg.signing_key, tlog) as station:
+            runner = MissionRunner(cfg, station, on_event, say)
+            task = asyncio.current_task()
+            assert task is not None
+            install_signal_handlers(runner, task)
+            try:
+                result = await runner.run()
+            except asyncio.CancelledError:
+                result = runner.result("interrupted")
+                result.interrupted = True
+            if runner.abort_requested is not None:
+                result.interrupted = True
+            return result
+    finally:
+        tlog.close()

@@ -1,0 +1,176 @@
+"""The ground station's connection to a fleet: links, the vehicle table, commands, its clock
+and its 1 Hz GCS heartbeat, with one method per MAVLink action the mission needs.
+
+Clock: simulated seconds = wall seconds since start x speed (`--speed`, the same factor the
+fleet runs at; 1 for real vehicles). Every vehicle is addressed by its own sysid: nothing is
+ever sent to target 0.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.link.tlog import TlogWriter
+from gcs.link.transport import MavlinkLinks, VehicleKey
+from gcs.link.urls import Endpoint
+from gcs.station.autopilots import (
+    MASK_VEL_ONLY,
+    MASK_VEL_XY_POS_Z,
+    Autopilot,
+    ModeRequest,
+    hold_mode,
+)
+from gcs.station.commands import CommandClient
+from gcs.station.vehicles import VehicleTable, VehicleTrack
+
+#: The project's latch command (docs/mavlink.md): param1 = mate sysid, param2 = 1 latch, 0 release.
+MAV_CMD_LINK_LATCH = mavlink.MAV_CMD_USER_1
+
+
+class StationClock:
+    def __init__(self, speed: float) -> None:
+        if not (math.isfinite(speed) and speed > 0):
+            raise ValueError(f"--speed must be a positive number, got {speed}")
+        self.speed = speed
+        self._t0 = time.monotonic()
+
+    def now_s(self) -> float:
+        return (time.monotonic() - self._t0) * self.speed
+
+    async def sleep(self, sim_s: float) -> None:
+        await asyncio.sleep(max(0.0, sim_s) / self.speed)
+
+    async def sleep_until(self, t_s: float) -> None:
+        await self.sleep(t_s - self.now_s())
+
+
+class Station:
+    """Owns the links and knows every vehicle heard on them."""
+
+    def __init__(
+        self,
+        endpoints: Sequence[Endpoint],
+        speed: float = 1.0,
+        signing_key: bytes | None = None,
+        tlog: TlogWriter | None = None,
+    ) -> None:
+        self.clock = StationClock(speed)
+        self.table = VehicleTable(self.clock.now_s)
+        self.links = MavlinkLinks(endpoints, self._on_message, signing_key, tlog)
+        self.commands = CommandClient(
+            self.links.send,
+            vehicle_name=self.name,
+            last_statustext=lambda key: (
+                self.table.vehicles[key].last_statustext if key in self.table.vehicles else None
+            ),
+        )
+        self._heartbeat_task: asyncio.Task[None] | None = None
+        self.tlog = tlog
+
+    def name(self, key: VehicleKey) -> str:
+        track = self.table.vehicles.get(key)
+        return track.name if track else f"sysid {key[1]}"
+
+    async def __aenter__(self) -> Station:
+        await self.links.open()
+        self._heartbeat_task = asyncio.create_task(self._heartbeats())
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        if self._heartbeat_task is not None:
+            self._heartbeat_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._heartbeat_task
+        self.links.close()
+
+    def _on_message(self, key: VehicleKey, msg: Any) -> None:
+        track = self.table.handle(key, msg)
+        if track is not None and msg.get_type() == "COMMAND_ACK":
+            self.commands.on_ack(key, msg)
+
+    async def _heartbeats(self) -> None:
+        """GCS HEARTBEAT at 1 Hz (wall), to every peer: vehicles learn where we are."""
+        while True:
+            self.links.broadcast(
+                mavlink.MAVLink_heartbeat_message(
+                    mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                    mavlink.MAV_STATE_ACTIVE, 3,
+                )
+            )
+            await asyncio.sleep(1.0)
+
+    # --- actions ------------------------------------------------------------------------------
+    async def set_message_interval(self, key: VehicleKey, msg_id: int, rate_hz: float) -> None:
+        await self.commands.send(
+            key, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz,
+            accept=(mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_UNSUPPORTED),
+        )
+
+    async def request_message(self, key: VehicleKey, msg_id: int) -> None:
+        await self.commands.send(
+            key, mavlink.MAV_CMD_REQUEST_MESSAGE, msg_id,
+            accept=(mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_UNSUPPORTED),
+        )
+
+    async def set_mode(self, key: VehicleKey, mode: ModeRequest) -> None:
+        await self.commands.send(
+            key, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            mode.custom_main, mode.custom_sub,
+        )
+
+    async def arm(self, key: VehicleKey) -> None:
+        await self.commands.send(key, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+
+    async def takeoff(self, track: VehicleTrack, altitude_amsl_m: float, rel_alt_m: float) -> None:
+        """PX4: param7 is an AMSL altitude; ArduCopter: a relative one."""
+        nan = math.nan
+        alt = altitude_amsl_m if track.autopilot is Autopilot.PX4 else rel_alt_m
+        await self.commands.send(
+            track.key, mavlink.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, alt
+        )
+
+    async def hold(self, track: VehicleTrack) -> None:
+        if track.autopilot is not None:
+            await self.set_mode(track.key, hold_mode(track.autopilot))
+
+    async def land(self, track: VehicleTrack) -> None:
+        nan = math.nan
+        await self.commands.send(track.key, mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
+
+    async def latch(self, key: VehicleKey, mate_sysid: int) -> int:
+        """Ask for the physical latch; returns the MAV_RESULT (UNSUPPORTED: no latch)."""
+        return await self.commands.send(
+            key, MAV_CMD_LINK_LATCH, mate_sysid, 1,
+            accept=(mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_UNSUPPORTED,
+                    mavlink.MAV_RESULT_TEMPORARILY_REJECTED, mavlink.MAV_RESULT_DENIED),
+        )
+
+    def send_velocity(
+        self,
+        track: VehicleTrack,
+        vel_ne_m_s: tuple[float, float],
+        local_down_target_m: float,
+        vd_m_s: float = 0.0,
+    ) -> bool:
+        """One SET_POSITION_TARGET_LOCAL_NED, addressed to this vehicle only.
+
+        PX4: velocity north/east with the altitude held by position (mask 3555). ArduCopter:
+        full velocity (mask 3527) with the caller's vd from the altitude error.
+        """
+        time_boot_ms = int(self.clock.now_s() * 1000) & 0xFFFFFFFF
+        if track.autopilot is Autopilot.ARDUPILOT:
+            mask, z, vz = MASK_VEL_ONLY, 0.0, vd_m_s
+        else:
+            mask, z, vz = MASK_VEL_XY_POS_Z, local_down_target_m, 0.0
+        msg = mavlink.MAVLink_set_position_target_local_ned_message(
+            time_boot_ms, track.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, mask,
+            0.0, 0.0, z, vel_ne_m_s[0], vel_ne_m_s[1], vz, 0.0, 0.0, 0.0, 0.0, 0.0,
+        )
+        return self.links.send(track.key, msg)

@@ -1,0 +1,177 @@
+"""What the ground station knows of each vehicle, updated from its MAVLink messages.
+
+A dispatch table maps message types to small update methods. Times are the station clock's
+simulated seconds at reception (`received_s`); positions are kept in the vehicle's own frames
+(LOCAL_POSITION_NED, GLOBAL_POSITION_INT) and put into the fleet's common frame by
+`gcs.station.frame`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.link.transport import VehicleKey
+from gcs.station.autopilots import Autopilot, is_hold, is_offboard, mode_name
+
+PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+GPS_3D_FIX = mavlink.GPS_FIX_TYPE_3D_FIX
+LATCH_REPORT_NAME = "LATCH"
+
+
+@dataclass
+class GlobalFix:
+    lat_deg: float
+    lon_deg: float
+    alt_m: float  # AMSL
+    received_s: float
+
+
+@dataclass
+class LocalFix:
+    north_m: float
+    east_m: float
+    down_m: float
+    vn_m_s: float
+    ve_m_s: float
+    vd_m_s: float
+    received_s: float
+
+
+@dataclass
+class VehicleTrack:
+    key: VehicleKey
+    vehicle_id: int
+    autopilot: Autopilot | None = None
+    base_mode: int = 0
+    custom_mode: int = 0
+    heartbeat_s: float = -math.inf
+    last_message_s: float = -math.inf
+    gps_fix_type: int = 0
+    home: GlobalFix | None = None
+    global_fix: GlobalFix | None = None
+    local_fix: LocalFix | None = None
+    prearm_ok: bool = False
+    sensors_present: int = 0
+    latch_group_sysid: int | None = None
+    landed_state: int = mavlink.MAV_LANDED_STATE_UNDEFINED
+    statustexts: deque[str] = field(default_factory=lambda: deque(maxlen=20))
+    lost: bool = False
+
+    @property
+    def sysid(self) -> int:
+        return self.key[1]
+
+    @property
+    def name(self) -> str:
+        net = f"network {self.key[0]} " if self.key[0] else ""
+        return f"vehicle {net}sysid {self.sysid}"
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def mode(self) -> str:
+        return mode_name(self.autopilot, self.custom_mode) if self.autopilot else "unknown"
+
+    @property
+    def in_offboard(self) -> bool:
+        return self.autopilot is not None and is_offboard(self.autopilot, self.custom_mode)
+
+    @property
+    def in_hold(self) -> bool:
+        return self.autopilot is not None and is_hold(self.autopilot, self.custom_mode)
+
+    @property
+    def last_statustext(self) -> str | None:
+        return self.statustexts[-1] if self.statustexts else None
+
+
+class VehicleTable:
+    """Every vehicle heard, keyed by (network, sysid), and the message dispatch."""
+
+    def __init__(self, now_s: Callable[[], float]) -> None:
+        self.now_s = now_s
+        self.vehicles: dict[VehicleKey, VehicleTrack] = {}
+        self.on_statustext: Callable[[VehicleTrack, str], None] | None = None
+        self._dispatch: dict[str, Callable[[VehicleTrack, Any, float], None]] = {
+            "HEARTBEAT": self._heartbeat,
+            "SYS_STATUS": self._sys_status,
+            "GPS_RAW_INT": self._gps_raw,
+            "GLOBAL_POSITION_INT": self._global_position,
+            "LOCAL_POSITION_NED": self._local_position,
+            "HOME_POSITION": self._home,
+            "NAMED_VALUE_INT": self._named_int,
+            "EXTENDED_SYS_STATE": self._extended_state,
+            "STATUSTEXT": self._statustext,
+        }
+
+    @staticmethod
+    def vehicle_id_of(key: VehicleKey) -> int:
+        """The id a vehicle has in the mission: its sysid, plus 1000 per network index."""
+        return key[0] * 1000 + key[1]
+
+    def handle(self, key: VehicleKey, msg: Any) -> VehicleTrack | None:
+        """Update the table from one message; returns the vehicle, or None if ignored."""
+        now = self.now_s()
+        track = self.vehicles.get(key)
+        if track is None:
+            if msg.get_type() != "HEARTBEAT" or msg.get_srcComponent() != 1:
+                return None  # a vehicle is discovered by its autopilot's heartbeat
+            track = VehicleTrack(key, self.vehicle_id_of(key))
+            self.vehicles[key] = track
+        track.last_message_s = now
+        update = self._dispatch.get(msg.get_type())
+        if update is not None:
+            update(track, msg, now)
+        return track
+
+    def _heartbeat(self, t: VehicleTrack, msg: Any, now: float) -> None:
+        if msg.get_srcComponent() != 1:
+            return
+        t.autopilot = Autopilot.from_heartbeat(msg.autopilot) or t.autopilot
+        t.base_mode = int(msg.base_mode)
+        t.custom_mode = int(msg.custom_mode)
+        t.heartbeat_s = now
+
+    def _sys_status(self, t: VehicleTrack, msg: Any, now: float) -> None:
+        t.sensors_present = int(msg.onboard_control_sensors_present)
+        t.prearm_ok = bool(msg.onboard_control_sensors_health & PREARM_BIT)
+
+    def _gps_raw(self, t: VehicleTrack, msg: Any, now: float) -> None:
+        t.gps_fix_type = int(msg.fix_type)
+
+    def _global_position(self, t: VehicleTrack, msg: Any, now: float) -> None:
+        lat, lon, alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
+        if abs(lat) <= 90 and abs(lon) <= 180 and abs(alt) < 100_000:
+            t.global_fix = GlobalFix(lat, lon, alt, now)
+
+    def _local_position(self, t: VehicleTrack, msg: Any, now: float) -> None:
+        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+        if all(math.isfinite(v) and abs(v) < 1e6 for v in values):
+            n, e, d, vn, ve, vd = (float(v) for v in values)
+            t.local_fix = LocalFix(n, e, d, vn, ve, vd, now)
+
+    def _home(self, t: VehicleTrack, msg: Any, now: float) -> None:
+        t.home = GlobalFix(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3, now)
+
+    def _named_int(self, t: VehicleTrack, msg: Any, now: float) -> None:
+        name = msg.name.decode() if isinstance(msg.name, bytes) else str(msg.name)
+        if name.rstrip("\x00") == LATCH_REPORT_NAME:
+            t.latch_group_sysid = int(msg.value)
+
+    def _extended_state(self, t: VehicleTrack, msg: Any, now: float) -> None:
+        t.landed_state = int(msg.landed_state)
+
+    def _statustext(self, t: VehicleTrack, msg: Any, now: float) -> None:
+        text = msg.text.decode(errors="replace") if isinstance(msg.text, bytes) else msg.text
+        text = str(text).rstrip("\x00")
+        t.statustexts.append(text)
+        if self.on_statustext is not None:
+            self.on_statustext(t, text)

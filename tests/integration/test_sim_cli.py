@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import socket
 import subprocess
 from pathlib import Path
 
@@ -50,8 +51,6 @@ def test_bad_positions_file_contents(tmp_path: Path) -> None:
 
 
 def test_port_in_use_is_a_one_line_error() -> None:
-    import socket
-
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]

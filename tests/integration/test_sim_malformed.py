@@ -19,7 +19,9 @@ pytestmark = pytest.mark.integration
 N_PER_LINK = 5200
 
 
-def malformed(rng: random.Random, client: mavlink.MAVLink) -> tuple[bytes, bool]:
+def malformed(  # noqa: PLR0911 - one return per kind of hostile datagram
+    rng: random.Random, client: mavlink.MAVLink
+) -> tuple[bytes, bool]:
     """One hostile datagram, and whether it is valid MAVLink 2 (absurd values only)."""
     good = bytes(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(client))
     kind = rng.randrange(9)

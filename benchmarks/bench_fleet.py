@@ -68,8 +68,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
-    cpu = next((ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo")
-                if ln.startswith("model name")), platform.processor())
+    with open("/proc/cpuinfo", encoding="utf-8") as f:
+        cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")),
+                   platform.processor())
     print(f"machine: {os.cpu_count()} CPUs (nproc), {cpu}, Python {platform.python_version()}")
     sim_s = 10.0 if args.quick else 30.0
     f16, rate = rtf(16, sim_s, 3)

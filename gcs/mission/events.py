@@ -30,6 +30,9 @@ class EventKind(enum.Enum):
     VEHICLE_HELD = "vehicle_held"
     FAILSAFE = "failsafe"
     HOLD = "hold"
+    READY = "ready"
+    MISSION_PAUSED = "mission_paused"
+    MISSION_RESUMED = "mission_resumed"
     LANDED = "landed"
 
 

@@ -47,8 +47,8 @@ class CommandClient:
         send: Callable[[VehicleKey, Any], bool],
         vehicle_name: Callable[[VehicleKey], str],
         last_statustext: Callable[[VehicleKey], str | None],
-        attempts: int = 4,
-        attempt_timeout_s: float = 0.6,
+        attempts: int = 5,
+        attempt_timeout_s: float = 1.0,
     ) -> None:
         self._send = send
         self._name = vehicle_name

@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import enum
 import math
 import signal
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,6 +47,21 @@ ARDUPILOT_MAX_VD_M_S = 1.5
 ORIGIN_SAMPLES = 10
 
 
+class StationState(enum.Enum):
+    """Where the station's mission stands (published over MQTT, checked by operator commands)."""
+
+    CONNECTING = "connecting"
+    PREFLIGHT = "preflight"
+    READY = "ready"  # preflight done, waiting for a start command (`link-gcs serve`)
+    TAKING_OFF = "taking_off"
+    LINKING = "linking"
+    PAUSED = "paused"
+    HOLDING = "holding"  # linking over (complete or aborted), vehicles in HOLD
+    LANDING = "landing"
+    LANDED = "landed"
+    FAILED = "failed"
+
+
 class MissionError(Exception):
     """The mission cannot go on; the message is one line naming the vehicle and the reason."""
 
@@ -66,8 +82,9 @@ class RunConfig:
     phase_timeout_s: float = 300.0
     lost_timeout_s: float = 3.0
     stale_s: float = 0.5
-    position_rate_hz: float = 50.0
+    position_rate_hz: float = 25.0
     progress_every_s: float = 5.0
+    wait_for_start: bool = False  # `link-gcs serve`: fly only after a start command
 
     def __post_init__(self) -> None:
         if self.count < 1:
@@ -100,7 +117,8 @@ class MissionRunner:
     ) -> None:
         self.cfg = cfg
         self.station = station
-        self.on_event = on_event
+        #: Every callback here sees every event (the terminal, MQTT, ...); none may block.
+        self.listeners: list[Callable[[MissionEvent], None]] = [on_event] if on_event else []
         self.say = say or (lambda _text: None)
         self.events: list[MissionEvent] = []
         self.samples: list[TickSample] = []
@@ -108,6 +126,12 @@ class MissionRunner:
         self.frame: CommonFrame | None = None
         self.controller: LinkingController | None = None
         self.abort_requested: str | None = None
+        self.state = StationState.CONNECTING
+        self.start_event = asyncio.Event()
+        if not cfg.wait_for_start:
+            self.start_event.set()
+        self.paused_since_s: float | None = None
+        self.land_requested = False
         self.mission_t0_s = 0.0
         self.missed_ticks = 0
         self.latches = {"physical": 0, "virtual": 0, "refused": 0}
@@ -118,6 +142,7 @@ class MissionRunner:
         self._virtual: set[Pair] = set()
         self._failsafe_reported: set[int] = set()
         self._held: set[int] = set()
+        self._warned_behind = False
         self._back_reported: set[int] = set()
 
     # --- events ---------------------------------------------------------------------------
@@ -126,12 +151,94 @@ class MissionRunner:
 
     def _record(self, event: MissionEvent) -> None:
         self.events.append(event)
-        if self.on_event is not None:
-            self.on_event(event)
+        for listener in self.listeners:
+            listener(event)
 
     def request_abort(self, reason: str) -> None:
         if self.abort_requested is None:
             self.abort_requested = reason
+        self.start_event.set()  # a station waiting for start stops waiting
+
+    # --- operator commands (MQTT): each returns None when accepted, else why not -------------
+    def command_start(self) -> str | None:
+        if self.start_event.is_set():
+            return f"already started (state {self.state.value})"
+        if self.state is not StationState.READY:
+            return f"not ready to start yet (state {self.state.value})"
+        self.start_event.set()
+        return None
+
+    def command_pause(self) -> str | None:
+        if self.state is not StationState.LINKING:
+            return f"only a linking mission can pause (state {self.state.value})"
+        self.paused_since_s = self.station.clock.now_s()
+        self.state = StationState.PAUSED
+        self.emit(EventKind.MISSION_PAUSED)
+        return None
+
+    def command_resume(self) -> str | None:
+        if self.state is not StationState.PAUSED or self.paused_since_s is None:
+            return f"not paused (state {self.state.value})"
+        paused_for = self.station.clock.now_s() - self.paused_since_s
+        if self.controller is not None:  # the phase timeout does not count the pause
+            self.controller.phase_started_t_s += paused_for
+        self.paused_since_s = None
+        self.state = StationState.LINKING
+        self.emit(EventKind.MISSION_RESUMED, paused_s=paused_for)
+        return None
+
+    def command_abort(self, reason: str = "abort from the operator") -> str | None:
+        if self.state in (StationState.HOLDING, StationState.LANDING, StationState.LANDED,
+                          StationState.FAILED):
+            return f"nothing to abort (state {self.state.value})"
+        self.request_abort(reason)
+        return None
+
+    def command_land(self) -> str | None:
+        if self.state in (StationState.LANDING, StationState.LANDED, StationState.FAILED):
+            return f"cannot land now (state {self.state.value})"
+        if self.state in (StationState.CONNECTING, StationState.PREFLIGHT, StationState.READY):
+            return f"the vehicles are not flying (state {self.state.value})"
+        self.land_requested = True
+        if self.state in (StationState.LINKING, StationState.PAUSED, StationState.TAKING_OFF):
+            self.request_abort("land from the operator")
+        return None
+
+    def snapshot(self) -> dict[str, Any]:
+        """The fleet now, JSON-ready (docs/mqtt.md): vehicles, phase, pairs, distances."""
+        now = self.station.clock.now_s()
+        vehicles = []
+        for t in self.fleet:
+            pos = vel = None
+            if self.frame is not None and t.local_fix is not None and t.vehicle_id in (
+                self.frame.origins
+            ):
+                pos = [round(float(x), 3) for x in self._common_ned(t)]
+                f = t.local_fix
+                vel = [round(f.vn_m_s, 3), round(f.ve_m_s, 3), round(f.vd_m_s, 3)]
+            link = "lost" if t.lost else ("held" if t.vehicle_id in self._held else "ok")
+            vehicles.append({
+                "id": t.vehicle_id, "sysid": t.sysid, "network": t.key[0],
+                "autopilot": t.autopilot.value if t.autopilot else None,
+                "pos_ned_m": pos, "vel_ned_m_s": vel, "mode": t.mode, "armed": t.armed,
+                "link": link, "latch_group": t.latch_group_sysid,
+            })
+        phase: dict[str, Any] | None = None
+        ctrl = self.controller
+        if ctrl is not None and ctrl.plan.phase is not None:
+            p = ctrl.plan.phase
+            dist = ctrl._last_pair_distance
+            phase = {
+                "index": p.index, "of": ctrl.plan.total_phases,
+                "pairs": [
+                    {"agents": [list(p.agents[i]), list(p.agents[j])],
+                     "distance_m": round(dist[(i, j)], 4) if (i, j) in dist else None,
+                     "linked": (i, j) in ctrl.plan.linked}
+                    for i, j in p.pairs
+                ],
+            }
+        return {"t_s": round(now, 3), "state": self.state.value, "phase": phase,
+                "vehicles": vehicles}
 
     # --- preflight --------------------------------------------------------------------------
     async def discover(self) -> None:
@@ -185,11 +292,18 @@ class MissionRunner:
                   reference=[reference.lat_deg, reference.lon_deg, reference.alt_m])
 
     async def _request_streams(self, t: VehicleTrack) -> None:
+        """Ask for what the mission uses, at the rates it needs, on this link: the precise
+        local position faster than the guidance rate, the rest slowly (a ground station's
+        receive path is the bottleneck of a large fleet: docs/performance.md)."""
         st = self.station
-        await st.set_message_interval(t.key, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-                                      self.cfg.position_rate_hz)
-        await st.set_message_interval(t.key, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10.0)
-        await st.set_message_interval(t.key, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 2.0)
+        rates = {
+            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.cfg.position_rate_hz,
+            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+            mavlink.MAVLINK_MSG_ID_ATTITUDE: 2.0,
+            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
+        }
+        for msg_id, rate_hz in rates.items():
+            await st.set_message_interval(t.key, msg_id, rate_hz)
 
     @staticmethod
     def _not_ready(t: VehicleTrack) -> str | None:
@@ -311,11 +425,20 @@ class MissionRunner:
             if now - next_tick > period:  # fell behind: skip the missed ticks, never burst
                 self.missed_ticks += int((now - next_tick) / period)
                 next_tick = now
+                if self.missed_ticks >= 20 and not self._warned_behind:
+                    self._warned_behind = True
+                    self.say(f"warning: the station is falling behind ({self.missed_ticks} "
+                             f"guidance ticks missed); a lower --speed keeps it in step")
             next_tick += period
             if self.abort_requested is not None:
                 self._record(ctrl.abort(now, self.abort_requested))
                 break
             self._watch_links(now)
+            if self.state is StationState.PAUSED:  # hover where they are, no guidance
+                for t in self.fleet:
+                    if not t.lost:
+                        self._send_hold_setpoint(t)
+                continue
             fresh = np.zeros(len(ids), dtype=bool)
             for k, t in enumerate(self.fleet):
                 if t.lost or t.local_fix is None:
@@ -467,22 +590,36 @@ class MissionRunner:
         airborne = False
         try:
             await self.discover()
+            self.state = StationState.PREFLIGHT
             await self.preflight()
+            self.state = StationState.READY
+            if not self.start_event.is_set():
+                self.emit(EventKind.READY, vehicles=[t.vehicle_id for t in self.fleet])
+                self.say("ready: waiting for a start command")
+            await self.start_event.wait()
+            if self.abort_requested is not None:
+                raise MissionError(f"not started: {self.abort_requested}")
             airborne = True
+            self.state = StationState.TAKING_OFF
             await self.take_off()
             await self.enter_offboard()
+            self.state = StationState.LINKING
             await self.fly_phases()
             ctrl = self.controller
             assert ctrl is not None
+            self.state = StationState.HOLDING
             if ctrl.state.value == "completed":
                 await self.hold_all("mission complete")
-                if self.cfg.land:
-                    await self.land_all()
             else:
                 error = ctrl.abort_reason
                 await self.hold_all(f"mission aborted: {error}")
+            if self.cfg.land or self.land_requested:
+                self.state = StationState.LANDING
+                await self.land_all()
+                self.state = StationState.LANDED
         except MissionError as exc:
             error = str(exc)
+            self.state = StationState.FAILED
             if airborne and self.fleet:
                 await self.hold_all(f"mission failed: {error}")
         except asyncio.CancelledError:
@@ -530,17 +667,28 @@ def install_signal_handlers(runner: MissionRunner, task: asyncio.Task[Any]) -> N
             loop.add_signal_handler(sig, on_signal, sig.name)
 
 
+#: An edge of the mission (e.g. the MQTT bridge): given the runner, an async context that
+#: runs beside the mission (subscribing with runner.listeners) and ends with it.
+Edge = Callable[[MissionRunner], contextlib.AbstractAsyncContextManager[Any]]
+
+
 async def run_mission(
     cfg: RunConfig,
     on_event: Callable[[MissionEvent], None] | None = None,
     say: Callable[[str], None] | None = None,
+    edges: Sequence[Edge] = (),
 ) -> RunResult:
     """Connect, fly the whole mission, and return what happened (the caller writes it)."""
     cfg.out_dir.mkdir(parents=True, exist_ok=True)
     tlog = TlogWriter(cfg.out_dir / "telemetry.tlog")
     try:
-        async with Station(cfg.endpoints, cfg.speed, cfg.signing_key, tlog) as station:
+        async with contextlib.AsyncExitStack() as stack:
+            station = await stack.enter_async_context(
+                Station(cfg.endpoints, cfg.speed, cfg.signing_key, tlog)
+            )
             runner = MissionRunner(cfg, station, on_event, say)
+            for edge in edges:
+                await stack.enter_async_context(edge(runner))
             task = asyncio.current_task()
             assert task is not None
             install_signal_handlers(runner, task)

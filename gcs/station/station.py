@@ -35,20 +35,51 @@ MAV_CMD_LINK_LATCH = mavlink.MAV_CMD_USER_1
 
 
 class StationClock:
+    """Simulated seconds since the station started.
+
+    At --speed 1 (real vehicles) it is the wall clock. At any other speed it follows the
+    simulated time the vehicles stamp on their messages (the latest time_boot_ms heard; a
+    simulated fleet shares one clock), extrapolated between messages at the nominal speed and
+    never running backwards: a fleet that cannot keep up with the asked speed slows the
+    mission down instead of starving it of fresh telemetry.
+    """
+
     def __init__(self, speed: float) -> None:
         if not (math.isfinite(speed) and speed > 0):
             raise ValueError(f"--speed must be a positive number, got {speed}")
         self.speed = speed
+        self.follows_vehicles = speed != 1.0
         self._t0 = time.monotonic()
+        self._ref: tuple[float, float] | None = None  # (vehicle sim time s, wall at receipt)
+        self._sim0: float | None = None  # vehicle sim time when the station started
+        self._last = 0.0
+
+    def observe(self, time_boot_ms: int) -> None:
+        """A message stamped with a vehicle's simulated time arrived."""
+        if not self.follows_vehicles:
+            return
+        sim = time_boot_ms / 1000.0
+        if self._sim0 is None:
+            self._sim0 = sim - (time.monotonic() - self._t0) * self.speed
+        if self._ref is None or sim > self._ref[0]:
+            self._ref = (sim, time.monotonic())
 
     def now_s(self) -> float:
-        return (time.monotonic() - self._t0) * self.speed
+        wall = time.monotonic()
+        if self._ref is None or self._sim0 is None:
+            t = (wall - self._t0) * self.speed
+        else:
+            sim, at = self._ref
+            t = sim - self._sim0 + (wall - at) * self.speed
+        self._last = max(self._last, t)
+        return self._last
 
     async def sleep(self, sim_s: float) -> None:
         await asyncio.sleep(max(0.0, sim_s) / self.speed)
 
     async def sleep_until(self, t_s: float) -> None:
-        await self.sleep(t_s - self.now_s())
+        while (remaining := t_s - self.now_s()) > 0:
+            await asyncio.sleep(max(remaining / self.speed, 0.0005))
 
 
 class Station:
@@ -91,6 +122,9 @@ class Station:
         self.links.close()
 
     def _on_message(self, key: VehicleKey, msg: Any) -> None:
+        stamp = getattr(msg, "time_boot_ms", None)
+        if stamp is not None and msg.get_srcComponent() == 1:
+            self.clock.observe(int(stamp))
         track = self.table.handle(key, msg)
         if track is not None and msg.get_type() == "COMMAND_ACK":
             self.commands.on_ack(key, msg)

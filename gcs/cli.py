@@ -2,7 +2,9 @@
 
 Subcommands:
 - `simulate`: the paper's experiment in process (no network), writing a run directory;
-- `run`: the mission over MAVLink with real or simulated vehicles (gcs.station);
+- `run`: the mission over MAVLink with real or simulated vehicles (gcs.station), optionally
+  publishing to an MQTT broker and taking operator commands from it (`--mqtt URL`);
+- `serve`: as `run`, but once the vehicles are ready it waits for a start command over MQTT;
 - `report DIR`: redraw a run directory's figures from its recorded data.
 
 Every user error ends in one line on stderr and exit status 2; an interrupted run exits 130.
@@ -27,6 +29,9 @@ from gcs.link.transport import LinkError
 from gcs.link.urls import Endpoint, UrlError, parse_url
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
+from gcs.mqtt.bridge import MqttEdge, MqttRefusedError
+from gcs.mqtt.config import DEFAULT_RATE_HZ, ENV_PASSWORD, ENV_USERNAME, MqttConfigError
+from gcs.mqtt.config import config_from_options as mqtt_config_from_options
 from gcs.report.console import progress_printer
 from gcs.report.rundir import (
     RunData,
@@ -110,11 +115,23 @@ def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
                    help="a vehicle silent this long is dropped from the mission")
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
     p.add_argument("--quiet", action="store_true", help="print only the final lines")
+    m = p.add_argument_group("MQTT (docs/mqtt.md)")
+    m.add_argument("--mqtt", metavar="URL", default=None,
+                   help="publish the fleet and take operator commands through a broker: "
+                   "mqtt://[USER@]HOST[:PORT][/PREFIX] or mqtts:// (TLS); PREFIX names the "
+                   f"fleet (default link/fleet); user and password also from {ENV_USERNAME} "
+                   f"and {ENV_PASSWORD}")
+    m.add_argument("--mqtt-rate-hz", type=_finite_float, default=DEFAULT_RATE_HZ,
+                   help=f"fleet snapshots per wall second (default {DEFAULT_RATE_HZ:g})")
+    m.add_argument("--mqtt-password-file", type=Path, default=None, metavar="FILE",
+                   help=f"the broker password: the file's first line (instead of {ENV_PASSWORD})")
+    m.add_argument("--mqtt-ca", type=Path, default=None, metavar="FILE",
+                   help="CA certificate (PEM) that signed the broker's, for mqtts://")
     _add_guidance_options(p, max_speed_default=5.0)
 
 
 def run_config_from(args: argparse.Namespace, endpoints: list[Endpoint], speed: float,
-                    out: Path) -> RunConfig:
+                    out: Path, *, wait_for_start: bool = False) -> RunConfig:
     key = None
     if args.signing_key is not None:
         try:
@@ -124,33 +141,58 @@ def run_config_from(args: argparse.Namespace, endpoints: list[Endpoint], speed: 
                             f"{exc.strerror or exc}") from None
         except ValueError as exc:
             raise UserError(f"signing key {args.signing_key}: {exc}") from None
+    mqtt_edge_from(args)  # a bad --mqtt option is an error before anything starts
     try:
         return RunConfig(
             count=args.count, endpoints=tuple(endpoints), out_dir=out, speed=speed,
             rate_hz=args.rate, altitude_m=args.altitude_m, land=args.land, signing_key=key,
             guidance=_guidance_from(args), preflight_timeout_s=args.preflight_timeout_s,
             phase_timeout_s=args.phase_timeout_s, lost_timeout_s=args.lost_timeout_s,
+            wait_for_start=wait_for_start,
         )
     except ValueError as exc:
         raise UserError(str(exc)) from None
 
 
+def _warn(text: str) -> None:
+    print(f"{PROG}: {text}", file=sys.stderr, flush=True)
+
+
+def mqtt_edge_from(args: argparse.Namespace) -> MqttEdge | None:
+    """The MQTT edge of `--mqtt URL` (None without it); option errors are one line."""
+    if getattr(args, "mqtt", None) is None:
+        return None
+    try:
+        cfg = mqtt_config_from_options(args.mqtt, rate_hz=args.mqtt_rate_hz,
+                                       password_file=args.mqtt_password_file,
+                                       ca_file=args.mqtt_ca)
+    except MqttConfigError as exc:
+        raise UserError(str(exc)) from None
+    return MqttEdge(cfg, say=(lambda _t: None) if args.quiet else _say, warn=_warn)
+
+
 def fly_over_mavlink(cfg: RunConfig, args: argparse.Namespace) -> int:
     """Run the mission, write the run directory, print the outcome; the exit status."""
     wall0 = time.perf_counter()
+    mqtt = mqtt_edge_from(args)
     if not args.quiet:
         print(f"{PROG} run: waiting for {cfg.count} vehicles on "
               f"{', '.join(map(str, cfg.endpoints))}", flush=True)
     try:
         result = asyncio.run(run_mission(cfg, progress_printer(args.quiet, _say),
-                                         None if args.quiet else _say))
+                                         None if args.quiet else _say,
+                                         edges=[mqtt] if mqtt is not None else []))
     except LinkError as exc:
+        raise UserError(str(exc)) from None
+    except MqttRefusedError as exc:
         raise UserError(str(exc)) from None
     wall = time.perf_counter() - wall0
     if result.controller is None:
         print(f"{PROG}: {result.error}", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED if result.interrupted else EXIT_FAILED
     meta = {**result.meta, "wall_time_s": round(wall, 3)}
+    if mqtt is not None:
+        meta["mqtt"] = mqtt.summary()
     summary = write_outputs(cfg.out_dir, result.controller, result.events, result.samples,
                             result.total_time_s, meta=meta, figures=not args.no_figures)
     if result.error and summary["linked"]:
@@ -166,6 +208,19 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     out = args.out or Path("runs") / time.strftime("run-%Y%m%d-%H%M%S")
     return fly_over_mavlink(run_config_from(args, endpoints, args.speed, out), args)
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    """`run` that waits, ready, for a start command over MQTT (`--mqtt` is required)."""
+    if args.mqtt is None:
+        raise UserError("serve needs --mqtt URL: the start command comes from the broker")
+    try:
+        endpoints = [parse_url(u) for u in (args.connect or ["udpin://0.0.0.0:14550"])]
+    except UrlError as exc:
+        raise UserError(str(exc)) from None
+    out = args.out or Path("runs") / time.strftime("serve-%Y%m%d-%H%M%S")
+    cfg = run_config_from(args, endpoints, args.speed, out, wait_for_start=True)
+    return fly_over_mavlink(cfg, args)
 
 
 def _guidance_from(args: argparse.Namespace) -> GuidanceParams:
@@ -213,6 +268,15 @@ def build_parser() -> argparse.ArgumentParser:
         "directory with telemetry.tlog.",
     )
     add_run_options(run)
+
+    serve = sub.add_parser(
+        "serve",
+        help="connect to the vehicles, then wait for a start command over MQTT and fly",
+        description="As `run`, with --mqtt required: connect, discover and check the vehicles, "
+        "publish the status `ready` and wait for a `start` command on PREFIX/commands "
+        "(docs/mqtt.md); then fly the linking mission and write the run directory.",
+    )
+    add_run_options(serve)
 
     rep = sub.add_parser("report", help="redraw the figures of a run directory")
     rep.add_argument("run_dir", type=Path, help="a run directory written by simulate or run")
@@ -349,7 +413,8 @@ def guarded(prog: str, action: Callable[[], int]) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    handlers = {"simulate": cmd_simulate, "report": cmd_report, "run": cmd_run}
+    handlers = {"simulate": cmd_simulate, "report": cmd_report, "run": cmd_run,
+                "serve": cmd_serve}
     return guarded(PROG, lambda: handlers[args.command](args))
 
 

@@ -32,6 +32,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.guidance import GuidanceParams
 from gcs.link.tlog import TlogWriter
+from gcs.link.transport import VehicleKey
 from gcs.link.urls import Endpoint
 from gcs.mission import EventKind, LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
@@ -249,13 +250,7 @@ class MissionRunner:
             if len(known) >= cfg.count:
                 break
             if clock.now_s() > deadline:
-                heard = ", ".join(table.vehicles[k].name for k in known) or "none"
-                where = ", ".join(str(e) for e in cfg.endpoints)
-                raise MissionError(
-                    f"preflight: heard {len(known)} of {cfg.count} vehicles on {where} after "
-                    f"{cfg.preflight_timeout_s:g} s (heard: {heard}); {cfg.count - len(known)} "
-                    "missing"
-                )
+                raise MissionError(self._missing_text(known))
             await clock.sleep(0.1)
         self.fleet = [table.vehicles[k] for k in known[: cfg.count]]
         if len(known) > cfg.count:
@@ -263,6 +258,20 @@ class MissionRunner:
             self.say(f"flying the first {cfg.count} vehicles; ignoring {extra}")
         self.say(f"connected: {len(self.fleet)} vehicles ("
                  f"{', '.join(sorted({t.autopilot.value for t in self.fleet if t.autopilot}))})")
+
+    def _missing_text(self, known: list[VehicleKey]) -> str:
+        """Who is missing: by sysid when the fleet is numbered as PX4 SITL numbers it (1..N on
+        one network), else by count."""
+        cfg, table = self.cfg, self.station.table
+        heard = ", ".join(table.vehicles[k].name for k in known) or "none"
+        where = ", ".join(str(e) for e in cfg.endpoints)
+        expected = set(range(1, cfg.count + 1))
+        missing = f"{cfg.count - len(known)} missing"
+        if len(cfg.endpoints) == 1 and {sysid for _net, sysid in known} <= expected:
+            absent = sorted(expected - {sysid for _net, sysid in known})
+            missing = "missing sysid " + ", ".join(map(str, absent))
+        return (f"preflight: heard {len(known)} of {cfg.count} vehicles on {where} after "
+                f"{cfg.preflight_timeout_s:g} s ({missing}; heard: {heard})")
 
     async def preflight(self) -> None:
         cfg, clock, st = self.cfg, self.station.clock, self.station
@@ -337,11 +346,22 @@ class MissionRunner:
 
         await self._all(one)
         deadline = clock.now_s() + cfg.takeoff_timeout_s
+        retakes: dict[int, int] = {}
         while True:
             low = [t for t in self.fleet
                    if not t.lost and -self._common_ned(t)[2] < cfg.altitude_m - 0.5]
             if not low:
                 break
+            # A vehicle that disarmed on the ground before it took off (PX4's auto-disarm when
+            # the take-off came late, e.g. over a lossy link) is armed and sent off again.
+            grounded = [t for t in low if not t.armed and retakes.get(t.vehicle_id, 0) < 3]
+            for t in grounded:
+                retakes[t.vehicle_id] = retakes.get(t.vehicle_id, 0) + 1
+                self.say(f"{t.name} disarmed on the ground: arming and taking off again")
+            if grounded:
+                results = await asyncio.gather(*(one(t) for t in grounded),
+                                               return_exceptions=True)
+                self._raise_first(results)
             if clock.now_s() > deadline:
                 names = ", ".join(f"{t.name} at {-self._common_ned(t)[2]:.1f} m" for t in low[:6])
                 raise MissionError(f"take-off: not at {cfg.altitude_m:g} m after "
@@ -403,6 +423,10 @@ class MissionRunner:
         """Run an action on every vehicle at once; the first failure names its vehicle."""
         results = await asyncio.gather(*(action(t) for t in self.fleet if not t.lost),
                                        return_exceptions=True)
+        self._raise_first(results)
+
+    @staticmethod
+    def _raise_first(results: Sequence[Any]) -> None:
         for r in results:
             if isinstance(r, CommandError):
                 raise MissionError(str(r))

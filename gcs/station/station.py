@@ -34,6 +34,12 @@ from gcs.station.vehicles import VehicleTable, VehicleTrack
 MAV_CMD_LINK_LATCH = mavlink.MAV_CMD_USER_1
 
 
+#: COMMAND_LONG retry interval, simulated seconds, and its floor in wall seconds (loopback and
+#: the fleet's step must answer within it; MAVSDK retries after 0.5 s of wall time).
+COMMAND_RETRY_S = 1.0
+COMMAND_RETRY_MIN_WALL_S = 0.1
+
+
 class StationClock:
     """Simulated seconds since the station started.
 
@@ -101,6 +107,9 @@ class Station:
             last_statustext=lambda key: (
                 self.table.vehicles[key].last_statustext if key in self.table.vehicles else None
             ),
+            # A retry after 1 s of the vehicles' (simulated) time: a fast fleet's autopilot
+            # timers, such as PX4's 10 s auto-disarm after arming, run at its speed too.
+            attempt_timeout_s=max(COMMAND_RETRY_S / speed, COMMAND_RETRY_MIN_WALL_S),
         )
         self._heartbeat_task: asyncio.Task[None] | None = None
         self.tlog = tlog

@@ -277,12 +277,15 @@ async def _serve(world: World, server: FleetServer, ready: str, duration: float 
         server.close()
     rx = server.rx_totals()
     why = f"stopped by {received[0]}" if received else "finished"
+    lost, duplicated = server.fault_totals()
+    faults = (f"; injected faults: {lost} datagrams lost, {duplicated} duplicated"
+              if server.faults.active else "")
     return (
         f"{PROG}: {why} at t={world.time_s:.1f} s simulated (x{server.realtime_factor():.1f} "
         f"real time); rx {rx.messages} messages, {rx.dropped} dropped (bad frames "
         f"{rx.bad_frames}, truncated {rx.truncated}, MAVLink 1 {rx.mavlink1}, unknown id "
         f"{rx.unknown_id}, unsigned {rx.unsigned}, bad signature {rx.bad_signature}); "
-        f"tx {server.stats.messages_sent} messages; {world.collisions} collisions"
+        f"tx {server.stats.messages_sent} messages; {world.collisions} collisions{faults}"
     )
 
 

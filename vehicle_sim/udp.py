@@ -316,6 +316,11 @@ class FleetServer:
                 total.add(link.codec.rx)
         return total
 
+    def fault_totals(self) -> tuple[int, int]:
+        """Datagrams the injected faults (--loss, --duplicate) dropped and duplicated."""
+        faults = [link.faults for vl in self.links for link in vl if link.faults is not None]
+        return sum(f.dropped for f in faults), sum(f.duplicated for f in faults)
+
     def handler_error(self, ap: Autopilot, msg: Any, exc: Exception) -> None:
         self._handler_errors += 1
         if self._handler_errors <= 3:

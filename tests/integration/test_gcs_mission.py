@@ -1,0 +1,236 @@
+"""The ground station flies the whole linking mission over MAVLink against `link-sim`
+subprocesses on loopback UDP (issue 4's scripted missions): PX4 fleets of 2, 5 and 16, an
+ArduPilot fleet, a vehicle killed in phase 1, 10 % packet loss, a signed mission with an
+unsigned intruder, the preflight error for a missing vehicle, and Ctrl-C leaving every vehicle
+in HOLD.
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.guidance import select_mates
+from gcs.station.autopilots import MASK_VEL_ONLY, MASK_VEL_XY_POS_Z, Px4AutoSubMode, Px4MainMode
+from tests.integration.gcs_fixtures import (
+    LINK_DEMO,
+    LINK_GCS,
+    SPEED,
+    Program,
+    gcs_run,
+    last_heartbeats,
+    px4_mode_of,
+    read_events,
+    read_summary,
+    tlog_messages,
+)
+from tests.integration.sim_fixtures import LINK_SIM, SimProcess, free_udp_range
+
+pytestmark = pytest.mark.integration
+
+#: The simulated latch captures at the paper's delta, as link-demo sets it up.
+CAPTURE = ("--capture-distance", "0.05")
+STATION_SYSID = 255
+FORCE_DISARM = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm even in flight
+
+
+def fleet(count: int, *args: str, **kw: object) -> SimProcess:
+    return SimProcess("--speed", f"{SPEED:g}", *CAPTURE, *args, count=count, **kw)  # type: ignore[arg-type]
+
+
+def assert_linked(out: Path, count: int, phases: int) -> dict[str, object]:
+    summary = read_summary(out)
+    assert summary["linked"] is True, summary.get("abort_reason")
+    assert summary["vehicles"] == list(range(1, count + 1))
+    assert len(summary["phases"]) == phases
+    last = summary["phases"][-1]["pairs"]
+    assert len(last) == 1 and sorted(last[0][0] + last[0][1]) == list(range(1, count + 1))
+    assert summary["collisions"] == 0
+    return summary
+
+
+def test_two_px4_vehicles_link_and_the_tlog_is_readable(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with fleet(2) as sim, gcs_run(sim.gcs_port, 2, out) as gcs:
+        assert gcs.wait(120) == 0, gcs.transcript()
+    summary = assert_linked(out, 2, 1)
+    assert summary["phases"][0]["pairs"] == [[[1], [2]]]
+    assert summary["latches"] == {"physical": 1, "virtual": 0, "refused": 0}
+
+    # pymavlink's own mavlogdump reads the tlog of all traffic, both directions.
+    tlog = out / "telemetry.tlog"
+    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
+                           "HEARTBEAT", str(tlog)], capture_output=True, text=True, timeout=60,
+                          check=False)
+    assert dump.returncode == 0, dump.stderr
+    assert dump.stdout.count("HEARTBEAT") > 10
+    messages = tlog_messages(tlog)
+    setpoints = [m for m in messages if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+    assert len(setpoints) > 100
+    # Always addressed by sysid, never broadcast; PX4: velocity xy with position z.
+    assert {m.target_system for m in setpoints} == {1, 2}
+    assert {m.type_mask for m in setpoints} == {MASK_VEL_XY_POS_Z}
+    gcs_heartbeats = [m for m in messages if m.get_type() == "HEARTBEAT"
+                      and m.get_srcSystem() == STATION_SYSID]
+    assert len(gcs_heartbeats) >= 0.8 * float(summary["wall_time_s"])  # 1 Hz, wall clock
+
+
+def test_five_vehicles_from_a_positions_file_pair_as_algorithm_1(tmp_path: Path) -> None:
+    positions = [[0.0, 0.0], [30.0, 4.0], [6.0, 1.0], [28.0, -9.0], [-15.0, 20.0]]
+    out = tmp_path / "run"
+    with fleet(5, tmp=tmp_path, positions=positions) as sim, gcs_run(sim.gcs_port, 5, out) as gcs:
+        assert gcs.wait(180) == 0, gcs.transcript()
+    summary = assert_linked(out, 5, 3)
+    mates = select_mates(np.array(positions))
+    expected = sorted(sorted([[i + 1], [int(m) + 1]]) for i, m in enumerate(mates) if m > i)
+    assert sorted(sorted(p) for p in summary["phases"][0]["pairs"]) == expected
+    assert summary["phases"][0]["unmated"] == [[int(np.flatnonzero(mates < 0)[0]) + 1]]
+
+
+def test_sixteen_vehicles_link_with_the_demo_command(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    with Program([*LINK_DEMO, "--count", "16", "--seed", "1", "--speed", f"{SPEED:g}",
+                  "--out", str(out)]) as demo:
+        assert demo.wait(300) == 0, demo.transcript()
+    summary = assert_linked(out, 16, 4)
+    for phase in summary["phases"]:
+        assert len(phase["pairs"]) == 16 // 2 ** phase["index"]
+    assert summary["min_nonmate_separation_m"] > 1.0
+    for name in ("fig1_potential_field.png", "fig2_phase_starts.png", "fig3_potentials.png",
+                 "fig4_mate_distances.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert any(line.startswith("figures: ") for line in demo.stdout)
+    assert any(line.startswith("link-sim: stopped") for line in demo.stdout), demo.transcript()
+
+
+def test_four_ardupilot_vehicles_link_in_guided(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with fleet(4, "--autopilot", "ardupilot") as sim, gcs_run(sim.gcs_port, 4, out) as gcs:
+        assert gcs.wait(180) == 0, gcs.transcript()
+    summary = assert_linked(out, 4, 2)
+    assert set(summary["autopilots"].values()) == {"ardupilot"}
+    setpoints = [m for m in tlog_messages(out / "telemetry.tlog")
+                 if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+    # ArduPilot rejects "velocity xy + position z": full velocity, vz from the altitude error.
+    assert {m.type_mask for m in setpoints} == {MASK_VEL_ONLY}
+
+
+def test_a_vehicle_killed_in_phase_1_leaves_the_rest_to_finish(tmp_path: Path) -> None:
+    positions = [[0.0, 0.0], [12.0, 0.0], [0.0, 14.0], [14.0, 16.0]]
+    out = tmp_path / "run"
+    with fleet(3, tmp=tmp_path, positions=positions) as sim:
+        # Vehicle 4 (instance 3) is its own process, so it can die alone.
+        lone = Program([*LINK_SIM, "vehicle", "--instance", "3", "--speed", f"{SPEED:g}",
+                        *CAPTURE, "--positions", str(tmp_path / "positions.json"),
+                        "--gcs-port", str(sim.gcs_port), "--gcs-local-base-port", "0",
+                        "--no-api-links"])
+        with lone, gcs_run(sim.gcs_port, 4, out) as gcs:
+            gcs.wait_line("phase 1/", 120)
+            lone.proc.kill()
+            assert gcs.wait(180) == 0, gcs.transcript()
+    summary = read_summary(out)
+    assert summary["lost_vehicles"] == [4]
+    assert summary["linked"] is True, summary.get("abort_reason")
+    lost = [e for e in read_events(out) if e["event"] == "vehicle_lost"]
+    assert [e["vehicle"] for e in lost] == [4]
+    last = summary["phases"][-1]["pairs"]
+    assert sorted(last[0][0] + last[0][1]) == [1, 2, 3]
+    assert any("lost" in line and "4" in line for line in gcs.stdout), gcs.transcript()
+
+
+def test_a_mission_under_10_percent_packet_loss_links(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with fleet(4, "--loss", "10", "--fault-seed", "3") as sim:
+        with gcs_run(sim.gcs_port, 4, out) as gcs:
+            assert gcs.wait(240) == 0, gcs.transcript()
+        final = sim.stop()
+    assert_linked(out, 4, 2)
+    lost = re.search(r"injected faults: (\d+) datagrams lost", final)
+    assert lost and int(lost.group(1)) > 500, final  # the loss really happened
+    assert read_summary(out)["lost_vehicles"] == []
+
+
+def test_a_missing_vehicle_gives_one_clear_line(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with fleet(2) as sim, gcs_run(sim.gcs_port, 3, out, "--preflight-timeout-s", "20") as gcs:
+        assert gcs.wait(60) == 1, gcs.transcript()
+    assert len(gcs.stderr) == 1, gcs.stderr
+    line = gcs.stderr[0]
+    assert "heard 2 of 3 vehicles" in line and "missing sysid 3" in line, line
+    assert "Traceback" not in gcs.transcript()
+
+
+def test_ctrl_c_mid_phase_leaves_every_vehicle_in_hold(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with fleet(4) as sim, gcs_run(sim.gcs_port, 4, out) as gcs:
+        gcs.wait_line("phase 1/", 120)
+        gcs.signal(signal.SIGINT)
+        assert gcs.wait(60) == 130, gcs.transcript()
+    assert "Traceback" not in gcs.transcript()
+    events = read_events(out)
+    holds = [e for e in events if e["event"] == "hold"]
+    assert holds and "SIGINT" in holds[-1]["reason"], holds
+    # The tlog's last heartbeat of each vehicle, after the station's HOLD commands were acked.
+    beats = last_heartbeats(tlog_messages(out / "telemetry.tlog"))
+    modes = {sysid: px4_mode_of(beats[sysid]) for sysid in (1, 2, 3, 4)}
+    assert set(modes.values()) == {(Px4MainMode.AUTO, Px4AutoSubMode.LOITER)}, modes
+    assert not read_summary(out)["linked"]
+
+
+def test_a_bad_connect_url_is_one_line(tmp_path: Path) -> None:
+    with Program([*LINK_GCS, "run", "--count", "2", "--connect", "tcp://[x",
+                  "--out", str(tmp_path / "run")]) as bad:
+        assert bad.wait(30) == 2
+    assert len(bad.stderr) == 1 and "tcp://[x" in bad.stderr[0], bad.stderr
+
+
+def _intruder_messages(mav: mavlink.MAVLink, sysid: int) -> list[bytes]:
+    """Commands that would wreck the mission if a vehicle obeyed them."""
+    return [
+        mavlink.MAVLink_command_long_message(
+            sysid, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, FORCE_DISARM, 0, 0, 0, 0, 0
+        ).pack(mav),
+        mavlink.MAVLink_command_long_message(
+            sysid, 1, mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav),
+        mavlink.MAVLink_set_position_target_local_ned_message(
+            0, sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, MASK_VEL_ONLY, 0, 0, 0, 8.0, 0, 0,
+            0, 0, 0, 0, 0).pack(mav),
+    ]
+
+
+def test_a_signed_mission_ignores_an_unsigned_intruder(tmp_path: Path) -> None:
+    key = tmp_path / "key.hex"
+    key.write_text("7f" * 32 + "\n")
+    base = free_udp_range(4)  # the vehicles' GCS-link ports, so the intruder can reach them
+    unsigned = mavlink.MAVLink(None, 250, 190)
+    forged = mavlink.MAVLink(None, 251, 190)  # signs with the wrong key
+    forged.signing.secret_key = bytes(32)
+    forged.signing.sign_outgoing = True
+    forged.signing.timestamp = 10**12
+    out = tmp_path / "run"
+    sent = 0
+    with fleet(4, "--signing-key", str(key), "--gcs-local-base-port", str(base)) as sim:
+        with gcs_run(sim.gcs_port, 4, out, "--signing-key", str(key)) as gcs, \
+                socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
+            gcs.wait_line("phase 1/", 120)
+            for _round in range(25):
+                for i in range(4):
+                    for mav in (unsigned, forged):
+                        for datagram in _intruder_messages(mav, i + 1):
+                            intruder.sendto(datagram, ("127.0.0.1", base + i))
+                            sent += 1
+            assert gcs.wait(180) == 0, gcs.transcript()
+        final = sim.stop()
+    summary = assert_linked(out, 4, 2)
+    assert summary["signed"] is True and summary["lost_vehicles"] == []
+    counts = {k: int(v) for k, v in re.findall(r"(unsigned|bad signature) (\d+)", final)}
+    assert counts["unsigned"] >= sent // 2 and counts["bad signature"] >= sent // 2, final
+    assert not [e for e in read_events(out) if e["event"] in ("failsafe", "vehicle_lost")]

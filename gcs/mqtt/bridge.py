@@ -247,6 +247,10 @@ class MqttBridge(contextlib.AbstractAsyncContextManager["MqttBridge"]):
         s.last_error = why
         if self._first is not None and not self._first.done():
             self._first.set_result(exc)
+            if is_auth_refusal(exc):  # entering the edge says it, and stops the station
+                self._reported = why
+                s.failed_attempts += 1
+                return
         if was_connected:
             self.warn(f"mqtt: lost the broker {self.cfg.url} ({why}); the mission goes on, "
                       "reconnecting")

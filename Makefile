@@ -6,7 +6,7 @@ BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed-stamp
 OUT    ?= runs/demo
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean mosquitto
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -21,8 +21,18 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
-test: $(STAMP) lint
+test: $(STAMP) lint mosquitto
 	$(BIN)/python -m pytest
+
+# The MQTT tests start a private broker: Debian's mosquitto, installed when missing (as root on
+# a fresh CI machine, else with sudo).
+mosquitto:
+	@command -v mosquitto >/dev/null 2>&1 || test -x /usr/sbin/mosquitto || { \
+	  if [ "$$(id -u)" -eq 0 ]; then SUDO=; else SUDO=sudo; fi; \
+	  echo "installing mosquitto (the MQTT tests' broker)"; \
+	  $$SUDO apt-get update -qq && \
+	  $$SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+	    mosquitto; }
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py

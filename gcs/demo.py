@@ -107,9 +107,7 @@ def run(args: argparse.Namespace) -> int:
     port = free_udp_port()
     argv = [*sim_command(), "fleet", "--count", str(args.count), "--seed", str(args.seed),
             "--speed", f"{args.speed:g}", "--autopilot", args.autopilot,
-            "--gcs-port", str(port), "--gcs-local-base-port", "0", "--no-api-links",
-            # The paper links a pair at delta: the simulated latch captures at the same distance.
-            "--capture-distance", f"{args.delta_m:g}"]
+            "--gcs-port", str(port), "--gcs-local-base-port", "0", "--no-api-links"]
     if args.positions is not None:
         argv += ["--positions", str(args.positions)]
     if args.loss:

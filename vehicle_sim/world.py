@@ -12,8 +12,9 @@ and at most once per tick. Vehicle row k is instance first_instance + k, sysid i
 Latches (MAV_CMD_USER_1, see docs/mavlink.md): a vehicle arms its latch towards a mate; the
 latch engages as soon as the two come within the capture distance (checked as the closest
 approach over each tick, so a fast pass is not missed), and the two rigid groups merge in the
-vehicle model. Collisions: two vehicles of different rigid groups closer than the collision
-radius, unless a latch is armed between their groups.
+vehicle model; an "approach" latch only announces the mate (no engagement yet). Collisions: two
+vehicles of different rigid groups closer than the collision radius, unless a latch is armed,
+or an approach announced, between their groups.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import numpy as np
 import pymap3d
 from numpy.typing import NDArray
 
-from vehicle_sim.autopilot.core import Autopilot, AutopilotConfig, VehicleState
+from vehicle_sim.autopilot.core import Autopilot, AutopilotConfig, LatchAction, VehicleState
 from vehicle_sim.autopilot.modes import Personality
 from vehicle_sim.dynamics import FleetCommand, QuadrotorFleet, VehicleParams
 
@@ -124,6 +125,7 @@ class World:
         )
         self._geo: FloatArray | None = None
         self.latch_armed: dict[int, int] = {}  # row -> mate row
+        self.latch_approach: dict[int, int] = {}  # row -> mate row (exempt, not engaging)
         self._contacts: set[tuple[int, int]] = set()
         self.collisions = 0
         self.events: list[WorldEvent] = []
@@ -226,36 +228,45 @@ class World:
     def latch_leader_sysid(self, row: int) -> int:
         return self.sysid(min(self.group_rows(row)))
 
-    def latch_command(self, row: int, mate_sysid: int, arm: bool) -> tuple[bool, str]:
-        """Arm (or release) the latch of vehicle `row` towards a mate; (accepted, text)."""
+    def latch_command(self, row: int, mate_sysid: int,
+                      action: LatchAction) -> tuple[bool, str]:
+        """Arm, approach or release the latch of vehicle `row` towards a mate;
+        (accepted, text)."""
         mate = self.row_of(mate_sysid)
         if mate is None or mate == row:
             return False, f"Latch: no mate vehicle {mate_sysid} in this world"
-        if not arm:
-            self.latch_armed.pop(row, None)
-            if len(self.group_rows(row)) > 1:
-                old = self.group_rows(row)
-                self.fleet.release(row)
-                # A released vehicle starts beside its former mates: that is no collision
-                # until they have separated (and meet again).
-                for k in old:
-                    if k != row:
-                        self._contacts.add((min(row, k), max(row, k)))
-                self._record("release", row, mate, 0.0, "released")
-                for k in old:
-                    leader = self.latch_leader_sysid(k)
-                    text = "Latch released" if k == row else ""
-                    self.autopilots[k].on_latch_change(leader, text)
-                return True, ""
-            return True, "Latch disarmed"
+        if action is LatchAction.RELEASE:
+            return self._release(row, mate)
         if self.fleet.group[row] == self.fleet.group[mate]:
             return True, f"Latch: already latched to {mate_sysid}"
+        if action is LatchAction.APPROACH:
+            self.latch_approach[row] = mate
+            return True, f"Latch: {mate_sysid} approaching"
         self.latch_armed[row] = mate
         d = float(np.linalg.norm(self.fleet.pos_ned_m[row] - self.fleet.pos_ned_m[mate]))
         if d <= self.cfg.capture_distance_m:
             self._engage(row, mate, d)
             return True, ""
         return True, f"Latch armed towards {mate_sysid}"
+
+    def _release(self, row: int, mate: int) -> tuple[bool, str]:
+        self.latch_armed.pop(row, None)
+        self.latch_approach.pop(row, None)
+        if len(self.group_rows(row)) > 1:
+            old = self.group_rows(row)
+            self.fleet.release(row)
+            # A released vehicle starts beside its former mates: that is no collision
+            # until they have separated (and meet again).
+            for k in old:
+                if k != row:
+                    self._contacts.add((min(row, k), max(row, k)))
+            self._record("release", row, mate, 0.0, "released")
+            for k in old:
+                leader = self.latch_leader_sysid(k)
+                text = "Latch released" if k == row else ""
+                self.autopilots[k].on_latch_change(leader, text)
+            return True, ""
+        return True, "Latch disarmed"
 
     def _check_latches(self, prev: FloatArray) -> None:
         cur = self.fleet.pos_ned_m
@@ -275,8 +286,9 @@ class World:
     def _engage(self, a: int, b: int, distance_m: float) -> None:
         self.fleet.latch(a, b)
         group = self.group_rows(a)
-        for k in [k for k, m in self.latch_armed.items() if k in group and m in group]:
-            del self.latch_armed[k]
+        for table in (self.latch_armed, self.latch_approach):
+            for k in [k for k, m in table.items() if k in group and m in group]:
+                del table[k]
         leader = self.sysid(min(group))
         sa, sb = self.sysid(a), self.sysid(b)
         self._record("latch", a, b, distance_m, f"group of {len(group)}, leader {leader}")
@@ -293,7 +305,7 @@ class World:
     def _exempt_groups(self) -> set[tuple[int, int]]:
         g = self.fleet.group
         pairs: set[tuple[int, int]] = set()
-        for a, b in self.latch_armed.items():
+        for a, b in [*self.latch_armed.items(), *self.latch_approach.items()]:
             ga, gb = int(g[a]), int(g[b])
             pairs.add((ga, gb))
             pairs.add((gb, ga))
@@ -315,7 +327,8 @@ class World:
         dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
         near = np.argwhere(np.triu(dist < release, k=1))
         group = self.fleet.group
-        exempt = self._exempt_groups() if self.latch_armed else set()
+        exempt = (self._exempt_groups() if self.latch_armed or self.latch_approach
+                  else set())
         still: set[tuple[int, int]] = set()
         for i, j in near.tolist():
             if group[i] == group[j]:

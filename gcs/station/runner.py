@@ -39,13 +39,15 @@ from gcs.mission.controller import TickSample
 from gcs.station.autopilots import Autopilot, offboard_mode
 from gcs.station.commands import CommandError, result_name
 from gcs.station.frame import CommonFrame
-from gcs.station.station import Station
+from gcs.station.station import LatchAction, Station
 from gcs.station.vehicles import GPS_3D_FIX, VehicleTrack
 
 #: ArduCopter's climb-rate loop from the altitude error (it rejects "velocity xy + position z").
 ARDUPILOT_ALT_GAIN_1_S = 1.0
 ARDUPILOT_MAX_VD_M_S = 1.5
 ORIGIN_SAMPLES = 10
+#: After the last link, how long (simulated s) to wait for the vehicles' LATCH reports.
+LATCH_REPORT_WAIT_S = 0.5
 
 
 class StationState(enum.Enum):
@@ -135,7 +137,9 @@ class MissionRunner:
         self.land_requested = False
         self.mission_t0_s = 0.0
         self.missed_ticks = 0
-        self.latches = {"physical": 0, "virtual": 0, "refused": 0}
+        #: physical: engaged; virtual: no latch (UNSUPPORTED), flown as one; refused: the latch
+        #: answered otherwise; unengaged: armed at delta, members beyond the capture distance.
+        self.latches = {"physical": 0, "virtual": 0, "refused": 0, "unengaged": 0}
         self._latch_tasks: set[asyncio.Task[None]] = set()
         Pair = tuple[tuple[int, ...], tuple[int, ...]]
         self._armed: dict[Pair, tuple[VehicleTrack, VehicleTrack]] = {}
@@ -469,19 +473,18 @@ class MissionRunner:
                     continue
                 last_pos[k] = self._common_ned(t)[:2]
                 fresh[k] = now - t.local_fix.received_s <= cfg.stale_s
-            self._confirm_latches(now)
+            self._confirm_latches()
             out = ctrl.tick(now, last_pos)
             for event in out.events:
                 self._record(event)
             if out.sample is not None:
                 self.samples.append(out.sample)
-            for event in out.events:
+            for event in out.events:  # mates announced: their meeting is no collision
                 if event.kind is EventKind.PHASE_STARTED:
                     for a, b in event.details["pairs"]:
-                        self._start_latch(tuple(a), tuple(b), last_pos)
-            for a, b in out.latch_requests:  # within delta: re-arm if not engaged yet
-                if (a, b) not in self._engaged:
-                    self._start_latch(a, b, last_pos)
+                        self._start_latch(tuple(a), tuple(b), last_pos, LatchAction.APPROACH)
+            for a, b in out.latch_requests:  # linked within delta: latch them physically
+                self._start_latch(a, b, last_pos, LatchAction.ARM)
             if ctrl.finished:
                 break
             for k, t in enumerate(self.fleet):
@@ -500,8 +503,18 @@ class MissionRunner:
             if now >= next_progress:
                 next_progress = now + cfg.progress_every_s
                 self.say(self._progress_line(now, out.sample))
-        if self._latch_tasks:
-            await asyncio.wait(self._latch_tasks, timeout=2.0 / cfg.speed + 1.0)
+        # The last latches' answers and reports, with hold setpoints streaming meanwhile.
+        stream = asyncio.create_task(self._stream_hold_until_cancelled())
+        try:
+            if self._latch_tasks:
+                await asyncio.wait(self._latch_tasks, timeout=2.0 / cfg.speed + 1.0)
+            await clock.sleep(LATCH_REPORT_WAIT_S)
+            self._confirm_latches()
+        finally:
+            stream.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await stream
+        self.latches["unengaged"] = len(set(self._armed) - self._engaged)
 
     def _watch_links(self, now: float) -> None:
         assert self.controller is not None
@@ -535,12 +548,16 @@ class MissionRunner:
                 f"{dists} | {len(self.fleet) - lost} connected, {lost} lost")
 
     def _start_latch(
-        self, a: tuple[int, ...], b: tuple[int, ...], pos: NDArray[np.float64]
+        self, a: tuple[int, ...], b: tuple[int, ...], pos: NDArray[np.float64],
+        action: LatchAction,
     ) -> None:
-        """Arm the latch of the two closest members of a pair's ensembles, each towards the
-        other: it engages by itself within the vehicle's capture distance, and an armed pair
-        is not a collision (docs/mavlink.md). Vehicles that answered UNSUPPORTED once are
-        flown as a virtual link and not asked again."""
+        """Send the latch command to the two closest members of a pair's ensembles, each
+        towards the other (docs/mavlink.md): APPROACH when the phase pairs them (their meeting
+        is then no collision), ARM once the pair is within delta (it engages within the
+        vehicle's capture distance, at once if already there). Engaging only at delta keeps
+        the paper's rule: ensembles link when their centroids are within delta, which a rigid
+        latch made earlier, at the closest members' capture distance, would freeze short of.
+        Vehicles that answered UNSUPPORTED once are flown as a virtual link, not asked again."""
         pair = (a, b)
         if pair in self._virtual or pair in self._engaged:
             return
@@ -552,18 +569,22 @@ class MissionRunner:
         va, vb = min(((x, y) for x in members_a for y in members_b),
                      key=lambda xy: float(np.hypot(*(pos[by_id[xy[0]]] - pos[by_id[xy[1]]]))))
         ta, tb = self.fleet[by_id[va]], self.fleet[by_id[vb]]
-        self._armed[pair] = (ta, tb)
-        task = asyncio.create_task(self._latch(ta, tb, pair))
+        if action is LatchAction.ARM:
+            self._armed[pair] = (ta, tb)
+        task = asyncio.create_task(self._latch(ta, tb, pair, action))
         self._latch_tasks.add(task)
         task.add_done_callback(self._latch_tasks.discard)
 
     async def _latch(self, ta: VehicleTrack, tb: VehicleTrack,
-                     pair: tuple[tuple[int, ...], tuple[int, ...]]) -> None:
+                     pair: tuple[tuple[int, ...], tuple[int, ...]],
+                     action: LatchAction) -> None:
         ensembles = [list(pair[0]), list(pair[1])]
         try:
-            results = await asyncio.gather(self.station.latch(ta.key, tb.sysid),
-                                           self.station.latch(tb.key, ta.sysid))
+            results = await asyncio.gather(self.station.latch(ta.key, tb.sysid, action),
+                                           self.station.latch(tb.key, ta.sysid, action))
         except CommandError as exc:
+            if action is LatchAction.APPROACH:
+                return  # the ARM at delta reports it
             self.latches["refused"] += 1
             self.emit(EventKind.VIRTUAL_LINK, pair=ensembles, reason=str(exc))
             return
@@ -572,14 +593,15 @@ class MissionRunner:
             self.latches["virtual"] += 1
             self.emit(EventKind.VIRTUAL_LINK, pair=ensembles,
                       reason="no physical latch (UNSUPPORTED): the pair flies one command")
+        elif action is LatchAction.APPROACH:
+            return  # a refusal is reported by the ARM at delta
         elif any(r != mavlink.MAV_RESULT_ACCEPTED for r in results):
             self.latches["refused"] += 1
             self.emit(EventKind.VIRTUAL_LINK, pair=ensembles, reason="latch answered "
                       + "/".join(result_name(r) for r in results))
 
-    def _confirm_latches(self, now: float) -> None:
-        """A latch report that puts both armed vehicles in one rigid group links the pair."""
-        assert self.controller is not None
+    def _confirm_latches(self) -> None:
+        """A latch report that puts both armed vehicles in one rigid group: engaged."""
         for pair, (ta, tb) in list(self._armed.items()):
             if pair in self._engaged or ta.latch_group_sysid is None:
                 continue
@@ -588,8 +610,6 @@ class MissionRunner:
                 self.latches["physical"] += 1
                 self.emit(EventKind.LATCH_ENGAGED, pair=[list(pair[0]), list(pair[1])],
                           vehicles=[ta.vehicle_id, tb.vehicle_id])
-                for event in self.controller.report_linked(now, pair[0], pair[1]):
-                    self._record(event)
 
     # --- the end ----------------------------------------------------------------------------
     async def hold_all(self, reason: str) -> None:

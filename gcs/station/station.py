@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import enum
 import math
 import time
 from collections.abc import Sequence
@@ -30,8 +31,16 @@ from gcs.station.autopilots import (
 from gcs.station.commands import CommandClient
 from gcs.station.vehicles import VehicleTable, VehicleTrack
 
-#: The project's latch command (docs/mavlink.md): param1 = mate sysid, param2 = 1 latch, 0 release.
+#: The project's latch command (docs/mavlink.md): param1 = mate sysid, param2 = LatchAction.
 MAV_CMD_LINK_LATCH = mavlink.MAV_CMD_USER_1
+
+
+class LatchAction(enum.IntEnum):
+    """param2 of the latch command (docs/mavlink.md)."""
+
+    RELEASE = 0
+    ARM = 1  # engage within the capture distance, at once if already within it
+    APPROACH = 2  # the mate is coming: not a collision, but no engagement yet
 
 
 #: COMMAND_LONG retry interval, simulated seconds, and its floor in wall seconds (loopback and
@@ -187,10 +196,12 @@ class Station:
         nan = math.nan
         await self.commands.send(track.key, mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
 
-    async def latch(self, key: VehicleKey, mate_sysid: int) -> int:
-        """Ask for the physical latch; returns the MAV_RESULT (UNSUPPORTED: no latch)."""
+    async def latch(self, key: VehicleKey, mate_sysid: int,
+                    action: LatchAction = LatchAction.ARM) -> int:
+        """Announce the mate or arm the physical latch; returns the MAV_RESULT
+        (UNSUPPORTED: no latch)."""
         return await self.commands.send(
-            key, MAV_CMD_LINK_LATCH, mate_sysid, 1,
+            key, MAV_CMD_LINK_LATCH, mate_sysid, int(action),
             accept=(mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_UNSUPPORTED,
                     mavlink.MAV_RESULT_TEMPORARILY_REJECTED, mavlink.MAV_RESULT_DENIED),
         )

@@ -36,14 +36,12 @@ from tests.integration.sim_fixtures import LINK_SIM, SimProcess, free_udp_range
 
 pytestmark = pytest.mark.integration
 
-#: The simulated latch captures at the paper's delta, as link-demo sets it up.
-CAPTURE = ("--capture-distance", "0.05")
 STATION_SYSID = 255
 FORCE_DISARM = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm even in flight
 
 
 def fleet(count: int, *args: str, **kw: object) -> SimProcess:
-    return SimProcess("--speed", f"{SPEED:g}", *CAPTURE, *args, count=count, **kw)  # type: ignore[arg-type]
+    return SimProcess("--speed", f"{SPEED:g}", *args, count=count, **kw)  # type: ignore[arg-type]
 
 
 def assert_linked(out: Path, count: int, phases: int) -> dict[str, object]:
@@ -63,7 +61,7 @@ def test_two_px4_vehicles_link_and_the_tlog_is_readable(tmp_path: Path) -> None:
         assert gcs.wait(120) == 0, gcs.transcript()
     summary = assert_linked(out, 2, 1)
     assert summary["phases"][0]["pairs"] == [[[1], [2]]]
-    assert summary["latches"] == {"physical": 1, "virtual": 0, "refused": 0}
+    assert summary["latches"] == {"physical": 1, "virtual": 0, "refused": 0, "unengaged": 0}
 
     # pymavlink's own mavlogdump reads the tlog of all traffic, both directions.
     tlog = out / "telemetry.tlog"
@@ -103,6 +101,10 @@ def test_sixteen_vehicles_link_with_the_demo_command(tmp_path: Path) -> None:
     summary = assert_linked(out, 16, 4)
     for phase in summary["phases"]:
         assert len(phase["pairs"]) == 16 // 2 ** phase["index"]
+    # Every link is physical: latched at delta (centroids), within the 0.10 m capture distance.
+    assert summary["latches"] == {"physical": 15, "virtual": 0, "refused": 0, "unengaged": 0}
+    linked = [e for e in read_events(out) if e["event"] == "pair_linked"]
+    assert len(linked) == 15 and max(e["distance_m"] for e in linked) <= 0.05
     assert summary["min_nonmate_separation_m"] > 1.0
     for name in ("fig1_potential_field.png", "fig2_phase_starts.png", "fig3_potentials.png",
                  "fig4_mate_distances.png"):
@@ -129,7 +131,7 @@ def test_a_vehicle_killed_in_phase_1_leaves_the_rest_to_finish(tmp_path: Path) -
     with fleet(3, tmp=tmp_path, positions=positions) as sim:
         # Vehicle 4 (instance 3) is its own process, so it can die alone.
         lone = Program([*LINK_SIM, "vehicle", "--instance", "3", "--speed", f"{SPEED:g}",
-                        *CAPTURE, "--positions", str(tmp_path / "positions.json"),
+                        "--positions", str(tmp_path / "positions.json"),
                         "--gcs-port", str(sim.gcs_port), "--gcs-local-base-port", "0",
                         "--no-api-links"])
         with lone, gcs_run(sim.gcs_port, 4, out) as gcs:

@@ -9,7 +9,7 @@ import pymap3d
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.core import MAV_CMD_LATCH
+from vehicle_sim.autopilot.core import MAV_CMD_LATCH, LatchAction
 from vehicle_sim.loopback import LoopbackGcs
 from vehicle_sim.world import CollisionAction, World, WorldConfig
 
@@ -49,9 +49,30 @@ def test_latch_command_is_validated() -> None:
     assert g.command(1, MAV_CMD_LATCH, 99, 1) == DENIED  # no such mate
     assert g.command(1, MAV_CMD_LATCH, 1, 1) == DENIED  # itself
     assert g.command(1, MAV_CMD_LATCH, 2, 0.5) == DENIED  # bad param2
+    assert g.command(1, MAV_CMD_LATCH, 2, 3) == DENIED
     assert g.command(1, MAV_CMD_LATCH, math.nan, 1) == DENIED
     assert g.command(1, MAV_CMD_LATCH, 2, 1) == ACCEPTED
     assert g.world.latch_armed == {0: 1}
+
+
+def test_an_approach_is_no_collision_and_does_not_engage_until_armed() -> None:
+    g, _ = make([[0, 0], [0, 3]])
+    hold = {1: (0.0, 0.0, 0.0), 2: (0.0, 0.0, 0.0)}
+    fly_offboard(g, hold)
+    assert g.command(1, MAV_CMD_LATCH, 2, LatchAction.APPROACH) == ACCEPTED
+    approach = {1: (0.0, 0.5, 0.0), 2: (0.0, 0.0, 0.0)}
+    fleet = g.world.fleet
+    g.run(9.0, each_tick=lambda: stream(g, approach))  # 3 m at 0.5 m/s: they pass each other
+    gap = np.linalg.norm(fleet.pos_ned_m[1] - fleet.pos_ned_m[0])
+    assert fleet.group[0] != fleet.group[1]  # no engagement on an approach ...
+    assert g.world.collisions == 0  # ... and their meeting is no collision
+    assert gap > 0.3
+    assert g.world.latch_approach == {0: 1}
+    # Armed beyond the capture distance: it waits (engagement is the other test's subject).
+    assert g.command(1, MAV_CMD_LATCH, 2, LatchAction.ARM) == ACCEPTED
+    assert fleet.group[0] != fleet.group[1] and g.world.latch_armed == {0: 1}
+    assert g.command(1, MAV_CMD_LATCH, 2, LatchAction.RELEASE) == ACCEPTED
+    assert g.world.latch_approach == {} and g.world.latch_armed == {}
 
 
 def test_latch_engages_within_capture_distance_and_the_pair_moves_as_one() -> None:

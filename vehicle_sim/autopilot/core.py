@@ -14,6 +14,7 @@ EKF origin, as on a real PX4).
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -46,6 +47,14 @@ CONTROL_RATE_HZ = 50.0
 FORCE_ARM_MAGIC = 21196
 #: The project's latch command (docs/mavlink.md): MAV_CMD_USER_1.
 MAV_CMD_LATCH = mavlink.MAV_CMD_USER_1
+
+
+class LatchAction(enum.IntEnum):
+    """param2 of the latch command (docs/mavlink.md)."""
+
+    RELEASE = 0  # leave the rigid group, disarm the latch
+    ARM = 1  # engage within the capture distance (at once if already within it)
+    APPROACH = 2  # the mate is coming: no collision between the two groups, no engagement yet
 #: NAMED_VALUE_INT name of the latch report.
 LATCH_REPORT_NAME = "LATCH"
 #: PX4 streams setpoints must beat (s): a gap longer than this breaks the >2 Hz stream.
@@ -92,7 +101,8 @@ class Result(int, Enum):
 class WorldAccess(Protocol):
     """What an autopilot asks of the world that simulates it."""
 
-    def latch_command(self, row: int, mate_sysid: int, arm: bool) -> tuple[bool, str]: ...
+    def latch_command(self, row: int, mate_sysid: int,
+                      action: LatchAction) -> tuple[bool, str]: ...
 
     def latch_leader_sysid(self, row: int) -> int: ...
 
@@ -491,11 +501,11 @@ class Autopilot:
 
     def _cmd_latch(self, cmd: Command) -> Result:
         mate, action = cmd.params[0], cmd.params[1]
-        if not (math.isfinite(mate) and math.isfinite(action)) or action not in (0.0, 1.0):
+        if not (math.isfinite(mate) and math.isfinite(action)) or action not in (0.0, 1.0, 2.0):
             return Result.DENIED
         if mate != int(mate) or not 1 <= mate <= 254:
             return Result.DENIED
-        ok, text = self.world.latch_command(self.row, int(mate), action == 1.0)
+        ok, text = self.world.latch_command(self.row, int(mate), LatchAction(int(action)))
         if text:
             self.statustext(mavlink.MAV_SEVERITY_INFO if ok else mavlink.MAV_SEVERITY_WARNING,
                             text)

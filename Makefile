@@ -14,8 +14,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# The paper's 16 vehicles: a link-sim fleet subprocess and the ground station over loopback UDP.
 demo: $(STAMP)
-	$(BIN)/link-gcs simulate --count 16 --seed 1 --out $(OUT)
+	$(BIN)/link-demo --count 16 --seed 1 --out $(OUT)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

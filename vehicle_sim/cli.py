@@ -178,7 +178,8 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
         raise UsageError(
             f"{count} vehicles from instance {first} need sysids {first + 1}-{first + count}, "
             f"but MAVLink sysids stop at {MAX_SYSID} on one network: run several fleets, each "
-            "with its own --gcs-port and --first-instance"
+            "its own network (its own --gcs-port, sysids from 1 again) and give link-gcs one "
+            "--connect per network"
         )
     personality = Personality(args.autopilot)
     try:

@@ -569,6 +569,14 @@ class MissionRunner:
         va, vb = min(((x, y) for x in members_a for y in members_b),
                      key=lambda xy: float(np.hypot(*(pos[by_id[xy[0]]] - pos[by_id[xy[1]]]))))
         ta, tb = self.fleet[by_id[va]], self.fleet[by_id[vb]]
+        if ta.key[0] != tb.key[0]:  # a sysid means nothing on the other network
+            if action is LatchAction.ARM:
+                self._virtual.add(pair)
+                self.latches["virtual"] += 1
+                self.emit(EventKind.VIRTUAL_LINK, pair=[list(a), list(b)],
+                          reason=f"{ta.name} and {tb.name} are on different networks: "
+                          "no physical latch, the pair flies one command")
+            return
         if action is LatchAction.ARM:
             self._armed[pair] = (ta, tb)
         task = asyncio.create_task(self._latch(ta, tb, pair, action))
@@ -605,7 +613,8 @@ class MissionRunner:
         for pair, (ta, tb) in list(self._armed.items()):
             if pair in self._engaged or ta.latch_group_sysid is None:
                 continue
-            if ta.latch_group_sysid == tb.latch_group_sysid:
+            # A group is named by its lowest sysid: compare within one network only.
+            if ta.key[0] == tb.key[0] and ta.latch_group_sysid == tb.latch_group_sysid:
                 self._engaged.add(pair)
                 self.latches["physical"] += 1
                 self.emit(EventKind.LATCH_ENGAGED, pair=[list(pair[0]), list(pair[1])],

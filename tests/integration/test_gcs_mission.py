@@ -236,3 +236,24 @@ def test_a_signed_mission_ignores_an_unsigned_intruder(tmp_path: Path) -> None:
     counts = {k: int(v) for k, v in re.findall(r"(unsigned|bad signature) (\d+)", final)}
     assert counts["unsigned"] >= sent // 2 and counts["bad signature"] >= sent // 2, final
     assert not [e for e in read_events(out) if e["event"] in ("failsafe", "vehicle_lost")]
+
+
+def test_two_networks_fly_as_one_fleet_addressed_by_network_and_sysid(tmp_path: Path) -> None:
+    """Past 254 vehicles: several fleets, each its own network with sysids from 1 again."""
+    out = tmp_path / "run"
+    with fleet(3, "--seed", "1") as net0, fleet(3, "--seed", "2") as net1, Program(
+        [*LINK_GCS, "run", "--count", "6", "--speed", f"{SPEED:g}", "--out", str(out),
+         "--no-figures", "--connect", f"udpin://127.0.0.1:{net0.gcs_port}",
+         "--connect", f"udpin://127.0.0.1:{net1.gcs_port}"]) as gcs:
+        assert gcs.wait(240) == 0, gcs.transcript()
+    summary = read_summary(out)
+    assert summary["linked"] is True, summary.get("abort_reason")
+    assert summary["vehicles"] == [1, 2, 3, 1001, 1002, 1003]
+    assert len(summary["phases"]) == 3
+    # A sysid names a vehicle on its own network only: a pair whose closest members are on
+    # different networks is flown as a virtual link, no latch command is sent across.
+    latches = summary["latches"]
+    assert latches["refused"] == 0 and latches["unengaged"] == 0, latches
+    assert latches["physical"] >= 1 and latches["virtual"] >= 1, latches
+    assert latches["physical"] + latches["virtual"] == 5, latches
+    assert summary["collisions"] == 0

@@ -176,7 +176,8 @@ def fly_over_mavlink(cfg: RunConfig, args: argparse.Namespace) -> int:
     wall0 = time.perf_counter()
     mqtt = mqtt_edge_from(args)
     if not args.quiet:
-        print(f"{PROG} run: waiting for {cfg.count} vehicles on "
+        verb = getattr(args, "command", None) or "run"
+        print(f"{PROG} {verb}: waiting for {cfg.count} vehicles on "
               f"{', '.join(map(str, cfg.endpoints))}", flush=True)
     try:
         result = asyncio.run(run_mission(cfg, progress_printer(args.quiet, _say),

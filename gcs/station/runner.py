@@ -135,6 +135,8 @@ class MissionRunner:
             self.start_event.set()
         self.paused_since_s: float | None = None
         self.land_requested = False
+        self._land_decided = False  # past the point where a land request is still honoured
+        self.signalled = False  # Ctrl-C or SIGTERM (exit 130), not an operator's abort
         self.mission_t0_s = 0.0
         self.missed_ticks = 0
         #: physical: engaged; virtual: no latch (UNSUPPORTED), flown as one; refused: the latch
@@ -204,6 +206,8 @@ class MissionRunner:
             return f"cannot land now (state {self.state.value})"
         if self.state in (StationState.CONNECTING, StationState.PREFLIGHT, StationState.READY):
             return f"the vehicles are not flying (state {self.state.value})"
+        if self._land_decided:
+            return f"the mission is over (state {self.state.value}): land from the vehicles' GCS"
         self.land_requested = True
         if self.state in (StationState.LINKING, StationState.PAUSED, StationState.TAKING_OFF):
             self.request_abort("land from the operator")
@@ -666,6 +670,7 @@ class MissionRunner:
             else:
                 error = ctrl.abort_reason
                 await self.hold_all(f"mission aborted: {error}")
+            self._land_decided = True
             if self.cfg.land or self.land_requested:
                 self.state = StationState.LANDING
                 await self.land_all()
@@ -710,6 +715,7 @@ def install_signal_handlers(runner: MissionRunner, task: asyncio.Task[Any]) -> N
     loop = asyncio.get_running_loop()
 
     def on_signal(signame: str) -> None:
+        runner.signalled = True
         if runner.abort_requested is None and runner.controller is not None:
             runner.request_abort(f"{signame} from the operator")
         else:
@@ -750,7 +756,7 @@ async def run_mission(
             except asyncio.CancelledError:
                 result = runner.result("interrupted")
                 result.interrupted = True
-            if runner.abort_requested is not None:
+            if runner.signalled:
                 result.interrupted = True
             return result
     finally:

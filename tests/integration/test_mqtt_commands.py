@@ -99,7 +99,7 @@ def test_pause_resume_abort_mid_phase_leaves_every_vehicle_in_hold(broker: Mosqu
                 r = watcher.result_for("a1")
                 assert r["ok"] is True and r["error"] is None
                 rc = station.finish()
-                assert rc != 0, station.transcript()  # an aborted mission is not a success
+                assert rc == 1, station.transcript()  # aborted, not linked: exit 1, not 130
             # after the station has gone: each vehicle's next heartbeat says HOLD, armed
             ended = time.monotonic()
             for i, obs in enumerate(observers, start=1):

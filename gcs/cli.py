@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import math
 import os
 import sys
@@ -36,13 +37,14 @@ from gcs.report.console import progress_printer
 from gcs.report.rundir import (
     RunData,
     RunDirError,
+    build_failed_summary,
     build_summary,
     load_run_dir,
     write_run_dir,
 )
 from gcs.sim import InProcessConfig, PositionsError, load_positions, random_positions
 from gcs.sim.inprocess import run_inprocess
-from gcs.station.runner import RunConfig, run_mission
+from gcs.station.runner import Edge, RunConfig, run_mission
 
 PROG = "link-gcs"
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -171,7 +173,8 @@ def mqtt_edge_from(args: argparse.Namespace) -> MqttEdge | None:
     return MqttEdge(cfg, say=(lambda _t: None) if args.quiet else _say, warn=_warn)
 
 
-def fly_over_mavlink(cfg: RunConfig, args: argparse.Namespace) -> int:
+def fly_over_mavlink(cfg: RunConfig, args: argparse.Namespace,
+                     extra_edges: Sequence[Edge] = ()) -> int:
     """Run the mission, write the run directory, print the outcome; the exit status."""
     wall0 = time.perf_counter()
     mqtt = mqtt_edge_from(args)
@@ -182,18 +185,26 @@ def fly_over_mavlink(cfg: RunConfig, args: argparse.Namespace) -> int:
     try:
         result = asyncio.run(run_mission(cfg, progress_printer(args.quiet, _say),
                                          None if args.quiet else _say,
-                                         edges=[mqtt] if mqtt is not None else []))
+                                         edges=[*extra_edges, *([mqtt] if mqtt else [])]))
     except LinkError as exc:
         raise UserError(str(exc)) from None
     except MqttRefusedError as exc:
         raise UserError(str(exc)) from None
     wall = time.perf_counter() - wall0
-    if result.controller is None:
-        print(f"{PROG}: {result.error}", file=sys.stderr, flush=True)
-        return EXIT_INTERRUPTED if result.interrupted else EXIT_FAILED
     meta = {**result.meta, "wall_time_s": round(wall, 3)}
     if mqtt is not None:
         meta["mqtt"] = mqtt.summary()
+    if result.controller is None:  # over before the linking phases: say why, keep the record
+        error = result.error or "interrupted"
+        vehicles = [int(v) for v in result.meta.get("autopilots", {})]
+        with contextlib.suppress(RunDirError):
+            write_run_dir(cfg.out_dir, build_failed_summary(vehicles, result.events, error,
+                                                            meta), result.events, [])
+            if not args.quiet:
+                print(f"run directory: {cfg.out_dir} (summary.json, events.jsonl, "
+                      "telemetry.tlog)", flush=True)
+        print(f"{PROG}: {error}", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED if result.interrupted else EXIT_FAILED
     summary = write_outputs(cfg.out_dir, result.controller, result.events, result.samples,
                             result.total_time_s, meta=meta, figures=not args.no_figures)
     if result.error and summary["linked"]:

@@ -1,13 +1,16 @@
 """`link-demo`: a simulated fleet and the ground station over real UDP on loopback, one command.
 
-It starts `link-sim fleet` as a real subprocess (GCS link only, on a free loopback port),
-waits for its ready line, flies the linking mission with `link-gcs run`'s code against it,
-writes the run directory with its figures, prints where they are and stops the fleet.
+Once the station listens on a free loopback port, it starts `link-sim fleet` as a real
+subprocess (GCS links only) sending there, waits for its ready line, flies the linking mission
+with `link-gcs run`'s code against it, stops the fleet, writes the run directory with its
+figures and prints where they are.
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
+import contextlib
 import shutil
 import signal
 import socket
@@ -15,11 +18,12 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import AsyncIterator, Callable, Sequence
 from pathlib import Path
 
 from gcs import cli
 from gcs.link.urls import Endpoint, LinkMode
+from gcs.station.runner import Edge, MissionRunner
 
 PROG = "link-demo"
 #: 10x real time: the paper's 16 vehicles link in ~100 simulated seconds, ~15 s of wall time.
@@ -50,7 +54,8 @@ class Fleet:
         self.proc: subprocess.Popen[str] | None = None
         self.lines: list[str] = []
 
-    def start(self) -> None:
+    async def start(self) -> None:
+        """Start it and wait (without blocking the event loop) for its ready line."""
         self.proc = subprocess.Popen(
             self.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             start_new_session=True,
@@ -66,10 +71,28 @@ class Fleet:
             ready.set()
 
         threading.Thread(target=pump, daemon=True).start()
-        if not ready.wait(READY_TIMEOUT_S) or self.proc.poll() is not None:
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while not ready.is_set() and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        if not ready.is_set() or self.proc.poll() is not None:
             last = self.lines[-1] if self.lines else "no output"
             self.stop()
             raise cli.UserError(f"link-sim fleet did not start: {last}")
+
+    def edge(self, say: Callable[[str], None]) -> Edge:
+        """The fleet as an edge of the mission: started once the station is listening (so
+        that no vehicle socket can take the station's port first), stopped when it ends."""
+
+        @contextlib.asynccontextmanager
+        async def running(_runner: MissionRunner) -> AsyncIterator[None]:
+            try:
+                await self.start()
+                say(self.lines[-1])
+                yield
+            finally:
+                self.stop()
+
+        return running
 
     def stop(self) -> None:
         if self.proc is None or self.proc.poll() is not None:
@@ -121,11 +144,9 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"{PROG}: starting {args.count} simulated {args.autopilot.upper()} vehicles "
               f"at {args.speed:g}x (GCS link on udp 127.0.0.1:{port})", flush=True)
-    fleet.start()
+    say = (lambda _text: None) if args.quiet else (lambda text: print(text, flush=True))
     try:
-        if not args.quiet:
-            print(fleet.lines[-1], flush=True)
-        status = cli.fly_over_mavlink(cfg, args)
+        status = cli.fly_over_mavlink(cfg, args, extra_edges=[fleet.edge(say)])
     finally:
         fleet.stop()
     if not args.quiet and fleet.lines:

@@ -53,6 +53,27 @@ def _same(protocol: _Protocol) -> _Protocol:
     return protocol
 
 
+#: A fleet's telemetry arrives in bursts (every vehicle streams in step); the default 208 KiB
+#: receive buffer overflowed with 192+ vehicles at 1x (docs/performance.md). 8 MiB holds
+#: about 0.8 s of 250 vehicles' traffic. The kernel caps it at net.core.rmem_max unless the
+#: process may force it (CAP_NET_ADMIN).
+RECEIVE_BUFFER_BYTES = 8 * 1024 * 1024
+
+
+def _enlarge_receive_buffer(transport: asyncio.BaseTransport) -> int:
+    """Ask for RECEIVE_BUFFER_BYTES; return what the kernel granted (it reports double)."""
+    sock = transport.get_extra_info("socket")
+    for option in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+        if option is None:
+            continue
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, option, RECEIVE_BUFFER_BYTES)
+            break
+        except OSError:
+            continue
+    return int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
+
+
 class MavlinkLinks:
     """The ground station's MAVLink links: open them, send by vehicle key, hear everything."""
 
@@ -74,6 +95,8 @@ class MavlinkLinks:
         self.routes: dict[VehicleKey, Address] = {}
         self.send_errors = 0
         self.ignored_gcs_messages = 0
+        #: Each link's receive buffer as the kernel granted it (bytes).
+        self.rcvbuf_bytes: list[int] = []
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -84,6 +107,7 @@ class MavlinkLinks:
                 transport, _ = await loop.create_datagram_endpoint(
                     functools.partial(_same, protocol), local_addr=local, family=socket.AF_INET
                 )
+                self.rcvbuf_bytes.append(_enlarge_receive_buffer(transport))
                 if ep.mode is LinkMode.SEND:
                     self._peer(network, (ep.host, ep.port))
             except OSError as exc:

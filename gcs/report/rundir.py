@@ -102,6 +102,26 @@ def build_summary(
     }
 
 
+def build_failed_summary(
+    vehicles: Sequence[int], events: Sequence[MissionEvent], error: str, meta: dict[str, Any]
+) -> dict[str, Any]:
+    """The summary of a mission that ended before its linking phases (a preflight timeout, a
+    refused arm ...): the same required keys, nothing linked, the reason."""
+    return {
+        "linked": False,
+        "state": "failed",
+        "abort_reason": error,
+        "vehicles": list(vehicles),
+        "phases": [],
+        "phases_expected": None,
+        "total_time_s": 0.0,
+        "min_nonmate_separation_m": None,
+        "collisions": 0,
+        "events": len(events),
+        **meta,
+    }
+
+
 def write_run_dir(
     out_dir: str | Path,
     summary: dict[str, Any],

@@ -702,7 +702,8 @@ class MissionRunner:
             "latches": self.latches,
             "missed_ticks": self.missed_ticks,
             "mavlink": {"messages_in": stats.messages_in, "messages_out": stats.messages_out,
-                        "dropped": stats.dropped, "dropped_by_reason": stats.dropped_by_reason},
+                        "dropped": stats.dropped, "dropped_by_reason": stats.dropped_by_reason,
+                        "receive_buffer_bytes": self.station.links.rcvbuf_bytes},
             "error": error,
         }
         total = self.samples[-1].t_s - self.samples[0].t_s if self.samples else 0.0

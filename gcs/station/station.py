@@ -93,6 +93,9 @@ class StationClock:
         await asyncio.sleep(max(0.0, sim_s) / self.speed)
 
     async def sleep_until(self, t_s: float) -> None:
+        """Until simulated time t_s; always yields once, so that a late loop still reads its
+        sockets between ticks instead of running them back to back."""
+        await asyncio.sleep(0)
         while (remaining := t_s - self.now_s()) > 0:
             await asyncio.sleep(max(remaining / self.speed, 0.0005))
 

@@ -168,6 +168,9 @@ def test_a_missing_vehicle_gives_one_clear_line(tmp_path: Path) -> None:
     line = gcs.stderr[0]
     assert "heard 2 of 3 vehicles" in line and "missing sysid 3" in line, line
     assert "Traceback" not in gcs.transcript()
+    summary = read_summary(out)  # the record stays, with the reason
+    assert summary["linked"] is False and summary["phases"] == []
+    assert "missing sysid 3" in summary["abort_reason"]
 
 
 def test_ctrl_c_mid_phase_leaves_every_vehicle_in_hold(tmp_path: Path) -> None:

@@ -146,6 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="the world's origin (default PX4 SITL's 47.397742,8.545594,488)")
         p.add_argument("--capture-distance", type=_finite, default=0.10, metavar="M",
                        help="latch capture distance (default 0.10 m)")
+        p.add_argument("--no-latch", action="store_true",
+                       help="vehicles without the latch: its command answers UNSUPPORTED, as "
+                       "on a stock PX4 (a ground station then flies virtual links)")
         p.add_argument("--collision-radius", type=_finite, default=0.3, metavar="M",
                        help="collision radius (default 0.3 m)")
         p.add_argument("--on-collision", choices=[x.value for x in CollisionAction],
@@ -189,6 +192,7 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
             first_instance=first,
             home=args.home,
             capture_distance_m=args.capture_distance,
+            latches=not args.no_latch,
             collision_radius_m=args.collision_radius,
             on_collision=CollisionAction(args.on_collision),
             vehicle=VehicleParams(),

@@ -57,6 +57,7 @@ class WorldConfig:
     first_instance: int = 0
     home: tuple[float, float, float] = PX4_SITL_HOME
     capture_distance_m: float = 0.10
+    latches: bool = True  # False: vehicles without the latch (`--no-latch`)
     collision_radius_m: float = 0.3
     on_collision: CollisionAction = CollisionAction.LOG
     vehicle: VehicleParams = field(default_factory=VehicleParams)
@@ -142,6 +143,7 @@ class World:
                     unix_epoch_at_start_s=cfg.unix_epoch_at_start_s,
                     link_count=cfg.link_count,
                     control_rate_hz=cfg.control_rate_hz,
+                    latch=cfg.latches,
                 ),
                 self,
             )

@@ -260,3 +260,13 @@ def test_two_networks_fly_as_one_fleet_addressed_by_network_and_sysid(tmp_path: 
     assert latches["physical"] >= 1 and latches["virtual"] >= 1, latches
     assert latches["physical"] + latches["virtual"] == 5, latches
     assert summary["collisions"] == 0
+
+
+def test_vehicles_without_the_latch_are_flown_as_virtual_links(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with fleet(4, "--no-latch") as sim, gcs_run(sim.gcs_port, 4, out) as gcs:
+        assert gcs.wait(180) == 0, gcs.transcript()
+    summary = assert_linked(out, 4, 2)
+    assert summary["latches"] == {"physical": 0, "virtual": 3, "refused": 0, "unengaged": 0}
+    virtual = [e for e in read_events(out) if e["event"] == "virtual_link"]
+    assert len(virtual) == 3 and all("UNSUPPORTED" in e["reason"] for e in virtual), virtual

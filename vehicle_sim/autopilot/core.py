@@ -157,6 +157,7 @@ class AutopilotConfig:
     unix_epoch_at_start_s: float = 1.7e9
     link_count: int = 2
     control_rate_hz: float = CONTROL_RATE_HZ
+    latch: bool = True  # False: no latch, its command UNSUPPORTED (as on a stock PX4)
 
 
 class Autopilot:
@@ -176,6 +177,9 @@ class Autopilot:
         )
         dt = 1.0 / config.control_rate_hz
         self.streams = [LinkStreams(dt) for _ in range(config.link_count)]
+        if not config.latch:  # no latch, no LATCH report
+            for link in self.streams:
+                link.set_interval(mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT, 0.0, 0.0)
         self.boot = config.boot_pos_ned_m
         self.home_geodetic = config.home_geodetic
         self.home_ned_m = config.boot_pos_ned_m
@@ -236,6 +240,8 @@ class Autopilot:
             mavlink.MAV_CMD_DO_FLIGHTTERMINATION: self._cmd_flight_termination,
             MAV_CMD_LATCH: self._cmd_latch,
         }
+        if not config.latch:
+            del self._commands[MAV_CMD_LATCH]
         self.ignored_messages = 0
         self.commands_unsupported = 0
         self._requested: list[tuple[int, OutMsg]] = []

@@ -8,15 +8,14 @@ happen (the fleet and the station run in simulated time at --speed).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
-import queue
 import signal
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,67 +32,71 @@ SPEED = 10.0
 
 
 class Program:
-    """A subprocess whose stdout and stderr lines are collected as they come."""
+    """`link-gcs`, `link-demo` or `link-sim` as a subprocess (its own process group, so that
+    a kill also stops a demo's fleet), its stdout and stderr pumped into lists."""
 
-    def __init__(self, argv: list[str]) -> None:
+    def __init__(self, argv: list[str], env: dict[str, str] | None = None) -> None:
         self.argv = argv
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, env=env)
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.stdout: list[str] = []
-        self.stderr: list[str] = []
-        threading.Thread(target=self._pump, args=(self.proc.stdout, self._out), daemon=True).start()
-        threading.Thread(target=self._pump, args=(self.proc.stderr, self.stderr.append),
-                         daemon=True).start()
+                                     text=True, env={**os.environ, "PYTHONUNBUFFERED": "1",
+                                                     **(env or {})}, start_new_session=True)
+        self.out: list[str] = []
+        self.err: list[str] = []
+        self.cond = threading.Condition()
+        self.pumps = [threading.Thread(target=self._pump, args=(stream, sink), daemon=True)
+                      for stream, sink in ((self.proc.stdout, self.out),
+                                           (self.proc.stderr, self.err))]
+        for t in self.pumps:
+            t.start()
 
-    def _out(self, line: str) -> None:
-        self.stdout.append(line)
-        self.lines.put(line)
-
-    @staticmethod
-    def _pump(stream: Any, sink: Callable[[str], None]) -> None:
+    def _pump(self, stream: Any, sink: list[str]) -> None:
         for line in stream:
-            sink(line.rstrip("\n"))
+            with self.cond:
+                sink.append(line.rstrip("\n"))
+                self.cond.notify_all()
 
-    def wait_line(self, needle: str, timeout_s: float) -> str:
+    def wait_line(self, needle: str, timeout_s: float = 60.0) -> str:
+        """The first line so far (stdout or stderr) that contains needle, waiting for it."""
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=0.1)
-            except queue.Empty:
-                if self.proc.poll() is not None and self.lines.empty():
-                    break
-                continue
-            if needle in line:
-                return line
-        raise AssertionError(f"{self.argv[0]} did not print {needle!r}:\n" + self.transcript())
+        with self.cond:
+            while True:
+                hit = next((line for line in self.out + self.err if needle in line), None)
+                if hit is not None:
+                    return hit
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or not any(t.is_alive() for t in self.pumps):
+                    raise AssertionError(f"no line with {needle!r}; {self.transcript()}")
+                self.cond.wait(min(remaining, 0.25))
 
-    def wait(self, timeout_s: float) -> int:
+    def finish(self, timeout_s: float = 120.0) -> int:
+        """Wait for the exit status, with all of the output read."""
         try:
             rc = self.proc.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(timeout=10)
-            raise AssertionError(f"{self.argv[0]} still running after {timeout_s} s:\n"
-                                 + self.transcript()) from None
-        time.sleep(0.05)  # let the pump threads drain the pipes
+            self.kill()
+            raise AssertionError(f"{self.argv[0]} did not end; {self.transcript()}") from None
+        for t in self.pumps:
+            t.join(timeout=10)
         return rc
 
     def signal(self, sig: int = signal.SIGINT) -> None:
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
 
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(timeout=10)
+
     def transcript(self) -> str:
-        return "\n".join(["--- stdout", *self.stdout[-40:], "--- stderr", *self.stderr[-20:]])
+        return "stdout:\n" + "\n".join(self.out[-40:]) + "\nstderr:\n" + "\n".join(self.err)
 
     def __enter__(self) -> Program:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(timeout=10)
+        self.kill()
 
 
 def gcs_run(gcs_port: int, count: int, out: Path, *extra: str, speed: float = SPEED) -> Program:

@@ -19,7 +19,6 @@ import shutil
 import signal
 import socket
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -232,72 +231,3 @@ def auth_broker_fixture(tmp_path: Path) -> Iterator[Mosquitto]:
         yield b
     finally:
         b.stop()
-
-
-_SCRIPT_DIR = Path(sys.executable).parent
-#: The station and the demo, as a user runs them (the venv's console scripts when installed).
-LINK_GCS = ([str(_SCRIPT_DIR / "link-gcs")] if (_SCRIPT_DIR / "link-gcs").exists()
-            else [sys.executable, "-m", "gcs.cli"])
-LINK_DEMO = ([str(_SCRIPT_DIR / "link-demo")] if (_SCRIPT_DIR / "link-demo").exists()
-             else [sys.executable, "-m", "gcs.demo"])
-
-
-class StationProcess:
-    """`link-gcs` or `link-demo` as a subprocess, its output pumped into lists."""
-
-    def __init__(self, argv: list[str], env: dict[str, str] | None = None) -> None:
-        self.argv = argv
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, env={**os.environ, "PYTHONUNBUFFERED": "1",
-                                                     **(env or {})}, start_new_session=True)
-        self.out: list[str] = []
-        self.err: list[str] = []
-        self.cond = threading.Condition()
-        self.pumps = [threading.Thread(target=self._pump, args=(stream, sink), daemon=True)
-                      for stream, sink in ((self.proc.stdout, self.out),
-                                           (self.proc.stderr, self.err))]
-        for t in self.pumps:
-            t.start()
-
-    def _pump(self, stream: Any, sink: list[str]) -> None:
-        for line in stream:
-            with self.cond:
-                sink.append(line.rstrip("\n"))
-                self.cond.notify_all()
-
-    def wait_line(self, needle: str, timeout_s: float = 60.0) -> str:
-        deadline = time.monotonic() + timeout_s
-        with self.cond:
-            while True:
-                hit = next((line for line in self.out + self.err if needle in line), None)
-                if hit is not None:
-                    return hit
-                remaining = deadline - time.monotonic()
-                if remaining <= 0 or not any(t.is_alive() for t in self.pumps):
-                    raise AssertionError(f"no line with {needle!r}; {self.transcript()}")
-                self.cond.wait(min(remaining, 0.25))
-
-    def finish(self, timeout_s: float = 120.0) -> int:
-        try:
-            rc = self.proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.kill()
-            raise AssertionError(f"{self.argv[0]} did not end; {self.transcript()}") from None
-        for t in self.pumps:  # all of its output read
-            t.join(timeout=10)
-        return rc
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait(timeout=10)
-
-    def transcript(self) -> str:
-        return "stdout:\n" + "\n".join(self.out[-40:]) + "\nstderr:\n" + "\n".join(self.err)
-
-    def __enter__(self) -> StationProcess:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.kill()

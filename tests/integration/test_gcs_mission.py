@@ -58,7 +58,7 @@ def assert_linked(out: Path, count: int, phases: int) -> dict[str, object]:
 def test_two_px4_vehicles_link_and_the_tlog_is_readable(tmp_path: Path) -> None:
     out = tmp_path / "run"
     with fleet(2) as sim, gcs_run(sim.gcs_port, 2, out) as gcs:
-        assert gcs.wait(120) == 0, gcs.transcript()
+        assert gcs.finish(120) == 0, gcs.transcript()
     summary = assert_linked(out, 2, 1)
     assert summary["phases"][0]["pairs"] == [[[1], [2]]]
     assert summary["latches"] == {"physical": 1, "virtual": 0, "refused": 0, "unengaged": 0}
@@ -85,7 +85,7 @@ def test_five_vehicles_from_a_positions_file_pair_as_algorithm_1(tmp_path: Path)
     positions = [[0.0, 0.0], [30.0, 4.0], [6.0, 1.0], [28.0, -9.0], [-15.0, 20.0]]
     out = tmp_path / "run"
     with fleet(5, tmp=tmp_path, positions=positions) as sim, gcs_run(sim.gcs_port, 5, out) as gcs:
-        assert gcs.wait(180) == 0, gcs.transcript()
+        assert gcs.finish(180) == 0, gcs.transcript()
     summary = assert_linked(out, 5, 3)
     mates = select_mates(np.array(positions))
     expected = sorted(sorted([[i + 1], [int(m) + 1]]) for i, m in enumerate(mates) if m > i)
@@ -97,7 +97,7 @@ def test_sixteen_vehicles_link_with_the_demo_command(tmp_path: Path) -> None:
     out = tmp_path / "demo"
     with Program([*LINK_DEMO, "--count", "16", "--seed", "1", "--speed", f"{SPEED:g}",
                   "--out", str(out)]) as demo:
-        assert demo.wait(300) == 0, demo.transcript()
+        assert demo.finish(300) == 0, demo.transcript()
     summary = assert_linked(out, 16, 4)
     for phase in summary["phases"]:
         assert len(phase["pairs"]) == 16 // 2 ** phase["index"]
@@ -109,14 +109,14 @@ def test_sixteen_vehicles_link_with_the_demo_command(tmp_path: Path) -> None:
     for name in ("fig1_potential_field.png", "fig2_phase_starts.png", "fig3_potentials.png",
                  "fig4_mate_distances.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert any(line.startswith("figures: ") for line in demo.stdout)
-    assert any(line.startswith("link-sim: stopped") for line in demo.stdout), demo.transcript()
+    assert any(line.startswith("figures: ") for line in demo.out)
+    assert any(line.startswith("link-sim: stopped") for line in demo.out), demo.transcript()
 
 
 def test_four_ardupilot_vehicles_link_in_guided(tmp_path: Path) -> None:
     out = tmp_path / "run"
     with fleet(4, "--autopilot", "ardupilot") as sim, gcs_run(sim.gcs_port, 4, out) as gcs:
-        assert gcs.wait(180) == 0, gcs.transcript()
+        assert gcs.finish(180) == 0, gcs.transcript()
     summary = assert_linked(out, 4, 2)
     assert set(summary["autopilots"].values()) == {"ardupilot"}
     setpoints = [m for m in tlog_messages(out / "telemetry.tlog")
@@ -137,7 +137,7 @@ def test_a_vehicle_killed_in_phase_1_leaves_the_rest_to_finish(tmp_path: Path) -
         with lone, gcs_run(sim.gcs_port, 4, out) as gcs:
             gcs.wait_line("phase 1/", 120)
             lone.proc.kill()
-            assert gcs.wait(180) == 0, gcs.transcript()
+            assert gcs.finish(180) == 0, gcs.transcript()
     summary = read_summary(out)
     assert summary["lost_vehicles"] == [4]
     assert summary["linked"] is True, summary.get("abort_reason")
@@ -145,14 +145,14 @@ def test_a_vehicle_killed_in_phase_1_leaves_the_rest_to_finish(tmp_path: Path) -
     assert [e["vehicle"] for e in lost] == [4]
     last = summary["phases"][-1]["pairs"]
     assert sorted(last[0][0] + last[0][1]) == [1, 2, 3]
-    assert any("lost" in line and "4" in line for line in gcs.stdout), gcs.transcript()
+    assert any("lost" in line and "4" in line for line in gcs.out), gcs.transcript()
 
 
 def test_a_mission_under_10_percent_packet_loss_links(tmp_path: Path) -> None:
     out = tmp_path / "run"
     with fleet(4, "--loss", "10", "--fault-seed", "3") as sim:
         with gcs_run(sim.gcs_port, 4, out) as gcs:
-            assert gcs.wait(240) == 0, gcs.transcript()
+            assert gcs.finish(240) == 0, gcs.transcript()
         final = sim.stop()
     assert_linked(out, 4, 2)
     lost = re.search(r"injected faults: (\d+) datagrams lost", final)
@@ -163,9 +163,9 @@ def test_a_mission_under_10_percent_packet_loss_links(tmp_path: Path) -> None:
 def test_a_missing_vehicle_gives_one_clear_line(tmp_path: Path) -> None:
     out = tmp_path / "run"
     with fleet(2) as sim, gcs_run(sim.gcs_port, 3, out, "--preflight-timeout-s", "20") as gcs:
-        assert gcs.wait(60) == 1, gcs.transcript()
-    assert len(gcs.stderr) == 1, gcs.stderr
-    line = gcs.stderr[0]
+        assert gcs.finish(60) == 1, gcs.transcript()
+    assert len(gcs.err) == 1, gcs.err
+    line = gcs.err[0]
     assert "heard 2 of 3 vehicles" in line and "missing sysid 3" in line, line
     assert "Traceback" not in gcs.transcript()
     summary = read_summary(out)  # the record stays, with the reason
@@ -178,7 +178,7 @@ def test_ctrl_c_mid_phase_leaves_every_vehicle_in_hold(tmp_path: Path) -> None:
     with fleet(4) as sim, gcs_run(sim.gcs_port, 4, out) as gcs:
         gcs.wait_line("phase 1/", 120)
         gcs.signal(signal.SIGINT)
-        assert gcs.wait(60) == 130, gcs.transcript()
+        assert gcs.finish(60) == 130, gcs.transcript()
     assert "Traceback" not in gcs.transcript()
     events = read_events(out)
     holds = [e for e in events if e["event"] == "hold"]
@@ -193,8 +193,8 @@ def test_ctrl_c_mid_phase_leaves_every_vehicle_in_hold(tmp_path: Path) -> None:
 def test_a_bad_connect_url_is_one_line(tmp_path: Path) -> None:
     with Program([*LINK_GCS, "run", "--count", "2", "--connect", "tcp://[x",
                   "--out", str(tmp_path / "run")]) as bad:
-        assert bad.wait(30) == 2
-    assert len(bad.stderr) == 1 and "tcp://[x" in bad.stderr[0], bad.stderr
+        assert bad.finish(30) == 2
+    assert len(bad.err) == 1 and "tcp://[x" in bad.err[0], bad.err
 
 
 def _intruder_messages(mav: mavlink.MAVLink, sysid: int) -> list[bytes]:
@@ -232,7 +232,7 @@ def test_a_signed_mission_ignores_an_unsigned_intruder(tmp_path: Path) -> None:
                         for datagram in _intruder_messages(mav, i + 1):
                             intruder.sendto(datagram, ("127.0.0.1", base + i))
                             sent += 1
-            assert gcs.wait(180) == 0, gcs.transcript()
+            assert gcs.finish(180) == 0, gcs.transcript()
         final = sim.stop()
     summary = assert_linked(out, 4, 2)
     assert summary["signed"] is True and summary["lost_vehicles"] == []
@@ -248,7 +248,7 @@ def test_two_networks_fly_as_one_fleet_addressed_by_network_and_sysid(tmp_path: 
         [*LINK_GCS, "run", "--count", "6", "--speed", f"{SPEED:g}", "--out", str(out),
          "--no-figures", "--connect", f"udpin://127.0.0.1:{net0.gcs_port}",
          "--connect", f"udpin://127.0.0.1:{net1.gcs_port}"]) as gcs:
-        assert gcs.wait(240) == 0, gcs.transcript()
+        assert gcs.finish(240) == 0, gcs.transcript()
     summary = read_summary(out)
     assert summary["linked"] is True, summary.get("abort_reason")
     assert summary["vehicles"] == [1, 2, 3, 1001, 1002, 1003]
@@ -265,7 +265,7 @@ def test_two_networks_fly_as_one_fleet_addressed_by_network_and_sysid(tmp_path: 
 def test_vehicles_without_the_latch_are_flown_as_virtual_links(tmp_path: Path) -> None:
     out = tmp_path / "run"
     with fleet(4, "--no-latch") as sim, gcs_run(sim.gcs_port, 4, out) as gcs:
-        assert gcs.wait(180) == 0, gcs.transcript()
+        assert gcs.finish(180) == 0, gcs.transcript()
     summary = assert_linked(out, 4, 2)
     assert summary["latches"] == {"physical": 0, "virtual": 3, "refused": 0, "unengaged": 0}
     virtual = [e for e in read_events(out) if e["event"] == "virtual_link"]

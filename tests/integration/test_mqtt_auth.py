@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
+from tests.integration.gcs_fixtures import LINK_GCS
+from tests.integration.gcs_fixtures import Program as StationProcess
 from tests.integration.mqtt_fixtures import (
     BROKER_PASSWORD,
     BROKER_USER,
-    LINK_GCS,
     Mosquitto,
-    StationProcess,
     Watcher,
     auth_broker_fixture,  # noqa: F401 - `auth_broker`
 )

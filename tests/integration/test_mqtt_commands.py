@@ -13,10 +13,10 @@ from typing import Any
 import pytest
 
 from gcs.station.autopilots import Autopilot, mode_name
+from tests.integration.gcs_fixtures import LINK_GCS
+from tests.integration.gcs_fixtures import Program as StationProcess
 from tests.integration.mqtt_fixtures import (
-    LINK_GCS,
     Mosquitto,
-    StationProcess,
     Watcher,
     broker_fixture,  # noqa: F401 - the `broker` fixture
 )

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
+from tests.integration.gcs_fixtures import LINK_DEMO
+from tests.integration.gcs_fixtures import Program as StationProcess
 from tests.integration.mqtt_fixtures import (
-    LINK_DEMO,
     Mosquitto,
-    StationProcess,
     Watcher,
     broker_fixture,  # noqa: F401 - the `broker` fixture
     retained_status,

@@ -1,5 +1,5 @@
 """Ground-station benchmarks (issue 4), measured from outside the station
-(docs/performance-station.md).
+(docs/performance.md).
 
 1. `link-demo` for the paper's 16 vehicles (seed 1) at --speed 10 (its default), 5 and 20,
    3 runs each: wall time, simulated mission time, linked or not, missed guidance ticks.

@@ -54,8 +54,8 @@ def _same(protocol: _Protocol) -> _Protocol:
 
 
 #: A fleet's telemetry arrives in bursts (every vehicle streams in step); the default 208 KiB
-#: receive buffer overflowed with 192+ vehicles at 1x (docs/performance.md). 8 MiB holds
-#: about 0.8 s of 250 vehicles' traffic. The kernel caps it at net.core.rmem_max unless the
+#: receive buffer overflowed with 192+ vehicles at 1x, 4 MiB lost nothing at 250
+#: (docs/performance.md). The kernel caps the request at net.core.rmem_max unless the
 #: process may force it (CAP_NET_ADMIN).
 RECEIVE_BUFFER_BYTES = 8 * 1024 * 1024
 

@@ -12,6 +12,7 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -227,6 +228,7 @@ def test_a_signed_mission_ignores_an_unsigned_intruder(tmp_path: Path) -> None:
                 socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
             gcs.wait_line("phase 1/", 120)
             for _round in range(25):
+                time.sleep(0.002)  # pacing, so that no receive buffer overflows (not physics)
                 for i in range(4):
                     for mav in (unsigned, forged):
                         for datagram in _intruder_messages(mav, i + 1):

@@ -55,11 +55,33 @@ def write_password_file(path: Path, users: dict[str, str]) -> None:
                        capture_output=True, timeout=20)
 
 
+def make_test_certificates(tmp: Path) -> tuple[Path, Path, Path]:
+    """A private CA and a server certificate for 127.0.0.1 it signed (openssl): (ca, cert,
+    key). The station must verify the broker against the CA, hostname (IP) included."""
+    ca_key, ca, key, csr, cert = (tmp / n for n in ("ca.key", "ca.pem", "server.key",
+                                                     "server.csr", "server.pem"))
+    ext = tmp / "san.ext"
+    ext.write_text("subjectAltName=IP:127.0.0.1\n")
+    steps = [
+        ["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", ca_key, "-out", ca,
+         "-days", "2", "-subj", "/CN=link test CA"],
+        ["req", "-newkey", "rsa:2048", "-nodes", "-keyout", key, "-out", csr,
+         "-subj", "/CN=127.0.0.1"],
+        ["x509", "-req", "-in", csr, "-CA", ca, "-CAkey", ca_key, "-CAcreateserial",
+         "-out", cert, "-days", "2", "-extfile", ext],
+    ]
+    for step in steps:
+        subprocess.run(["openssl", *map(str, step)], check=True, capture_output=True,
+                       timeout=60)
+    return ca, cert, key
+
+
 class Mosquitto:
     """One private broker; `stop()` kills it (SIGKILL: as a crash), `start()` again on the same
     port."""
 
-    def __init__(self, tmp: Path, users: dict[str, str] | None = None) -> None:
+    def __init__(self, tmp: Path, users: dict[str, str] | None = None,
+                 tls: bool = False) -> None:
         binary = mosquitto_binary()
         if binary is None:
             pytest.fail("mosquitto is not installed: `make test` installs it "
@@ -76,6 +98,11 @@ class Mosquitto:
         # Started as root (CI containers), mosquitto would switch to the `mosquitto` user,
         # who cannot read this test's private directory: stay the user who runs the tests.
         lines.append(f"user {pwd.getpwuid(os.geteuid()).pw_name}")
+        self.tls = tls
+        if tls:
+            ca, cert, key = make_test_certificates(tmp)
+            lines += [f"cafile {ca}", f"certfile {cert}", f"keyfile {key}"]
+            self.ca_file = ca
         if users:
             pw = tmp / "passwd"
             write_password_file(pw, users)
@@ -87,7 +114,7 @@ class Mosquitto:
 
     @property
     def url(self) -> str:
-        return f"mqtt://127.0.0.1:{self.port}"
+        return f"{'mqtts' if self.tls else 'mqtt'}://127.0.0.1:{self.port}"
 
     def start(self, timeout_s: float = 10.0) -> None:
         self.proc = subprocess.Popen([self.binary, "-c", str(self.conf)],
@@ -216,6 +243,16 @@ def retained_status(port: int, prefix: str, timeout_s: float = 10.0,
 @pytest.fixture(name="broker")
 def broker_fixture(tmp_path: Path) -> Iterator[Mosquitto]:
     b = Mosquitto(tmp_path)
+    b.start()
+    try:
+        yield b
+    finally:
+        b.stop()
+
+
+@pytest.fixture(name="tls_broker")
+def tls_broker_fixture(tmp_path: Path) -> Iterator[Mosquitto]:
+    b = Mosquitto(tmp_path, tls=True)
     b.start()
     try:
         yield b

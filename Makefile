@@ -26,14 +26,15 @@ test: $(STAMP) lint mosquitto
 	$(BIN)/python -m pytest
 
 # The MQTT tests start a private broker: Debian's mosquitto, installed when missing (as root on
-# a fresh CI machine, else with sudo).
+# a fresh CI machine, else with sudo); the TLS test makes its certificates with openssl.
 mosquitto:
-	@command -v mosquitto >/dev/null 2>&1 || test -x /usr/sbin/mosquitto || { \
+	@{ command -v mosquitto >/dev/null 2>&1 || test -x /usr/sbin/mosquitto; } && \
+	  command -v openssl >/dev/null 2>&1 || { \
 	  if [ "$$(id -u)" -eq 0 ]; then SUDO=; else SUDO=sudo; fi; \
-	  echo "installing mosquitto (the MQTT tests' broker)"; \
+	  echo "installing mosquitto and openssl (the MQTT tests' broker and certificates)"; \
 	  $$SUDO apt-get update -qq && \
 	  $$SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-	    mosquitto; }
+	    mosquitto openssl; }
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py

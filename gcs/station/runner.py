@@ -271,13 +271,16 @@ class MissionRunner:
         """Who is missing: by sysid when the fleet is numbered as PX4 SITL numbers it (1..N on
         one network), else by count."""
         cfg, table = self.cfg, self.station.table
-        heard = ", ".join(table.vehicles[k].name for k in known) or "none"
         where = ", ".join(str(e) for e in cfg.endpoints)
         expected = set(range(1, cfg.count + 1))
         missing = f"{cfg.count - len(known)} missing"
         if len(cfg.endpoints) == 1 and {sysid for _net, sysid in known} <= expected:
             absent = sorted(expected - {sysid for _net, sysid in known})
-            missing = "missing sysid " + ", ".join(map(str, absent))
+            more = f" and {len(absent) - 10} more" if len(absent) > 10 else ""
+            missing = "missing sysid " + ", ".join(map(str, absent[:10])) + more
+        names = [table.vehicles[k].name for k in known]
+        heard = ", ".join(names[:10]) + (f" and {len(names) - 10} more" if len(names) > 10
+                                         else "") if names else "none"
         return (f"preflight: heard {len(known)} of {cfg.count} vehicles on {where} after "
                 f"{cfg.preflight_timeout_s:g} s ({missing}; heard: {heard})")
 

@@ -102,21 +102,6 @@ class LinkingController:
         self.plan.drop_vehicle(vehicle_id)
         return MissionEvent(t_s, EventKind.VEHICLE_LOST, {"vehicle": vehicle_id, "reason": reason})
 
-    def report_linked(self, t_s: float, a: Ensemble, b: Ensemble) -> list[MissionEvent]:
-        """A physical latch joined agents a and b: their pair is linked (once), whatever the
-        distance the last tick measured."""
-        phase = self.plan.phase
-        if phase is None or a not in phase.agents or b not in phase.agents:
-            return []
-        i, j = sorted((phase.agents.index(a), phase.agents.index(b)))
-        if (i, j) not in phase.pairs or (i, j) in self.plan.linked:
-            return []
-        self.plan.mark_linked((i, j))
-        d = self._last_pair_distance.get((i, j), float("nan"))
-        return [MissionEvent(t_s, EventKind.PAIR_LINKED,
-                             {"phase": phase.index, "pair": [list(a), list(b)],
-                              "distance_m": d, "by": "latch"})]
-
     def tick(self, t_s: float, vehicle_pos_ne_m: FloatArray) -> TickOutput:
         """One guidance tick. Rows of dropped vehicles are ignored (they may be NaN)."""
         pos = np.asarray(vehicle_pos_ne_m, dtype=np.float64)

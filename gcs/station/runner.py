@@ -21,7 +21,7 @@ import contextlib
 import enum
 import math
 import signal
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,6 +48,13 @@ ARDUPILOT_MAX_VD_M_S = 1.5
 ORIGIN_SAMPLES = 10
 #: After the last link, how long (simulated s) to wait for the vehicles' LATCH reports.
 LATCH_REPORT_WAIT_S = 0.5
+
+
+def _first_ten(items: Iterable[str]) -> str:
+    """'a, b, ...' naming at most ten, then how many more ('' for none)."""
+    names = list(items)
+    more = f" and {len(names) - 10} more" if len(names) > 10 else ""
+    return ", ".join(names[:10]) + more
 
 
 class StationState(enum.Enum):
@@ -274,13 +281,10 @@ class MissionRunner:
         where = ", ".join(str(e) for e in cfg.endpoints)
         expected = set(range(1, cfg.count + 1))
         missing = f"{cfg.count - len(known)} missing"
-        if len(cfg.endpoints) == 1 and {sysid for _net, sysid in known} <= expected:
-            absent = sorted(expected - {sysid for _net, sysid in known})
-            more = f" and {len(absent) - 10} more" if len(absent) > 10 else ""
-            missing = "missing sysid " + ", ".join(map(str, absent[:10])) + more
-        names = [table.vehicles[k].name for k in known]
-        heard = ", ".join(names[:10]) + (f" and {len(names) - 10} more" if len(names) > 10
-                                         else "") if names else "none"
+        heard_sysids = {sysid for _net, sysid in known}
+        if len(cfg.endpoints) == 1 and heard_sysids <= expected:
+            missing = "missing sysid " + _first_ten(map(str, sorted(expected - heard_sysids)))
+        heard = _first_ten(table.vehicles[k].name for k in known) or "none"
         return (f"preflight: heard {len(known)} of {cfg.count} vehicles on {where} after "
                 f"{cfg.preflight_timeout_s:g} s ({missing}; heard: {heard})")
 
@@ -620,8 +624,9 @@ class MissionRunner:
         for pair, (ta, tb) in list(self._armed.items()):
             if pair in self._engaged or ta.latch_group_sysid is None:
                 continue
-            # A group is named by its lowest sysid: compare within one network only.
-            if ta.key[0] == tb.key[0] and ta.latch_group_sysid == tb.latch_group_sysid:
+            # Both are on one network (_start_latch arms no other pair), where a group's
+            # lowest sysid names it.
+            if ta.latch_group_sysid == tb.latch_group_sysid:
                 self._engaged.add(pair)
                 self.latches["physical"] += 1
                 self.emit(EventKind.LATCH_ENGAGED, pair=[list(pair[0]), list(pair[1])],

@@ -47,14 +47,6 @@ CONTROL_RATE_HZ = 50.0
 FORCE_ARM_MAGIC = 21196
 #: The project's latch command (docs/mavlink.md): MAV_CMD_USER_1.
 MAV_CMD_LATCH = mavlink.MAV_CMD_USER_1
-
-
-class LatchAction(enum.IntEnum):
-    """param2 of the latch command (docs/mavlink.md)."""
-
-    RELEASE = 0  # leave the rigid group, disarm the latch
-    ARM = 1  # engage within the capture distance (at once if already within it)
-    APPROACH = 2  # the mate is coming: no collision between the two groups, no engagement yet
 #: NAMED_VALUE_INT name of the latch report.
 LATCH_REPORT_NAME = "LATCH"
 #: PX4 streams setpoints must beat (s): a gap longer than this breaks the >2 Hz stream.
@@ -86,6 +78,14 @@ UINT16_MAX = 0xFFFF
 PX4_ARMABLE = frozenset(
     {PX4Mode.HOLD, PX4Mode.TAKEOFF, PX4Mode.READY, PX4Mode.OFFBOARD, PX4Mode.MISSION}
 )
+
+
+class LatchAction(enum.IntEnum):
+    """param2 of the latch command (docs/mavlink.md)."""
+
+    RELEASE = 0  # leave the rigid group, disarm the latch
+    ARM = 1  # engage within the capture distance (at once if already within it)
+    APPROACH = 2  # the mate is coming: no collision between the two groups, no engagement yet
 
 
 class Result(int, Enum):
@@ -507,7 +507,7 @@ class Autopilot:
 
     def _cmd_latch(self, cmd: Command) -> Result:
         mate, action = cmd.params[0], cmd.params[1]
-        if not (math.isfinite(mate) and math.isfinite(action)) or action not in (0.0, 1.0, 2.0):
+        if not (math.isfinite(mate) and math.isfinite(action)) or action not in set(LatchAction):
             return Result.DENIED
         if mate != int(mate) or not 1 <= mate <= 254:
             return Result.DENIED

@@ -13,7 +13,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -21,11 +20,10 @@ from typing import Any
 
 from pymavlink import mavutil
 
-_BIN = Path(sys.executable).parent
-LINK_GCS = ([str(_BIN / "link-gcs")] if (_BIN / "link-gcs").exists()
-            else [sys.executable, "-m", "gcs.cli"])
-LINK_DEMO = ([str(_BIN / "link-demo")] if (_BIN / "link-demo").exists()
-             else [sys.executable, "-m", "gcs.demo"])
+from tests.integration.sim_fixtures import console_script
+
+LINK_GCS = console_script("link-gcs", "gcs.cli")
+LINK_DEMO = console_script("link-demo", "gcs.demo")
 #: Simulated seconds per wall second in these tests: fast, and within what the station keeps
 #: up with on a 2-core machine for 16 vehicles (docs/performance.md).
 SPEED = 10.0

@@ -137,6 +137,13 @@ class Mosquitto:
             self.proc.wait(timeout=10)
         self.proc = None
 
+    def __enter__(self) -> Mosquitto:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
     def log_text(self) -> str:
         return self.log.read_text(errors="replace") if self.log.exists() else ""
 
@@ -242,29 +249,17 @@ def retained_status(port: int, prefix: str, timeout_s: float = 10.0,
 
 @pytest.fixture(name="broker")
 def broker_fixture(tmp_path: Path) -> Iterator[Mosquitto]:
-    b = Mosquitto(tmp_path)
-    b.start()
-    try:
+    with Mosquitto(tmp_path) as b:
         yield b
-    finally:
-        b.stop()
 
 
 @pytest.fixture(name="tls_broker")
 def tls_broker_fixture(tmp_path: Path) -> Iterator[Mosquitto]:
-    b = Mosquitto(tmp_path, tls=True)
-    b.start()
-    try:
+    with Mosquitto(tmp_path, tls=True) as b:
         yield b
-    finally:
-        b.stop()
 
 
 @pytest.fixture(name="auth_broker")
 def auth_broker_fixture(tmp_path: Path) -> Iterator[Mosquitto]:
-    b = Mosquitto(tmp_path, users={BROKER_USER: BROKER_PASSWORD})
-    b.start()
-    try:
+    with Mosquitto(tmp_path, users={BROKER_USER: BROKER_PASSWORD}) as b:
         yield b
-    finally:
-        b.stop()

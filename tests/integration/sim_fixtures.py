@@ -24,9 +24,14 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-_SCRIPT = Path(sys.executable).parent / "link-sim"
-#: The installed console script when there is one (what users run), else the module.
-LINK_SIM = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "vehicle_sim.cli"]
+
+def console_script(name: str, module: str) -> list[str]:
+    """The installed console script when there is one (what users run), else the module."""
+    script = Path(sys.executable).parent / name
+    return [str(script)] if script.exists() else [sys.executable, "-m", module]
+
+
+LINK_SIM = console_script("link-sim", "vehicle_sim.cli")
 
 
 def free_udp_port() -> int:

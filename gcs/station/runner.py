@@ -129,6 +129,8 @@ class MissionRunner:
         self.station = station
         #: Every callback here sees every event (the terminal, MQTT, ...); none may block.
         self.listeners: list[Callable[[MissionEvent], None]] = [on_event] if on_event else []
+        #: Every callback here sees every guidance tick's sample (the trace); none may block.
+        self.sample_listeners: list[Callable[[TickSample], None]] = []
         self.say = say or (lambda _text: None)
         self.events: list[MissionEvent] = []
         self.samples: list[TickSample] = []
@@ -490,6 +492,8 @@ class MissionRunner:
                 self._record(event)
             if out.sample is not None:
                 self.samples.append(out.sample)
+                for sample_listener in self.sample_listeners:
+                    sample_listener(out.sample)
             for event in out.events:  # mates announced: their meeting is no collision
                 if event.kind is EventKind.PHASE_STARTED:
                     for a, b in event.details["pairs"]:

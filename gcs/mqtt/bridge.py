@@ -79,6 +79,7 @@ class BridgeStats:
     events_published: int = 0
     events_dropped: int = 0
     commands_received: int = 0
+    commands_rate_limited: int = 0  # dropped over the rate limit (gcs/mqtt/commands.py)
     results_published: int = 0
     last_error: str | None = None
 
@@ -310,12 +311,15 @@ class MqttBridge(contextlib.AbstractAsyncContextManager["MqttBridge"]):
             payload = raw if isinstance(raw, bytes) else (
                 bytes(raw) if isinstance(raw, bytearray) else str(raw or "").encode())
             self.stats.commands_received += 1
-            result = self.desk.handle(payload, retained=bool(message.retain))
-            self._offer(Channel.RESULTS, encode(result))
+            handled = self.desk.handle(payload, retained=bool(message.retain))
+            self.stats.commands_rate_limited = self.desk.rate_limited
+            if handled.result is not None:
+                self._offer(Channel.RESULTS, encode(handled.result))
             self._check_state()
-            verdict = "accepted" if result["ok"] else f"{result['code']}: {result['error']}"
-            self.say(f"mqtt: command {result['command'] or '?'} (id {result['id']!r}) "
-                     f"{verdict}")
+            if handled.line is not None:
+                self.say(handled.line)
+            if handled.warning is not None:
+                self.warn(handled.warning)
 
     # --- the edge's life --------------------------------------------------------------------
     async def __aenter__(self) -> MqttBridge:

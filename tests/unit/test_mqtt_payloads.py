@@ -219,7 +219,7 @@ class FakeMission:
 def test_desk_applies_and_answers_with_the_id() -> None:
     m = FakeMission(StationState.READY)
     desk = CommandDesk(m)
-    r = desk.handle(b'{"id": "go", "command": "start"}')
+    r = desk.handle(b'{"id": "go", "command": "start"}').result
     assert r == {"id": "go", "command": "start", "ok": True, "code": "ok", "error": None,
                  "state": "taking_off"}
     assert m.calls == ["start"]
@@ -228,7 +228,7 @@ def test_desk_applies_and_answers_with_the_id() -> None:
 def test_desk_invalid_in_state_changes_nothing() -> None:
     m = FakeMission(StationState.READY)
     desk = CommandDesk(m)
-    r = desk.handle(b'{"id": 5, "command": "resume"}')
+    r = desk.handle(b'{"id": 5, "command": "resume"}').result
     assert r["id"] == 5 and r["ok"] is False and r["code"] == "refused"
     assert "not paused" in r["error"] and r["state"] == "ready"
     assert m.state is StationState.READY
@@ -237,8 +237,11 @@ def test_desk_invalid_in_state_changes_nothing() -> None:
 def test_desk_malformed_and_unknown_never_touch_the_mission() -> None:
     m = FakeMission(StationState.LINKING)
     desk = CommandDesk(m)
-    assert desk.handle(b"{oops")["id"] is None
-    r = desk.handle(b'{"id": "u1", "command": "selfdestruct"}')
+    assert desk.handle(b"{oops").result == {
+        "id": None, "command": None, "ok": False, "code": "malformed", "state": "linking",
+        "error": "not JSON: Expecting property name enclosed in double quotes: line 1 "
+                 "column 2 (char 1)"}
+    r = desk.handle(b'{"id": "u1", "command": "selfdestruct"}').result
     assert (r["id"], r["code"], r["ok"]) == ("u1", "unknown_command", False)
     assert m.calls == [] and m.state is StationState.LINKING
 
@@ -246,15 +249,15 @@ def test_desk_malformed_and_unknown_never_touch_the_mission() -> None:
 def test_desk_duplicate_id_is_answered_again_not_applied_again() -> None:
     m = FakeMission(StationState.LINKING)
     desk = CommandDesk(m)
-    first = desk.handle(b'{"id": "p", "command": "pause"}')
-    again = desk.handle(b'{"id": "p", "command": "pause"}')
+    first = desk.handle(b'{"id": "p", "command": "pause"}').result
+    again = desk.handle(b'{"id": "p", "command": "pause"}').result
     assert first["ok"] and again == {**first, "duplicate": True}
     assert m.calls == ["pause"]
 
 
 def test_desk_refuses_retained_commands() -> None:
     m = FakeMission(StationState.READY)
-    r = CommandDesk(m).handle(b'{"id": "old", "command": "start"}', retained=True)
+    r = CommandDesk(m).handle(b'{"id": "old", "command": "start"}', retained=True).result
     assert r["code"] == "retained" and not r["ok"] and m.calls == []
 
 

@@ -280,11 +280,19 @@ def draw_fig4(run: RunData, path: Path) -> None:
 def draw_all(run: RunData) -> list[Path]:
     """Draw the four figures into the run directory; returns their paths.
 
-    A run with no phase (a single vehicle) has nothing to draw and returns [].
+    A run with no phase (a single vehicle) or no recorded tick has nothing to draw and
+    returns []. A run cut short (the station killed mid-phase: summary.json `in_progress`, a
+    shorter trace) is drawn as far as it goes; figure 1 needs phase 1's first tick.
     """
     if not run.summary["phases"] or not run.trace:
         return []
-    paths = [run.path / name for name in FIGURES]
-    for draw, path in zip((draw_fig1, draw_fig2, draw_fig3, draw_fig4), paths, strict=True):
+    by_phase = _phase_samples(run)
+    first = run.summary["phases"][0]["index"]
+    paths = []
+    for draw, name in zip((draw_fig1, draw_fig2, draw_fig3, draw_fig4), FIGURES, strict=True):
+        if draw is draw_fig1 and (first != 1 or not by_phase.get(1)):
+            continue
+        path = run.path / name
         draw(run, path)
+        paths.append(path)
     return paths

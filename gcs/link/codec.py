@@ -18,6 +18,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 #: The ground station's MAVLink identity (QGroundControl's convention).
 GCS_SYSID = 255
 GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER
+#: The first byte of a MAVLink 2 frame (MAVLink 1 frames start with 0xFE).
+MAVLINK2_MAGIC = bytes([mavlink.PROTOCOL_MARKER_V2])
 
 
 def load_signing_key(raw: bytes) -> bytes:
@@ -77,7 +79,10 @@ class PeerCodec:
             sig.allow_unsigned_callback = None
 
     def parse(self, data: bytes) -> list[Any]:
-        """Every valid message of one datagram; the rest is counted as dropped."""
+        """Every valid MAVLink 2 message of one datagram; the rest is counted as dropped:
+        `unparseable`, `bad_data` (bad CRC, unknown id), `unsigned` and `signature` (with a
+        key: no signature, or a wrong or replayed one), `mavlink1` (MAVLink 1 frames: the
+        station speaks MAVLink 2 only, and they cannot be signed), `truncated`."""
         self.stats.datagrams_in += 1
         before = self._signing_failures()
         try:
@@ -87,12 +92,24 @@ class PeerCodec:
             self.mav.buf = bytearray()
             self.mav.buf_index = 0
             return []
-        good = [msg for msg in msgs if msg.get_type() != "BAD_DATA"]
-        rejected = self._signing_failures() - before
-        for _ in range(rejected):
+        good = []
+        invalid_signature = 0
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                if getattr(msg, "reason", "") == "Invalid signature":
+                    invalid_signature += 1
+                else:
+                    self.stats.drop("bad_data")
+            elif msg.get_msgbuf()[:1] != MAVLINK2_MAGIC:
+                self.stats.drop("mavlink1")
+            else:
+                good.append(msg)
+        # pymavlink counts a wrong or replayed signature, not a missing one.
+        wrong = min(self._signing_failures() - before, invalid_signature)
+        for _ in range(wrong):
             self.stats.drop("signature")
-        for _ in range(max(0, len(msgs) - len(good) - rejected)):
-            self.stats.drop("bad_data")
+        for _ in range(invalid_signature - wrong):
+            self.stats.drop("unsigned")
         # A frame cut off at the end of a datagram is never joined to the next one.
         if self.mav.buf_len() > 0:
             self.stats.drop("truncated")

@@ -5,6 +5,17 @@ vehicle's address from what it sends (PX4 SITL's GCS link sends to 14550); a `ud
 endpoint sends to a fixed address (and its vehicle answers whoever sent to it). Each remote
 address gets its own `PeerCodec`. A vehicle is keyed by (network, sysid); messages from other
 ground stations (sysid 255 or a MAV_TYPE_GCS heartbeat) are ignored.
+
+One sysid, one vehicle: a key's route (its address) is learnt from its autopilot's first
+HEARTBEAT and then kept. A second address claiming the same key (two vehicles with one sysid,
+or a spoofer) is dropped, counted (`duplicate_sysid`) and reported once per address through
+`on_conflict`; only when the kept address has been silent for `takeover_after_wall_s` does the
+new one take the route over (a vehicle restarted on another port), reported through
+`on_route_change`. Without signing this is the only defence against a spoofer.
+
+Strangers get nothing: the GCS heartbeat goes to the routes of known vehicles and to the
+`udpout` addresses only, and the codecs of addresses that are no route are bounded
+(`MAX_PEERS`, least recently heard evicted first).
 """
 
 from __future__ import annotations
@@ -12,6 +23,8 @@ from __future__ import annotations
 import asyncio
 import functools
 import socket
+import time
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -24,6 +37,11 @@ from gcs.link.urls import Endpoint, LinkMode
 
 VehicleKey = tuple[int, int]  # (network index, sysid)
 Address = tuple[str, int]
+#: At most this many remote addresses keep a codec; beyond it the least recently heard address
+#: that is no vehicle's route is forgotten (a flood from many source ports stays bounded).
+MAX_PEERS = 1024
+#: A vehicle's route moves to a new address only after the old one was silent this long.
+DEFAULT_TAKEOVER_AFTER_WALL_S = 3.0
 
 
 class LinkError(OSError):
@@ -83,6 +101,7 @@ class MavlinkLinks:
         on_message: Callable[[VehicleKey, Any], None],
         signing_key: bytes | None = None,
         tlog: TlogWriter | None = None,
+        takeover_after_wall_s: float = DEFAULT_TAKEOVER_AFTER_WALL_S,
     ) -> None:
         if not endpoints:
             raise ValueError("at least one connection URL is needed")
@@ -90,11 +109,21 @@ class MavlinkLinks:
         self.on_message = on_message
         self.signing_key = signing_key
         self.tlog = tlog
+        self.takeover_after_wall_s = takeover_after_wall_s
         self._transports: list[asyncio.DatagramTransport] = []
-        self._peers: dict[tuple[int, Address], _Peer] = {}
+        self._peers: OrderedDict[tuple[int, Address], _Peer] = OrderedDict()
+        self._fixed: set[tuple[int, Address]] = set()  # udpout addresses, never forgotten
         self.routes: dict[VehicleKey, Address] = {}
+        self._route_heard_wall: dict[VehicleKey, float] = {}
+        #: Every address heard claiming a key other than its route's (first seen first).
+        self.conflicts: dict[VehicleKey, list[Address]] = {}
+        self.on_conflict: Callable[[VehicleKey, Address, Address], None] | None = None
+        self.on_route_change: Callable[[VehicleKey, Address, Address], None] | None = None
         self.send_errors = 0
         self.ignored_gcs_messages = 0
+        self.peers_forgotten = 0
+        #: Drops decided here, above the codecs (duplicate_sysid, no_heartbeat_yet).
+        self.route_drops: dict[str, int] = {}
         #: Each link's receive buffer as the kernel granted it (bytes).
         self.rcvbuf_bytes: list[int] = []
 
@@ -109,6 +138,7 @@ class MavlinkLinks:
                 )
                 self.rcvbuf_bytes.append(_enlarge_receive_buffer(transport))
                 if ep.mode is LinkMode.SEND:
+                    self._fixed.add((network, (ep.host, ep.port)))
                     self._peer(network, (ep.host, ep.port))
             except OSError as exc:
                 self.close()
@@ -135,14 +165,41 @@ class MavlinkLinks:
             for reason, count in s.dropped_by_reason.items():
                 total.dropped += count
                 total.dropped_by_reason[reason] = total.dropped_by_reason.get(reason, 0) + count
+        for reason, count in self.route_drops.items():
+            total.dropped += count
+            total.dropped_by_reason[reason] = total.dropped_by_reason.get(reason, 0) + count
         return total
 
+    @property
+    def peer_count(self) -> int:
+        return len(self._peers)
+
     def _peer(self, network: int, address: Address) -> _Peer:
-        peer = self._peers.get((network, address))
-        if peer is None:
-            peer = _Peer(network, address, PeerCodec(self.signing_key))
-            self._peers[(network, address)] = peer
+        slot = (network, address)
+        peer = self._peers.get(slot)
+        if peer is not None:
+            self._peers.move_to_end(slot)
+            return peer
+        if len(self._peers) >= MAX_PEERS:
+            self._forget_a_stranger()
+        peer = _Peer(network, address, PeerCodec(self.signing_key))
+        self._peers[slot] = peer
         return peer
+
+    def _forget_a_stranger(self) -> None:
+        """Drop the codec of the least recently heard address that is no route (its counts
+        are kept in `forgotten`)."""
+        in_use = {(net, addr) for (net, _), addr in self.routes.items()} | self._fixed
+        for slot in self._peers:
+            if slot not in in_use:
+                gone = self._peers.pop(slot)
+                self.peers_forgotten += 1
+                for reason, count in gone.codec.stats.dropped_by_reason.items():
+                    self.route_drops[reason] = self.route_drops.get(reason, 0) + count
+                return
+
+    def _route_drop(self, reason: str) -> None:
+        self.route_drops[reason] = self.route_drops.get(reason, 0) + 1
 
     def _on_datagram(self, network: int, data: bytes, address: Address) -> None:
         peer = self._peer(network, address)
@@ -157,8 +214,34 @@ class MavlinkLinks:
                 self.ignored_gcs_messages += 1
                 continue
             key = (network, sysid)
-            self.routes[key] = address
+            if not self._admit(key, address, msg):
+                continue
             self.on_message(key, msg)
+
+    def _admit(self, key: VehicleKey, address: Address, msg: Any) -> bool:
+        """Whether a message from this address speaks for this key (see the module doc)."""
+        now = time.monotonic()
+        route = self.routes.get(key)
+        if route is None:
+            if msg.get_type() != "HEARTBEAT" or msg.get_srcComponent() != 1:
+                self._route_drop("no_heartbeat_yet")
+                return False  # a vehicle's route starts with its autopilot's heartbeat
+            self.routes[key] = address
+        elif route != address:
+            silent = now - self._route_heard_wall.get(key, now)
+            if silent <= self.takeover_after_wall_s or msg.get_type() != "HEARTBEAT":
+                self._route_drop("duplicate_sysid")
+                seen = self.conflicts.setdefault(key, [])
+                if address not in seen:
+                    seen.append(address)
+                    if self.on_conflict is not None:
+                        self.on_conflict(key, route, address)
+                return False
+            self.routes[key] = address
+            if self.on_route_change is not None:
+                self.on_route_change(key, route, address)
+        self._route_heard_wall[key] = now
+        return True
 
     def send(self, key: VehicleKey, msg: Any) -> bool:
         """Send to one vehicle; False when no route to it is known yet."""
@@ -170,8 +253,10 @@ class MavlinkLinks:
         return True
 
     def broadcast(self, msg: Any) -> None:
-        """Send to every known peer address (each with its own codec and sequence)."""
-        for (network, address), _ in list(self._peers.items()):
+        """Send to every known vehicle's address and to the udpout addresses, never to a
+        stranger (each address with its own codec and sequence)."""
+        targets = {(net, addr) for (net, _), addr in self.routes.items()} | self._fixed
+        for network, address in sorted(targets):
             if network < len(self._transports):
                 self._send_to(network, address, msg)
 

@@ -1,9 +1,12 @@
 """COMMAND_LONG with COMMAND_ACK futures: retries, a timeout, and refusals that name the
 vehicle, the command and the reason (its latest STATUSTEXT when it sent one).
 
-Timeouts are wall-clock: an acknowledgement is a property of the link, not of the physics.
 A retry repeats the command with `confirmation` incremented, as the MAVLink command protocol
-asks.
+asks, after a timeout that grows by `backoff` per try up to `max_attempt_timeout_s` (the
+station sets them from simulated seconds: 1 s, 1.5 s, 2 s, 2 s ... of the fleet's time, at
+least 0.1 s of wall time). 15 tries ride out 30 % loss each way (a try gets through with
+p = 0.49; 15 all fail with p = 4e-5); a command that never gets its ACK raises CommandError,
+which the mission turns into a one-line failure naming the vehicle.
 """
 
 from __future__ import annotations
@@ -47,14 +50,20 @@ class CommandClient:
         send: Callable[[VehicleKey, Any], bool],
         vehicle_name: Callable[[VehicleKey], str],
         last_statustext: Callable[[VehicleKey], str | None],
-        attempts: int = 5,
+        *,
+        attempts: int = 15,
         attempt_timeout_s: float = 1.0,
+        backoff: float = 1.5,
+        max_attempt_timeout_s: float = 2.0,
     ) -> None:
         self._send = send
         self._name = vehicle_name
         self._statustext = last_statustext
         self.attempts = attempts
         self.attempt_timeout_s = attempt_timeout_s
+        self.backoff = backoff
+        self.max_attempt_timeout_s = max(max_attempt_timeout_s, attempt_timeout_s)
+        self.retries = 0
         self._pending: dict[tuple[VehicleKey, int], asyncio.Future[int]] = {}
         self.acks = 0
 
@@ -83,6 +92,7 @@ class CommandClient:
         if previous is not None and not previous.done():
             previous.cancel()
         self._pending[slot] = fut
+        timeout_s, waited_s = self.attempt_timeout_s, 0.0
         try:
             for confirmation in range(self.attempts):
                 msg = mavlink.MAVLink_command_long_message(
@@ -93,14 +103,17 @@ class CommandClient:
                         f"{self._name(key)}: no route to send {command_name(command)}"
                     )
                 try:
-                    result = await asyncio.wait_for(asyncio.shield(fut), self.attempt_timeout_s)
+                    result = await asyncio.wait_for(asyncio.shield(fut), timeout_s)
                     break
                 except TimeoutError:
+                    waited_s += timeout_s
+                    timeout_s = min(timeout_s * self.backoff, self.max_attempt_timeout_s)
+                    self.retries += 1
                     continue
             else:
                 raise CommandError(
                     f"{self._name(key)} did not acknowledge {command_name(command)} "
-                    f"({self.attempts} tries, {self.attempts * self.attempt_timeout_s:.1f} s)"
+                    f"({self.attempts} tries, {waited_s:.1f} s wall)"
                 )
         finally:
             if self._pending.get(slot) is fut:

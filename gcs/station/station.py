@@ -46,17 +46,32 @@ class LatchAction(enum.IntEnum):
 #: COMMAND_LONG retry interval, simulated seconds, and its floor in wall seconds (loopback and
 #: the fleet's step must answer within it; MAVSDK retries after 0.5 s of wall time).
 COMMAND_RETRY_S = 1.0
+COMMAND_RETRY_MAX_S = 2.0  # the retry interval grows x1.5 a try up to this (simulated s)
 COMMAND_RETRY_MIN_WALL_S = 0.1
+
+
+#: How far (simulated s) the clock may run on beyond the fleet's latest stamp: a fleet that
+#: stalls (or a station that cannot hear it) stops the mission's time, instead of making every
+#: vehicle look silent.
+MAX_LEAD_S = 0.5
+#: A stamp this far (simulated s) ahead of the clock is a jump, not time passing: the clock
+#: does not follow it (that vehicle's stamps are re-based on the clock instead).
+MAX_JUMP_S = 2.0
 
 
 class StationClock:
     """Simulated seconds since the station started.
 
     At --speed 1 (real vehicles) it is the wall clock. At any other speed it follows the
-    simulated time the vehicles stamp on their messages (the latest time_boot_ms heard; a
-    simulated fleet shares one clock), extrapolated between messages at the nominal speed and
-    never running backwards: a fleet that cannot keep up with the asked speed slows the
-    mission down instead of starving it of fresh telemetry.
+    simulated time that the mission's vehicles stamp on their messages (time_boot_ms):
+    each vehicle's stamps are mapped onto the clock by an offset fixed at its first message
+    (so fleets booted at different times, and a rebooted vehicle, agree), the clock runs at
+    the nominal speed between messages, at most MAX_LEAD_S beyond the latest stamp, and never
+    backwards. Only the vehicles that `moves_clock` admits move it (the station admits the
+    discovered vehicles, then only the mission's), and a stamp more than MAX_JUMP_S ahead is
+    counted in `jumps` and re-based, not followed: one datagram cannot throw the clock ahead.
+    A fleet that cannot keep up with the asked speed slows the mission down instead of
+    starving it of fresh telemetry; a stalled fleet stops it.
     """
 
     def __init__(self, speed: float) -> None:
@@ -65,39 +80,60 @@ class StationClock:
         self.speed = speed
         self.follows_vehicles = speed != 1.0
         self._t0 = time.monotonic()
-        self._ref: tuple[float, float] | None = None  # (vehicle sim time s, wall at receipt)
-        self._sim0: float | None = None  # vehicle sim time when the station started
+        self._ref: tuple[float, float] | None = None  # (clock s, wall at that stamp's receipt)
+        self._offset_s: dict[Any, float] = {}  # clock minus vehicle time, per vehicle
+        self._stamp_s: dict[Any, float] = {}  # each vehicle's latest stamp
         self._last = 0.0
+        self.jumps = 0
+        self.rebased = 0
 
-    def observe(self, time_boot_ms: int) -> None:
-        """A message stamped with a vehicle's simulated time arrived."""
+    def observe(self, source: Any, time_boot_ms: int) -> None:
+        """A message stamped with a mission vehicle's simulated time arrived."""
         if not self.follows_vehicles:
             return
-        sim = time_boot_ms / 1000.0
-        if self._sim0 is None:
-            self._sim0 = sim - (time.monotonic() - self._t0) * self.speed
-        if self._ref is None or sim > self._ref[0]:
-            self._ref = (sim, time.monotonic())
+        stamp = time_boot_ms / 1000.0
+        now = self.now_s()
+        previous = self._stamp_s.get(source)
+        self._stamp_s[source] = stamp
+        offset = self._offset_s.get(source)
+        if offset is None or (previous is not None and stamp < previous - 1.0):
+            self._offset_s[source] = now - stamp  # first stamp, or the vehicle rebooted
+            if offset is not None:
+                self.rebased += 1
+            return
+        t = stamp + offset
+        if t > now + MAX_JUMP_S:
+            self.jumps += 1
+            self._offset_s[source] = now - stamp
+            return
+        if self._ref is None or t > self._ref[0]:
+            self._ref = (t, time.monotonic())
 
     def now_s(self) -> float:
         wall = time.monotonic()
-        if self._ref is None or self._sim0 is None:
+        if self._ref is None:
             t = (wall - self._t0) * self.speed
         else:
-            sim, at = self._ref
-            t = sim - self._sim0 + (wall - at) * self.speed
+            at_s, received = self._ref
+            t = at_s + min((wall - received) * self.speed, MAX_LEAD_S)
         self._last = max(self._last, t)
         return self._last
 
     async def sleep(self, sim_s: float) -> None:
         await asyncio.sleep(max(0.0, sim_s) / self.speed)
 
-    async def sleep_until(self, t_s: float) -> None:
-        """Until simulated time t_s; always yields once, so that a late loop still reads its
-        sockets between ticks instead of running them back to back."""
+    async def sleep_until(self, t_s: float, max_wall_s: float = math.inf) -> bool:
+        """Until simulated time t_s, or at most max_wall_s of wall time (a stalled fleet
+        stops the clock); True when t_s was reached. Always yields once, so that a late loop
+        still reads its sockets between ticks instead of running them back to back."""
         await asyncio.sleep(0)
+        wall_end = time.monotonic() + max_wall_s
         while (remaining := t_s - self.now_s()) > 0:
-            await asyncio.sleep(max(remaining / self.speed, 0.0005))
+            wall_left = wall_end - time.monotonic()
+            if wall_left <= 0:
+                return False
+            await asyncio.sleep(min(max(remaining / self.speed, 0.0005), wall_left))
+        return True
 
 
 class Station:
@@ -109,19 +145,27 @@ class Station:
         speed: float = 1.0,
         signing_key: bytes | None = None,
         tlog: TlogWriter | None = None,
+        lost_timeout_s: float = 3.0,
     ) -> None:
         self.clock = StationClock(speed)
         self.table = VehicleTable(self.clock.now_s)
-        self.links = MavlinkLinks(endpoints, self._on_message, signing_key, tlog)
+        self.links = MavlinkLinks(endpoints, self._on_message, signing_key, tlog,
+                                  takeover_after_wall_s=max(lost_timeout_s / speed, 0.2))
+        #: Whose stamps move the clock: None = every discovered vehicle; the runner narrows
+        #: it to the mission's vehicles once it has chosen them.
+        self.clock_keys: set[VehicleKey] | None = None
+        #: Wall time (monotonic) of the last message from a vehicle that moves the clock.
+        self.last_fleet_message_wall = time.monotonic()
         self.commands = CommandClient(
             self.links.send,
             vehicle_name=self.name,
             last_statustext=lambda key: (
                 self.table.vehicles[key].last_statustext if key in self.table.vehicles else None
             ),
-            # A retry after 1 s of the vehicles' (simulated) time: a fast fleet's autopilot
-            # timers, such as PX4's 10 s auto-disarm after arming, run at its speed too.
+            # Retries in the vehicles' (simulated) time: a fast fleet's autopilot timers, such
+            # as PX4's 10 s auto-disarm after arming, run at its speed too.
             attempt_timeout_s=max(COMMAND_RETRY_S / speed, COMMAND_RETRY_MIN_WALL_S),
+            max_attempt_timeout_s=max(COMMAND_RETRY_MAX_S / speed, COMMAND_RETRY_MIN_WALL_S),
         )
         self._heartbeat_task: asyncio.Task[None] | None = None
         self.tlog = tlog
@@ -143,11 +187,15 @@ class Station:
         self.links.close()
 
     def _on_message(self, key: VehicleKey, msg: Any) -> None:
-        stamp = getattr(msg, "time_boot_ms", None)
-        if stamp is not None and msg.get_srcComponent() == 1:
-            self.clock.observe(int(stamp))
         track = self.table.handle(key, msg)
-        if track is not None and msg.get_type() == "COMMAND_ACK":
+        if track is None:
+            return
+        if self.clock_keys is None or key in self.clock_keys:
+            self.last_fleet_message_wall = time.monotonic()
+            stamp = getattr(msg, "time_boot_ms", None)
+            if stamp is not None and msg.get_srcComponent() == 1:
+                self.clock.observe(key, int(stamp))
+        if msg.get_type() == "COMMAND_ACK":
             self.commands.on_ack(key, msg)
 
     async def _heartbeats(self) -> None:

@@ -22,6 +22,8 @@ from gcs.station.autopilots import Autopilot, is_hold, is_offboard, mode_name
 PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 GPS_3D_FIX = mavlink.GPS_FIX_TYPE_3D_FIX
 LATCH_REPORT_NAME = "LATCH"
+#: A vehicle's time_boot_ms going back by more than this (s) means it rebooted.
+REBOOT_BACKSTEP_S = 1.0
 
 
 @dataclass
@@ -62,6 +64,10 @@ class VehicleTrack:
     landed_state: int = mavlink.MAV_LANDED_STATE_UNDEFINED
     statustexts: deque[str] = field(default_factory=lambda: deque(maxlen=20))
     lost: bool = False
+    #: The autopilot's latest time_boot_ms (s), and how often it went back (a reboot).
+    boot_time_s: float | None = None
+    reboots: int = 0
+    rebooted_s: float = -math.inf
 
     @property
     def sysid(self) -> int:
@@ -127,10 +133,21 @@ class VehicleTable:
             track = VehicleTrack(key, self.vehicle_id_of(key))
             self.vehicles[key] = track
         track.last_message_s = now
+        stamp = getattr(msg, "time_boot_ms", None)
+        if stamp is not None and msg.get_srcComponent() == 1:
+            self._boot_time(track, int(stamp) / 1000.0, now)
         update = self._dispatch.get(msg.get_type())
         if update is not None:
             update(track, msg, now)
         return track
+
+    @staticmethod
+    def _boot_time(t: VehicleTrack, boot_s: float, now: float) -> None:
+        """Boot time going back by more than REBOOT_BACKSTEP_S is a reboot."""
+        if t.boot_time_s is not None and boot_s < t.boot_time_s - REBOOT_BACKSTEP_S:
+            t.reboots += 1
+            t.rebooted_s = now
+        t.boot_time_s = boot_s
 
     def _heartbeat(self, t: VehicleTrack, msg: Any, now: float) -> None:
         if msg.get_srcComponent() != 1:

@@ -83,6 +83,7 @@ class LinkingPlan:
         self.history: list[Phase] = []
         self.linked: set[tuple[int, int]] = set()
         self.total_phases = phase_count(len(ids))
+        self._rejoining: list[int] = []
 
     @property
     def state(self) -> PhaseState:
@@ -184,7 +185,29 @@ class LinkingPlan:
         self._membership = None
         self.phase = None
         self.linked = set()
-        return merged
+        self._apply_rejoins()
+        return self.agents
+
+    def rejoin_vehicle(self, vehicle_id: int) -> None:
+        """A dropped vehicle comes back: it is an agent of its own from the next phase on (at
+        once when no phase is in progress)."""
+        if vehicle_id not in self.dropped or vehicle_id in self._rejoining:
+            return
+        self._rejoining.append(vehicle_id)
+        if self.phase is None:
+            self._apply_rejoins()
+
+    def _apply_rejoins(self) -> None:
+        if not self._rejoining:
+            return
+        for vid in self._rejoining:
+            self.dropped.discard(vid)
+            self.agents.append((vid,))
+        self._rejoining = []
+        self._membership = None
+        if len(self.agents) > 1:
+            self.total_phases = max(self.total_phases,
+                                    len(self.history) + phase_count(len(self.agents)))
 
     def drop_vehicle(self, vehicle_id: int) -> None:
         """Take a lost vehicle out of the plan; the mission goes on without it.

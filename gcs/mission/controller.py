@@ -122,6 +122,9 @@ class LinkingController:
                     {"vehicles": list(plan.vehicle_ids), "phases": plan.total_phases},
                 )
             )
+        if not plan.agents:  # never complete vacuously: nobody is left to link
+            out.events.append(self.abort(t_s, "every vehicle left the mission"))
+            return out
         agent_pos = plan.agent_positions(pos)
         if plan.phase is None and len(plan.agents) > 1:
             out.events.append(self._start_phase(t_s, agent_pos))

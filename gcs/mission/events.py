@@ -34,6 +34,16 @@ class EventKind(enum.Enum):
     MISSION_PAUSED = "mission_paused"
     MISSION_RESUMED = "mission_resumed"
     LANDED = "landed"
+    # Reliability (docs/ground-station.md, "What the station promises"):
+    STATION_STALLED = "station_stalled"  # the station's own loop did not run for a while
+    FLEET_SILENT = "fleet_silent"  # no mission vehicle heard at all: a link or fleet stall
+    FLEET_HEARD = "fleet_heard"  # ... and heard again
+    DUPLICATE_SYSID = "duplicate_sysid"  # a second source claims a mission vehicle's sysid
+    ROUTE_CHANGED = "route_changed"  # a silent vehicle's sysid came back from a new address
+    FAILSAFE_RECOVERED = "failsafe_recovered"  # re-engaged in OFFBOARD/GUIDED
+    VEHICLE_REJOINED = "vehicle_rejoined"  # a lost vehicle back in the mission
+    COLLISION_REPORTED = "collision_reported"  # a vehicle's own collision report
+    END_CONFIRMED = "end_confirmed"  # HOLD/LAND acknowledged or seen in every heartbeat
 
 
 @dataclass(frozen=True)

@@ -28,8 +28,24 @@ def _fmt(event: MissionEvent) -> str | None:  # noqa: PLR0911 - one return per e
     if k is EventKind.VEHICLE_HELD:
         return f"holding vehicle {d['vehicle']}: {d['reason']}"
     if k is EventKind.FAILSAFE:
-        why = f": {d['statustext']}" if d.get("statustext") else ""
-        return f"FAILSAFE: vehicle {d['vehicle']} left offboard control (now {d['mode']}){why}"
+        return f"FAILSAFE: vehicle {d['vehicle']} {d['reason']}: {d['action']}"
+    if k is EventKind.FAILSAFE_RECOVERED:
+        return f"vehicle {d['vehicle']} follows the setpoints again (try {d['attempt']})"
+    if k is EventKind.VEHICLE_REJOINED:
+        return f"vehicle {d['vehicle']} rejoins the mission at the next phase"
+    if k is EventKind.STATION_STALLED:
+        return f"the station stalled for {d['wall_s']:.2f} s (wall); {d['note']}"
+    if k is EventKind.FLEET_HEARD:
+        return f"vehicles heard again after {d['silent_wall_s']:.1f} s (wall) of silence"
+    if k is EventKind.DUPLICATE_SYSID:
+        return f"DUPLICATE SYSID: {d['reason']}"
+    if k is EventKind.ROUTE_CHANGED:
+        return f"vehicle {d['vehicle']} now heard from {d['new'][0]}:{d['new'][1]}"
+    if k is EventKind.COLLISION_REPORTED:
+        return (f"COLLISION reported by vehicle {d['reported_by']}: vehicles {d['vehicles']} at "
+                f"{d['distance_m']:.2f} m")
+    if k is EventKind.END_CONFIRMED and d["unconfirmed"]:
+        return f"{d['what']} NOT confirmed by vehicle(s) {d['unconfirmed']}"
     if k is EventKind.VIRTUAL_LINK:
         return f"  virtual link {d['pair'][0]} + {d['pair'][1]} ({d['reason']})"
     if k is EventKind.PREFLIGHT_OK:

@@ -4,14 +4,21 @@ The phase sequencing is `gcs.mission.LinkingController`, the same code as the in
 backend's; this module feeds it common-frame positions at `rate_hz` and turns its output into
 SET_POSITION_TARGET_LOCAL_NED, latch commands and events.
 
-Safety rules (issue 4):
+Safety rules (issues 4 and 8; docs/ground-station.md, "What the station promises"):
 - every message is addressed to one vehicle's sysid; the station sends a 1 Hz heartbeat;
-- a vehicle silent for `lost_timeout_s` is dropped from the mission (its mate pairs again in
-  the next phase) and reported; one that comes back is reported;
+- a vehicle silent for `lost_timeout_s` in the fleet's time leaves the mission (its mate pairs
+  again in the next phase) and is reported; one that comes back healthy and airborne rejoins
+  at the next phase (unless `rejoin` is off). A stall of the station's own loop or a silence of
+  the whole fleet is a stall, not everyone being lost; a silence longer than
+  `fleet_silence_abort_wall_s` fails the mission;
+- a vehicle that leaves OFFBOARD/GUIDED, disarms or reboots mid-mission is acted on at the
+  next heartbeat by the `on_failsafe` policy (re-engage, drop, abort);
 - a setpoint is only built from telemetry younger than `stale_s`, else that vehicle is held
   (zero velocity); setpoints are sent only from the guidance tick, so a stalled loop stops
   streaming (the autopilot's offboard-loss failsafe then holds) instead of repeating them;
-- a phase over its timeout, a failure, Ctrl-C or SIGTERM ends in HOLD for every vehicle.
+- two sources claiming one sysid fail preflight, and are reported in flight;
+- a phase over its timeout, a failure, Ctrl-C or SIGTERM ends in HOLD for every vehicle, and
+  the HOLD (or LAND) must be confirmed by each vehicle, or the verdict names it.
 """
 
 from __future__ import annotations
@@ -20,7 +27,9 @@ import asyncio
 import contextlib
 import enum
 import math
+import re
 import signal
+import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +41,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.guidance import GuidanceParams
 from gcs.link.tlog import TlogWriter
-from gcs.link.transport import VehicleKey
+from gcs.link.transport import Address, VehicleKey
 from gcs.link.urls import Endpoint
 from gcs.mission import EventKind, LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
@@ -40,14 +49,34 @@ from gcs.station.autopilots import Autopilot, offboard_mode
 from gcs.station.commands import CommandError, result_name
 from gcs.station.frame import CommonFrame
 from gcs.station.station import LatchAction, Station
-from gcs.station.vehicles import GPS_3D_FIX, VehicleTrack
+from gcs.station.vehicles import GPS_3D_FIX, VehicleTable, VehicleTrack
 
 #: ArduCopter's climb-rate loop from the altitude error (it rejects "velocity xy + position z").
 ARDUPILOT_ALT_GAIN_1_S = 1.0
 ARDUPILOT_MAX_VD_M_S = 1.5
 ORIGIN_SAMPLES = 10
+HOME_POSITION_ID = mavlink.MAVLINK_MSG_ID_HOME_POSITION
 #: After the last link, how long (simulated s) to wait for the vehicles' LATCH reports.
 LATCH_REPORT_WAIT_S = 0.5
+#: A guidance tick later than this (wall s, or 5 periods if longer) means the station's own
+#: loop stalled (a paused process, a swapped machine): silence before it is not the vehicles'.
+STATION_STALL_WALL_S = 0.25
+#: How long (simulated s) a re-engage try waits for the heartbeat to show OFFBOARD/GUIDED.
+REENGAGE_WAIT_S = 2.0
+#: How long (simulated s) the end waits for every heartbeat to show HOLD.
+END_CONFIRM_S = 3.0
+#: A vehicle's own collision report (link-sim's STATUSTEXT).
+COLLISION_TEXT = re.compile(r"Collision with vehicle (\d+) at ([0-9.]+) m")
+#: Two reports of one pair within this many simulated seconds are one collision.
+COLLISION_DEDUP_S = 1.0
+
+
+class FailsafePolicy(enum.Enum):
+    """What the station does when a vehicle leaves offboard control mid-mission."""
+
+    REENGAGE = "reengage"  # stream setpoints, switch back; drop it after `failsafe_tries`
+    DROP = "drop"  # take it out of the mission at once (its mate pairs again)
+    ABORT = "abort"  # end the mission: HOLD for everyone, a failed verdict
 
 
 def _first_ten(items: Iterable[str]) -> str:
@@ -95,15 +124,22 @@ class RunConfig:
     position_rate_hz: float = 25.0
     progress_every_s: float = 5.0
     wait_for_start: bool = False  # `link-gcs serve`: fly only after a start command
+    on_failsafe: FailsafePolicy = FailsafePolicy.REENGAGE
+    failsafe_tries: int = 3
+    rejoin: bool = True  # a lost vehicle that comes back healthy rejoins at the next phase
+    fleet_silence_abort_wall_s: float = 30.0
 
     def __post_init__(self) -> None:
         if self.count < 1:
             raise ValueError(f"--count must be at least 1, got {self.count}")
         for name in ("speed", "rate_hz", "altitude_m", "preflight_timeout_s", "phase_timeout_s",
-                     "lost_timeout_s", "stale_s", "takeoff_timeout_s"):
+                     "lost_timeout_s", "stale_s", "takeoff_timeout_s",
+                     "fleet_silence_abort_wall_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name.replace('_', '-')} must be a positive number, got {value}")
+        if self.failsafe_tries < 1:
+            raise ValueError(f"failsafe tries must be at least 1, got {self.failsafe_tries}")
 
 
 @dataclass
@@ -160,6 +196,24 @@ class MissionRunner:
         self._held: set[int] = set()
         self._warned_behind = False
         self._back_reported: set[int] = set()
+        #: Vehicles out of the mission, and why (lost, failsafe, rebooted ...).
+        self.left_mission: dict[int, str] = {}
+        self._stream_problems: dict[int, str] = {}
+        self._reboots_at_start: dict[int, int] = {}
+        self._reengaging: dict[int, asyncio.Task[None]] = {}
+        self._reengage_tries: dict[int, int] = {}
+        self._rejoin_pending: set[int] = set()
+        self.failsafes = 0
+        self._grace_from_s = -math.inf  # silence before this (a stall) does not count
+        self._last_tick_wall: float | None = None
+        self._fleet_silent_since_wall: float | None = None
+        self.stalls: list[dict[str, float]] = []
+        self.end_unconfirmed: list[int] = []
+        self.collisions_reported = 0
+        self._collision_seen_s: dict[tuple[int, int], float] = {}
+        station.table.on_statustext = self._on_statustext
+        station.links.on_conflict = self._on_conflict
+        station.links.on_route_change = self._on_route_change
 
     # --- events ---------------------------------------------------------------------------
     def emit(self, kind: EventKind, **details: Any) -> None:
@@ -270,6 +324,8 @@ class MissionRunner:
                 raise MissionError(self._missing_text(known))
             await clock.sleep(0.1)
         self.fleet = [table.vehicles[k] for k in known[: cfg.count]]
+        self.station.clock_keys = {t.key for t in self.fleet}
+        self._refuse_conflicts("preflight")
         if len(known) > cfg.count:
             extra = ", ".join(table.vehicles[k].name for k in known[cfg.count:])
             self.say(f"flying the first {cfg.count} vehicles; ignoring {extra}")
@@ -290,21 +346,65 @@ class MissionRunner:
         return (f"preflight: heard {len(known)} of {cfg.count} vehicles on {where} after "
                 f"{cfg.preflight_timeout_s:g} s ({missing}; heard: {heard})")
 
+    # --- one sysid, one vehicle --------------------------------------------------------------
+    def _conflict_text(self, key: VehicleKey, kept: Address, other: Address) -> str:
+        name = self.station.name(key)
+        return (f"two sources claim {name}: {kept[0]}:{kept[1]} (kept) and {other[0]}:{other[1]}"
+                " - two vehicles with one sysid, or a spoofer; give every vehicle its own sysid"
+                " (and use --signing-key)")
+
+    def _refuse_conflicts(self, step: str) -> None:
+        """Before take-off a duplicate sysid among the mission's vehicles fails the mission."""
+        links = self.station.links
+        for t in self.fleet:
+            others = links.conflicts.get(t.key)
+            if others:
+                kept = links.routes.get(t.key, others[0])
+                raise MissionError(f"{step}: " + self._conflict_text(t.key, kept, others[0]))
+
+    def _on_conflict(self, key: VehicleKey, kept: Address, other: Address) -> None:
+        if any(t.key == key for t in self.fleet) and self.state not in (
+            StationState.CONNECTING, StationState.PREFLIGHT, StationState.READY
+        ):
+            text = self._conflict_text(key, kept, other)
+            self.emit(EventKind.DUPLICATE_SYSID, vehicle=VehicleTable.vehicle_id_of(key),
+                      kept=list(kept), other=list(other), reason=text)
+
+    def _on_route_change(self, key: VehicleKey, old: Address, new: Address) -> None:
+        if any(t.key == key for t in self.fleet):
+            self.emit(EventKind.ROUTE_CHANGED, vehicle=VehicleTable.vehicle_id_of(key),
+                      old=list(old), new=list(new))
+
+    def _on_statustext(self, t: VehicleTrack, text: str) -> None:
+        """A vehicle's own collision report counts, beside the station's estimate."""
+        m = COLLISION_TEXT.search(text)
+        if m is None or t not in self.fleet:
+            return
+        other = int(m.group(1))
+        pair = (min(t.sysid, other), max(t.sysid, other))
+        now = self.station.clock.now_s()
+        if now - self._collision_seen_s.get(pair, -math.inf) > COLLISION_DEDUP_S:
+            self.collisions_reported += 1
+            self.emit(EventKind.COLLISION_REPORTED, vehicles=list(pair),
+                      distance_m=float(m.group(2)), reported_by=t.vehicle_id)
+        self._collision_seen_s[pair] = now
+
     async def preflight(self) -> None:
         cfg, clock, st = self.cfg, self.station.clock, self.station
         await asyncio.gather(*(self._request_streams(t) for t in self.fleet))
         deadline = clock.now_s() + cfg.preflight_timeout_s
         while True:
+            self._refuse_conflicts("preflight")
             problems = [p for p in map(self._not_ready, self.fleet) if p]
             if not problems:
                 break
             if clock.now_s() > deadline:
                 raise MissionError(f"preflight: not ready after {cfg.preflight_timeout_s:g} s: "
                                    + "; ".join(problems[:6]))
-            for t in self.fleet:
-                if t.home is None:
-                    with contextlib.suppress(CommandError):
-                        await st.request_message(t.key, mavlink.MAVLINK_MSG_ID_HOME_POSITION)
+            missing_home = [t for t in self.fleet if t.home is None]
+            if missing_home:
+                await asyncio.gather(*(st.request_message(t.key, HOME_POSITION_ID)
+                                       for t in missing_home), return_exceptions=True)
             await clock.sleep(0.25)
         reference = self.fleet[0].home
         assert reference is not None
@@ -329,10 +429,12 @@ class MissionRunner:
             mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
         }
         for msg_id, rate_hz in rates.items():
-            await st.set_message_interval(t.key, msg_id, rate_hz)
+            try:
+                await st.set_message_interval(t.key, msg_id, rate_hz)
+            except CommandError as exc:  # what arrives anyway decides; say it if not ready
+                self._stream_problems[t.vehicle_id] = str(exc)
 
-    @staticmethod
-    def _not_ready(t: VehicleTrack) -> str | None:
+    def _not_ready(self, t: VehicleTrack) -> str | None:
         why = []
         if t.gps_fix_type < GPS_3D_FIX:
             why.append("no 3D GPS fix")
@@ -343,6 +445,8 @@ class MissionRunner:
             why.append("pre-arm checks failing" + (f" ({text})" if text else ""))
         if t.global_fix is None or t.local_fix is None:
             why.append("no position")
+        if why and t.vehicle_id in self._stream_problems:
+            why.append(f"streams not set: {self._stream_problems[t.vehicle_id]}")
         return f"{t.name}: {', '.join(why)}" if why else None
 
     # --- take-off and offboard --------------------------------------------------------------
@@ -455,69 +559,88 @@ class MissionRunner:
         cfg, clock = self.cfg, self.station.clock
         ids = [t.vehicle_id for t in self.fleet]
         self.controller = ctrl = LinkingController(ids, cfg.guidance, cfg.phase_timeout_s)
+        self._reboots_at_start = {t.vehicle_id: t.reboots for t in self.fleet}
         period = 1.0 / cfg.rate_hz
+        stall_wall_s = max(STATION_STALL_WALL_S, 5 * period / cfg.speed)
         self.mission_t0_s = clock.now_s()
         next_tick = self.mission_t0_s
         next_progress = self.mission_t0_s
         last_pos = np.full((len(ids), 2), np.nan)
-        while not ctrl.finished:
-            await clock.sleep_until(next_tick)
-            now = clock.now_s()
-            if now - next_tick > period:  # fell behind: skip the missed ticks, never burst
-                self.missed_ticks += int((now - next_tick) / period)
-                next_tick = now
-                if self.missed_ticks >= 20 and not self._warned_behind:
-                    self._warned_behind = True
-                    self.say(f"warning: the station is falling behind ({self.missed_ticks} "
-                             f"guidance ticks missed); a lower --speed keeps it in step")
-            next_tick += period
-            if self.abort_requested is not None:
-                self._record(ctrl.abort(now, self.abort_requested))
-                break
-            self._watch_links(now)
-            if self.state is StationState.PAUSED:  # hover where they are, no guidance
-                for t in self.fleet:
-                    if not t.lost:
+        try:
+            while not ctrl.finished:
+                reached = await clock.sleep_until(next_tick, max_wall_s=stall_wall_s)
+                now = clock.now_s()
+                self._watch_station_stall(now, stall_wall_s)
+                if self.abort_requested is not None:
+                    self._record(ctrl.abort(now, self.abort_requested))
+                    break
+                if not self._watch_fleet_silence(now):
+                    break
+                if not reached:  # the fleet's clock stands still: nothing to steer yet
+                    continue
+                if now - next_tick > period:  # fell behind: skip the missed ticks, never burst
+                    self.missed_ticks += int((now - next_tick) / period)
+                    next_tick = now
+                    if self.missed_ticks >= 20 and not self._warned_behind:
+                        self._warned_behind = True
+                        self.say(f"warning: the station is falling behind ({self.missed_ticks} "
+                                 f"guidance ticks missed); a lower --speed keeps it in step")
+                next_tick += period
+                self._watch_links(now)
+                self._watch_failsafes(now)
+                if self.abort_requested is not None:
+                    self._record(ctrl.abort(now, self.abort_requested))
+                    break
+                if self.state is StationState.PAUSED:  # hover where they are, no guidance
+                    for t in self._commanded():
                         self._send_hold_setpoint(t)
-                continue
-            fresh = np.zeros(len(ids), dtype=bool)
-            for k, t in enumerate(self.fleet):
-                if t.lost or t.local_fix is None:
                     continue
-                last_pos[k] = self._common_ned(t)[:2]
-                fresh[k] = now - t.local_fix.received_s <= cfg.stale_s
-            self._confirm_latches()
-            out = ctrl.tick(now, last_pos)
-            for event in out.events:
-                self._record(event)
-            if out.sample is not None:
-                self.samples.append(out.sample)
-                for sample_listener in self.sample_listeners:
-                    sample_listener(out.sample)
-            for event in out.events:  # mates announced: their meeting is no collision
-                if event.kind is EventKind.PHASE_STARTED:
-                    for a, b in event.details["pairs"]:
-                        self._start_latch(tuple(a), tuple(b), last_pos, LatchAction.APPROACH)
-            for a, b in out.latch_requests:  # linked within delta: latch them physically
-                self._start_latch(a, b, last_pos, LatchAction.ARM)
-            if ctrl.finished:
-                break
-            for k, t in enumerate(self.fleet):
-                if t.lost:
-                    continue
-                if not fresh[k]:
-                    if t.vehicle_id not in self._held:
-                        self._held.add(t.vehicle_id)
-                        self.emit(EventKind.VEHICLE_HELD, vehicle=t.vehicle_id,
-                                  reason=f"telemetry older than {cfg.stale_s:g} s")
-                    self._send_hold_setpoint(t)
-                    continue
-                self._held.discard(t.vehicle_id)
-                v = out.vel_cmd_ne_m_s[k]
-                self._send_velocity(t, (float(v[0]), float(v[1])))
-            if now >= next_progress:
-                next_progress = now + cfg.progress_every_s
-                self.say(self._progress_line(now, out.sample))
+                fresh = np.zeros(len(ids), dtype=bool)
+                for k, t in enumerate(self.fleet):
+                    if t.lost or t.local_fix is None:
+                        continue
+                    last_pos[k] = self._common_ned(t)[:2]
+                    fresh[k] = now - t.local_fix.received_s <= cfg.stale_s
+                self._confirm_latches()
+                for vid in sorted(self._rejoin_pending):
+                    ctrl.plan.rejoin_vehicle(vid)
+                self._rejoin_pending.clear()
+                out = ctrl.tick(now, last_pos)
+                for event in out.events:
+                    self._record(event)
+                if out.sample is not None:
+                    self.samples.append(out.sample)
+                    for sample_listener in self.sample_listeners:
+                        sample_listener(out.sample)
+                for event in out.events:  # mates announced: their meeting is no collision
+                    if event.kind is EventKind.PHASE_STARTED:
+                        for a, b in event.details["pairs"]:
+                            self._start_latch(tuple(a), tuple(b), last_pos, LatchAction.APPROACH)
+                for a, b in out.latch_requests:  # linked within delta: latch them physically
+                    self._start_latch(a, b, last_pos, LatchAction.ARM)
+                if ctrl.finished:
+                    break
+                for k, t in enumerate(self.fleet):
+                    if t.lost:
+                        if t.vehicle_id in self._reengaging:  # coming back: hold it there
+                            self._send_hold_setpoint(t)
+                        continue
+                    if not fresh[k]:
+                        if t.vehicle_id not in self._held:
+                            self._held.add(t.vehicle_id)
+                            self.emit(EventKind.VEHICLE_HELD, vehicle=t.vehicle_id,
+                                      reason=f"telemetry older than {cfg.stale_s:g} s")
+                        self._send_hold_setpoint(t)
+                        continue
+                    self._held.discard(t.vehicle_id)
+                    v = out.vel_cmd_ne_m_s[k]
+                    self._send_velocity(t, (float(v[0]), float(v[1])))
+                if now >= next_progress:
+                    next_progress = now + cfg.progress_every_s
+                    self.say(self._progress_line(now, out.sample))
+        finally:
+            for task in self._reengaging.values():
+                task.cancel()
         # The last latches' answers and reports, with hold setpoints streaming meanwhile.
         stream = asyncio.create_task(self._stream_hold_until_cancelled())
         try:
@@ -531,23 +654,174 @@ class MissionRunner:
                 await stream
         self.latches["unengaged"] = len(set(self._armed) - self._engaged)
 
+    def _commanded(self) -> list[VehicleTrack]:
+        """The vehicles the station flies now."""
+        return [t for t in self.fleet if not t.lost]
+
+    # --- watching the links, the station and the vehicles -------------------------------------
+    def _watch_station_stall(self, now: float, stall_wall_s: float) -> None:
+        """A tick far later than its period on the wall clock: the station's loop stalled.
+        Silence before now is then the station's, not the vehicles'."""
+        wall = time.monotonic()
+        last, self._last_tick_wall = self._last_tick_wall, wall
+        if last is None or wall - last <= stall_wall_s * 2:
+            return
+        self._grace_from_s = now
+        stall = {"wall_s": round(wall - last, 3), "t_s": round(now, 3)}
+        self.stalls.append(stall)
+        self.emit(EventKind.STATION_STALLED, wall_s=stall["wall_s"],
+                  note="silence during the stall does not count against the vehicles")
+
+    def _watch_fleet_silence(self, now: float) -> bool:
+        """No mission vehicle heard at all is a stall of the link or of the fleet, not every
+        vehicle lost; False when it lasted too long (the mission is aborted)."""
+        assert self.controller is not None
+        cfg = self.cfg
+        wall = time.monotonic()
+        silent_wall = wall - self.station.last_fleet_message_wall
+        threshold = max(0.3, min(1.0, cfg.lost_timeout_s / 2) / cfg.speed)
+        if silent_wall > threshold:
+            if self._fleet_silent_since_wall is None:
+                self._fleet_silent_since_wall = self.station.last_fleet_message_wall
+                self.emit(EventKind.FLEET_SILENT, silent_wall_s=round(silent_wall, 3))
+                self.say(f"[{now:7.1f} s] no vehicle heard for {silent_wall:.1f} s (wall): "
+                         "waiting for the link (nobody is dropped for it)")
+            if silent_wall > cfg.fleet_silence_abort_wall_s:
+                self._record(self.controller.abort(
+                    now, f"no vehicle heard for {silent_wall:.0f} s (wall): the link to the "
+                    "fleet is down"))
+                return False
+        elif self._fleet_silent_since_wall is not None:
+            self._fleet_silent_since_wall = None
+            self._grace_from_s = now
+            self.emit(EventKind.FLEET_HEARD, silent_wall_s=round(silent_wall, 3))
+        return True
+
+    def _leave(self, t: VehicleTrack, now: float, reason: str) -> None:
+        """Take a vehicle out of the mission (its mate pairs again at the next phase)."""
+        assert self.controller is not None
+        if t.lost:
+            return
+        t.lost = True
+        self.left_mission[t.vehicle_id] = reason
+        self._held.discard(t.vehicle_id)
+        self._record(self.controller.drop_vehicle(now, t.vehicle_id, reason))
+
     def _watch_links(self, now: float) -> None:
         assert self.controller is not None
+        if self._fleet_silent_since_wall is not None:
+            return  # everyone silent: a stall, see _watch_fleet_silence
         for t in self.fleet:
-            silent = now - t.last_message_s
+            silent = now - max(t.last_message_s, self._grace_from_s)
             if not t.lost and silent > self.cfg.lost_timeout_s:
-                t.lost = True
-                self._record(self.controller.drop_vehicle(
-                    now, t.vehicle_id, f"silent for {silent:.1f} s"))
-            elif t.lost and silent < 1.0 and t.vehicle_id not in self._back_reported:
-                self._back_reported.add(t.vehicle_id)
-                self.emit(EventKind.VEHICLE_BACK, vehicle=t.vehicle_id,
-                          note="not rejoined: it stays out of the mission")
-            if (not t.lost and not t.in_offboard and t.heartbeat_s > self.mission_t0_s
-                    and t.vehicle_id not in self._failsafe_reported):
-                self._failsafe_reported.add(t.vehicle_id)
-                self.emit(EventKind.FAILSAFE, vehicle=t.vehicle_id, mode=t.mode,
-                          statustext=t.last_statustext)
+                self._leave(t, now, f"silent for {now - t.last_message_s:.1f} s")
+            elif t.lost and now - t.last_message_s < 1.0:
+                self._maybe_rejoin(t, now)
+
+    def _maybe_rejoin(self, t: VehicleTrack, now: float) -> None:
+        """A vehicle lost for silence that is heard again: back at the next phase if it is
+        airborne at the mission's altitude, armed and has not rebooted; else reported once."""
+        vid = t.vehicle_id
+        why = self.left_mission.get(vid, "")
+        healthy = (
+            why.startswith("silent") and self.cfg.rejoin and t.armed
+            and t.reboots == self._reboots_at_start.get(vid, 0)
+            and t.local_fix is not None and now - t.local_fix.received_s <= self.cfg.stale_s
+            and abs(-self._common_ned(t)[2] - self.cfg.altitude_m) < 1.0
+        )
+        if not healthy:
+            if vid not in self._back_reported:
+                self._back_reported.add(vid)
+                note = ("not rejoined: --no-rejoin" if not self.cfg.rejoin and why.startswith(
+                    "silent") else "not rejoined: it stays out of the mission (" + (
+                        "rebooted" if t.reboots > self._reboots_at_start.get(vid, 0)
+                        else "not armed and airborne at the mission altitude"
+                        if why.startswith("silent") else why) + ")")
+                self.emit(EventKind.VEHICLE_BACK, vehicle=vid, note=note)
+            return
+        if vid in self._reengaging or vid in self._rejoin_pending:
+            return
+        if t.in_offboard:
+            self._rejoin(t, now)
+        else:
+            self._start_reengage(t, rejoin=True)
+
+    def _rejoin(self, t: VehicleTrack, now: float) -> None:
+        t.lost = False
+        reason = self.left_mission.pop(t.vehicle_id, "")
+        self._back_reported.discard(t.vehicle_id)
+        self._rejoin_pending.add(t.vehicle_id)
+        self.emit(EventKind.VEHICLE_REJOINED, vehicle=t.vehicle_id, was=reason,
+                  note="back in the mission from the next phase")
+
+    def _watch_failsafes(self, now: float) -> None:
+        """A vehicle that left offboard control mid-mission, disarmed or rebooted: the
+        on_failsafe policy decides, at the first heartbeat that shows it."""
+        for t in self.fleet:
+            vid = t.vehicle_id
+            if t.lost or t.heartbeat_s <= self.mission_t0_s or vid in self._reengaging:
+                continue
+            rebooted = t.reboots > self._reboots_at_start.get(vid, 0)
+            if t.in_offboard and t.armed and not rebooted:
+                continue
+            if rebooted:
+                why = "rebooted (its boot time went back)"
+            elif not t.armed:
+                why = f"disarmed (mode {t.mode})"
+            else:
+                why = f"left offboard control (mode {t.mode})"
+            if t.last_statustext:
+                why += f"; last STATUSTEXT: {t.last_statustext}"
+            self.failsafes += 1
+            policy = self.cfg.on_failsafe
+            recoverable = t.armed and not rebooted
+            action = policy.value if recoverable or policy is FailsafePolicy.ABORT else "drop"
+            self.emit(EventKind.FAILSAFE, vehicle=vid, mode=t.mode, reason=why, action=action,
+                      statustext=t.last_statustext)
+            if policy is FailsafePolicy.ABORT:
+                self.request_abort(f"{t.name} {why} (--on-failsafe abort)")
+                return
+            if action == "drop":
+                self._leave(t, now, f"failsafe: {why}")
+                continue
+            self._start_reengage(t, rejoin=False)
+
+    def _start_reengage(self, t: VehicleTrack, *, rejoin: bool) -> None:
+        task = asyncio.create_task(self._reengage(t, rejoin=rejoin))
+        self._reengaging[t.vehicle_id] = task
+        vid = t.vehicle_id
+
+        def done(_task: asyncio.Task[None]) -> None:
+            if self._reengaging.get(vid) is _task:
+                del self._reengaging[vid]
+
+        task.add_done_callback(done)
+
+    async def _reengage(self, t: VehicleTrack, *, rejoin: bool) -> None:
+        """Switch a vehicle back to OFFBOARD (PX4) or GUIDED (ArduPilot) while its setpoints
+        stream, `failsafe_tries` times at most; it leaves the mission if that fails."""
+        clock, vid = self.station.clock, t.vehicle_id
+        assert t.autopilot is not None
+        for attempt in range(1, self.cfg.failsafe_tries + 1):
+            self._reengage_tries[vid] = self._reengage_tries.get(vid, 0) + 1
+            if rejoin:  # a returning vehicle streams hold setpoints before the switch
+                for _ in range(5):
+                    self._send_hold_setpoint(t)
+                    await clock.sleep(1.0 / self.cfg.rate_hz)
+            with contextlib.suppress(CommandError):
+                await self.station.set_mode(t.key, offboard_mode(t.autopilot))
+            deadline = clock.now_s() + REENGAGE_WAIT_S
+            while clock.now_s() < deadline and not (t.in_offboard and t.armed):
+                await clock.sleep(0.1)
+            if t.in_offboard and t.armed:
+                now = clock.now_s()
+                self.emit(EventKind.FAILSAFE_RECOVERED, vehicle=vid, attempt=attempt)
+                if rejoin:
+                    self._rejoin(t, now)
+                return
+        if not rejoin:
+            self._leave(t, clock.now_s(), f"failsafe: not re-engaged after "
+                        f"{self.cfg.failsafe_tries} tries (mode {t.mode})")
 
     def _progress_line(self, now: float, sample: TickSample | None) -> str:
         assert self.controller is not None
@@ -638,21 +912,50 @@ class MissionRunner:
 
     # --- the end ----------------------------------------------------------------------------
     async def hold_all(self, reason: str) -> None:
-        results = await asyncio.gather(*(self.station.hold(t) for t in self.fleet if not t.lost),
+        """HOLD for every vehicle in the mission; each must acknowledge it or show it in its
+        heartbeat within END_CONFIRM_S, else it is named in `end_unconfirmed`."""
+        flying = self._commanded()
+        sent_s = self.station.clock.now_s()
+        results = await asyncio.gather(*(self.station.hold(t) for t in flying),
                                        return_exceptions=True)
         failed = [str(r) for r in results if isinstance(r, BaseException)]
+        acked = {t.vehicle_id for t, r in zip(flying, results, strict=True)
+                 if not isinstance(r, BaseException)}
         self.emit(EventKind.HOLD, reason=reason, failed=failed)
+        await self._confirm_end(flying, acked, sent_s, "HOLD",
+                                lambda t: t.in_hold and t.heartbeat_s > sent_s)
+
+    async def _confirm_end(self, flying: list[VehicleTrack], acked: set[int], sent_s: float,
+                           what: str, shows: Callable[[VehicleTrack], bool]) -> None:
+        clock = self.station.clock
+        deadline = clock.now_s() + END_CONFIRM_S
+        wall_deadline = time.monotonic() + max(END_CONFIRM_S / self.cfg.speed, 1.0)
+        while True:
+            missing = [t for t in flying if t.vehicle_id not in acked and not shows(t)]
+            if not missing or clock.now_s() > deadline or time.monotonic() > wall_deadline:
+                break
+            await clock.sleep(0.1)
+        unconfirmed = sorted(t.vehicle_id for t in missing)
+        self.end_unconfirmed = sorted(set(self.end_unconfirmed) | set(unconfirmed))
+        if unconfirmed:
+            names = _first_ten(t.name for t in missing)
+            self.say(f"warning: {what} not confirmed (no acknowledgement, not in the heartbeat) "
+                     f"by {names}")
+        self.emit(EventKind.END_CONFIRMED, what=what,
+                  confirmed=sorted(t.vehicle_id for t in flying if t not in missing),
+                  unconfirmed=unconfirmed)
 
     async def land_all(self) -> None:
         clock = self.station.clock
+        flying = self._commanded()
         await self._all(self.station.land)
         deadline = clock.now_s() + self.cfg.takeoff_timeout_s + self.cfg.altitude_m
-        while any(t.armed for t in self.fleet if not t.lost):
+        while any(t.armed for t in flying):
             if clock.now_s() > deadline:
-                names = ", ".join(t.name for t in self.fleet if t.armed and not t.lost)
+                names = ", ".join(t.name for t in flying if t.armed)
                 raise MissionError(f"land: still armed after the landing timeout: {names}")
             await clock.sleep(0.25)
-        self.emit(EventKind.LANDED, vehicles=[t.vehicle_id for t in self.fleet if not t.lost])
+        self.emit(EventKind.LANDED, vehicles=[t.vehicle_id for t in flying])
 
     async def run(self) -> RunResult:
         error: str | None = None
@@ -687,7 +990,7 @@ class MissionRunner:
                 self.state = StationState.LANDING
                 await self.land_all()
                 self.state = StationState.LANDED
-        except MissionError as exc:
+        except (MissionError, CommandError) as exc:
             error = str(exc)
             self.state = StationState.FAILED
             if airborne and self.fleet:
@@ -701,6 +1004,7 @@ class MissionRunner:
 
     def result(self, error: str | None) -> RunResult:
         stats = self.station.links.stats
+        links, clock = self.station.links, self.station.clock
         meta = {
             "backend": "mavlink",
             "connections": [str(e) for e in self.cfg.endpoints],
@@ -711,11 +1015,22 @@ class MissionRunner:
             "autopilots": {str(t.vehicle_id): t.autopilot.value if t.autopilot else None
                            for t in self.fleet},
             "lost_vehicles": [t.vehicle_id for t in self.fleet if t.lost],
+            "left_mission": {str(vid): why for vid, why in sorted(self.left_mission.items())},
+            "on_failsafe": self.cfg.on_failsafe.value,
+            "failsafes": self.failsafes,
+            "station_stalls": self.stalls,
+            "end_unconfirmed": self.end_unconfirmed,
+            "collisions_reported_by_vehicles": self.collisions_reported,
             "latches": self.latches,
             "missed_ticks": self.missed_ticks,
+            "clock": {"follows_vehicles": clock.follows_vehicles, "jumps_refused": clock.jumps,
+                      "rebased": clock.rebased},
             "mavlink": {"messages_in": stats.messages_in, "messages_out": stats.messages_out,
                         "dropped": stats.dropped, "dropped_by_reason": stats.dropped_by_reason,
-                        "receive_buffer_bytes": self.station.links.rcvbuf_bytes},
+                        "duplicate_sources": {self.station.name(k): [f"{a}:{p}" for a, p in v]
+                                              for k, v in links.conflicts.items()},
+                        "peers": links.peer_count, "peers_forgotten": links.peers_forgotten,
+                        "receive_buffer_bytes": links.rcvbuf_bytes},
             "error": error,
         }
         total = self.samples[-1].t_s - self.samples[0].t_s if self.samples else 0.0
@@ -756,7 +1071,7 @@ async def run_mission(
     try:
         async with contextlib.AsyncExitStack() as stack:
             station = await stack.enter_async_context(
-                Station(cfg.endpoints, cfg.speed, cfg.signing_key, tlog)
+                Station(cfg.endpoints, cfg.speed, cfg.signing_key, tlog, cfg.lost_timeout_s)
             )
             runner = MissionRunner(cfg, station, on_event, say)
             for edge in edges:

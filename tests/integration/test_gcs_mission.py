@@ -138,15 +138,20 @@ def test_a_vehicle_killed_in_phase_1_leaves_the_rest_to_finish(tmp_path: Path) -
         with lone, gcs_run(sim.gcs_port, 4, out) as gcs:
             gcs.wait_line("phase 1/", 120)
             lone.proc.kill()
-            assert gcs.finish(180) == 0, gcs.transcript()
+            # The other three linked, but not every vehicle that started: PARTIAL, exit 3.
+            assert gcs.finish(180) == 3, gcs.transcript()
     summary = read_summary(out)
     assert summary["lost_vehicles"] == [4]
-    assert summary["linked"] is True, summary.get("abort_reason")
+    assert summary["linked"] is False
+    assert summary["outcome"] == "partial", summary["reasons"]
+    assert summary["final_ensemble"] == [1, 2, 3]
+    assert "4: silent for" in summary["reasons"][0]
     lost = [e for e in read_events(out) if e["event"] == "vehicle_lost"]
     assert [e["vehicle"] for e in lost] == [4]
     last = summary["phases"][-1]["pairs"]
     assert sorted(last[0][0] + last[0][1]) == [1, 2, 3]
     assert any("lost" in line and "4" in line for line in gcs.out), gcs.transcript()
+    assert any("PARTIAL" in line and "3 of 4 vehicles linked" in line for line in gcs.err)
 
 
 def test_a_mission_under_10_percent_packet_loss_links(tmp_path: Path) -> None:

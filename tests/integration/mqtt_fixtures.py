@@ -2,9 +2,9 @@
 
 `Mosquitto` runs the broker (Debian's package; `make test` installs it when missing) on a free
 loopback port with a generated config file, optionally with a password file and no anonymous
-access. It can be killed and restarted on the same port (the reconnection tests). `Watcher` is
-a paho-mqtt subscriber in its own thread; tests wait on what it received, with wall-clock
-timeouts, never on sleeps.
+access, and an ACL file (who may read and write which topics). It can be killed and restarted
+on the same port (the reconnection tests). `Watcher` is a paho-mqtt subscriber in its own
+thread; tests wait on what it received, with wall-clock timeouts, never on sleeps.
 
 Test modules import the fixtures (`broker`, `auth_broker`) from here.
 """
@@ -81,7 +81,8 @@ class Mosquitto:
     port."""
 
     def __init__(self, tmp: Path, users: dict[str, str] | None = None,
-                 tls: bool = False) -> None:
+                 tls: bool = False, acl: str | None = None,
+                 conf_lines: tuple[str, ...] = ()) -> None:
         binary = mosquitto_binary()
         if binary is None:
             pytest.fail("mosquitto is not installed: `make test` installs it "
@@ -109,6 +110,13 @@ class Mosquitto:
             lines += [f"password_file {pw}", "allow_anonymous false"]
         else:
             lines += ["allow_anonymous true"]
+        if acl is not None:  # the text of a mosquitto acl_file
+            self.acl_file = tmp / "acl"
+            self.acl_file.write_text(acl)
+            # mosquitto logs a denied publish ("Denied PUBLISH from CLIENT (... 'TOPIC' ...)")
+            # at debug level only
+            lines += [f"acl_file {self.acl_file}", "log_type debug"]
+        lines += conf_lines  # more of mosquitto.conf, e.g. "max_queued_messages 5000"
         self.conf.write_text("\n".join(lines) + "\n")
         self.proc: subprocess.Popen[bytes] | None = None
 

@@ -28,6 +28,9 @@ GCS_LINK_NAME = "GCS"
 API_LINK_NAME = "API"
 #: Ticks stepped back to back before yielding to the event loop when behind.
 MAX_TICKS_PER_SLICE = 8
+#: A process stopped this long (wall s) did not run its world meanwhile: it resumes where it
+#: stood, as a paused simulator does, instead of racing through the backlog at full CPU.
+STALL_WALL_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -98,6 +101,7 @@ class FleetStats:
     sim_start_s: float = 0.0
     max_lag_s: float = 0.0
     lag_s: float = 0.0
+    stalls: int = 0  # the process was stopped (SIGSTOP, a swapped machine) and resumed
     datagrams_sent: int = 0
     messages_sent: int = 0
     send_errors: int = 0
@@ -340,10 +344,16 @@ class FleetServer:
         stats.sim_start_s = sim0
         speed = self.speed
         self.flush_all()
+        last_wake = loop.time()
         while not stop.is_set():
             if duration_sim_s is not None and world.time_s - sim0 >= duration_sim_s - 1e-9:
                 break
             now = loop.time()
+            if now - last_wake > STALL_WALL_S and not math.isinf(speed):
+                # Stopped: the world did not run meanwhile; no catch-up burst.
+                stats.stalls += 1
+                wall0 = now - (world.time_s - sim0) / speed
+            last_wake = now
             target = math.inf if math.isinf(speed) else sim0 + (now - wall0) * speed
             n = 0
             while world.time_s + 0.5 * tick <= target and n < MAX_TICKS_PER_SLICE:

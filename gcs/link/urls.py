@@ -51,8 +51,9 @@ def parse_url(text: str) -> Endpoint:
         port = int(port_text)
     except ValueError:
         raise UrlError(f"connection URL {text!r}: port {port_text!r} is not a number") from None
-    if not 1 <= port <= 65535:
-        raise UrlError(f"connection URL {text!r}: port {port} is outside 1-65535")
+    lowest = 0 if modes[scheme] is LinkMode.LISTEN else 1  # udpin://HOST:0: the OS chooses
+    if not lowest <= port <= 65535:
+        raise UrlError(f"connection URL {text!r}: port {port} is outside {lowest}-65535")
     if host != "localhost":
         try:
             ipaddress.ip_address(host)

@@ -42,7 +42,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from gcs.guidance import GuidanceParams
 from gcs.link.tlog import TlogWriter
 from gcs.link.transport import Address, VehicleKey
-from gcs.link.urls import Endpoint
+from gcs.link.urls import Endpoint, LinkMode
 from gcs.mission import EventKind, LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
 from gcs.station.autopilots import Autopilot, offboard_mode
@@ -206,6 +206,7 @@ class MissionRunner:
         self.failsafes = 0
         self._grace_from_s = -math.inf  # silence before this (a stall) does not count
         self._last_tick_wall: float | None = None
+        self._stall_resumed_wall = -math.inf
         self._fleet_silent_since_wall: float | None = None
         self.stalls: list[dict[str, float]] = []
         self.end_unconfirmed: list[int] = []
@@ -354,7 +355,8 @@ class MissionRunner:
                 " (and use --signing-key)")
 
     def _refuse_conflicts(self, step: str) -> None:
-        """Before take-off a duplicate sysid among the mission's vehicles fails the mission."""
+        """Until the vehicles fly offboard, a duplicate sysid among the mission's vehicles
+        fails the mission (airborne ones then HOLD); later it is reported (_on_conflict)."""
         links = self.station.links
         for t in self.fleet:
             others = links.conflicts.get(t.key)
@@ -364,7 +366,8 @@ class MissionRunner:
 
     def _on_conflict(self, key: VehicleKey, kept: Address, other: Address) -> None:
         if any(t.key == key for t in self.fleet) and self.state not in (
-            StationState.CONNECTING, StationState.PREFLIGHT, StationState.READY
+            StationState.CONNECTING, StationState.PREFLIGHT, StationState.READY,
+            StationState.TAKING_OFF,  # these fail the mission instead (_refuse_conflicts)
         ):
             text = self._conflict_text(key, kept, other)
             self.emit(EventKind.DUPLICATE_SYSID, vehicle=VehicleTable.vehicle_id_of(key),
@@ -483,6 +486,7 @@ class MissionRunner:
                 results = await asyncio.gather(*(one(t) for t in grounded),
                                                return_exceptions=True)
                 self._raise_first(results)
+            self._refuse_conflicts("take-off")
             if clock.now_s() > deadline:
                 names = ", ".join(f"{t.name} at {-self._common_ned(t)[2]:.1f} m" for t in low[:6])
                 raise MissionError(f"take-off: not at {cfg.altitude_m:g} m after "
@@ -508,6 +512,7 @@ class MissionRunner:
             await self._all(one)
             deadline = clock.now_s() + 5.0
             while not all(t.in_offboard for t in self.fleet):
+                self._refuse_conflicts("offboard")
                 if clock.now_s() > deadline:
                     names = ", ".join(f"{t.name} in {t.mode}" for t in self.fleet
                                       if not t.in_offboard)
@@ -667,6 +672,7 @@ class MissionRunner:
         if last is None or wall - last <= stall_wall_s * 2:
             return
         self._grace_from_s = now
+        self._stall_resumed_wall = wall
         stall = {"wall_s": round(wall - last, 3), "t_s": round(now, 3)}
         self.stalls.append(stall)
         self.emit(EventKind.STATION_STALLED, wall_s=stall["wall_s"],
@@ -678,7 +684,8 @@ class MissionRunner:
         assert self.controller is not None
         cfg = self.cfg
         wall = time.monotonic()
-        silent_wall = wall - self.station.last_fleet_message_wall
+        # A stall of the station's own loop is no silence of the fleet.
+        silent_wall = wall - max(self.station.last_fleet_message_wall, self._stall_resumed_wall)
         threshold = max(0.3, min(1.0, cfg.lost_timeout_s / 2) / cfg.speed)
         if silent_wall > threshold:
             if self._fleet_silent_since_wall is None:
@@ -1073,6 +1080,10 @@ async def run_mission(
             station = await stack.enter_async_context(
                 Station(cfg.endpoints, cfg.speed, cfg.signing_key, tlog, cfg.lost_timeout_s)
             )
+            for network, ep in enumerate(cfg.endpoints):
+                if ep.mode is LinkMode.LISTEN and ep.port == 0 and say is not None:
+                    # Port 0: the OS chose it; say which, for whoever starts the vehicles.
+                    say(f"listening on udp {ep.host}:{station.links.local_port(network)}")
             runner = MissionRunner(cfg, station, on_event, say)
             for edge in edges:
                 await stack.enter_async_context(edge(runner))

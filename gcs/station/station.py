@@ -150,7 +150,8 @@ class Station:
         self.clock = StationClock(speed)
         self.table = VehicleTable(self.clock.now_s)
         self.links = MavlinkLinks(endpoints, self._on_message, signing_key, tlog,
-                                  takeover_after_wall_s=max(lost_timeout_s / speed, 0.2))
+                                  takeover_after_wall_s=max(min(lost_timeout_s, 1.0) / speed,
+                                                            0.2))
         #: Whose stamps move the clock: None = every discovered vehicle; the runner narrows
         #: it to the mission's vehicles once it has chosen them.
         self.clock_keys: set[VehicleKey] | None = None

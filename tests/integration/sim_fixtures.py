@@ -65,8 +65,10 @@ class SimProcess:
     """A `link-sim` subprocess on free ports; waits for its ready line."""
 
     def __init__(self, *args: str, count: int = 1, api: bool = False, command: str = "fleet",
-                 tmp: Path | None = None, positions: list[list[float]] | None = None) -> None:
-        self.gcs_port = free_udp_port()
+                 tmp: Path | None = None, positions: list[list[float]] | None = None,
+                 gcs_port: int | None = None) -> None:
+        # gcs_port: where a ground station already listens (it bound port 0 and said which).
+        self.gcs_port = free_udp_port() if gcs_port is None else gcs_port
         self.api_base = free_udp_range(count) if api else 0
         argv = [*LINK_SIM, command]
         if command == "fleet":

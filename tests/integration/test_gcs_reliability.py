@@ -1,0 +1,266 @@
+"""The station's verdict under the faults real flights bring (issue 8), over real UDP against
+real `link-sim` subprocesses: the station or the fleet stopped and continued, a vehicle
+rebooted, a foreign clock, a spoofer, two fleets with one set of sysids, a flood from many
+sources, 30 % loss. Each test asserts the outcome and the exit status, not only the absence of
+a traceback.
+
+The station binds port 0 (the OS chooses) and says which; the fleet is started after it,
+sending there. Wall-clock sleeps here are the faults themselves (how long a process stays
+stopped), never a wait for physics.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import re
+import signal
+import socket
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v10 import ardupilotmega as mavlink1
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from tests.integration.gcs_fixtures import (
+    LINK_GCS,
+    SPEED,
+    Program,
+    read_events,
+    read_summary,
+)
+from tests.integration.sim_fixtures import LINK_SIM, SimProcess
+
+pytestmark = pytest.mark.integration
+
+
+class Station(Program):
+    """`link-gcs run` on a port the OS chose (`--connect udpin://127.0.0.1:0`)."""
+
+    def __init__(self, count: int, out: Path, *extra: str, speed: float = SPEED) -> None:
+        super().__init__([*LINK_GCS, "run", "--count", str(count), "--connect",
+                          "udpin://127.0.0.1:0", "--speed", f"{speed:g}", "--out", str(out),
+                          "--no-figures", *extra])
+        line = self.wait_line("listening on udp", 60)
+        self.port = int(line.rsplit(":", 1)[1])
+
+
+def fleet(station: Station, count: int, *args: str, **kw: Any) -> SimProcess:
+    return SimProcess("--speed", f"{SPEED:g}", *args, count=count, gcs_port=station.port, **kw)
+
+
+def kinds(out: Path) -> list[str]:
+    return [e["event"] for e in read_events(out)]
+
+
+def assert_fully_linked(out: Path, count: int) -> dict[str, Any]:
+    summary = read_summary(out)
+    assert summary["outcome"] == "linked", summary["reasons"]
+    assert summary["linked"] is True
+    assert summary["final_ensemble"] == list(range(1, count + 1))
+    assert summary["lost_vehicles"] == []
+    assert summary["end_unconfirmed"] == []
+    return summary
+
+
+def stop_for(proc: Any, wall_s: float) -> None:
+    """SIGSTOP a process for wall_s seconds of wall time (the fault), then SIGCONT."""
+    os.kill(proc.pid, signal.SIGSTOP)
+    try:
+        time.sleep(wall_s)
+    finally:
+        os.kill(proc.pid, signal.SIGCONT)
+
+
+def udp_to(port: int, data: bytes) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.sendto(data, ("127.0.0.1", port))
+
+
+def test_a_stalled_station_is_a_stall_not_every_vehicle_lost(tmp_path: Path) -> None:
+    """1 s of wall time stopped at 10x: 10 s of the fleet's time without setpoints. Every
+    vehicle's offboard-loss failsafe trips; the station sees its own stall, loses nobody,
+    re-engages them and links."""
+    out = tmp_path / "run"
+    with Station(4, out) as gcs, fleet(gcs, 4):
+        gcs.wait_line("phase 1/", 120)
+        stop_for(gcs.proc, 1.0)
+        assert gcs.finish(240) == 0, gcs.transcript()
+    assert_fully_linked(out, 4)
+    events = read_events(out)
+    assert "station_stalled" in kinds(out)
+    assert "vehicle_lost" not in kinds(out)
+    failsafed = {e["vehicle"] for e in events if e["event"] == "failsafe"}
+    recovered = {e["vehicle"] for e in events if e["event"] == "failsafe_recovered"}
+    assert failsafed, "10 s without setpoints must trip the offboard-loss failsafe"
+    assert failsafed <= recovered
+
+
+def test_a_stalled_fleet_stops_the_mission_clock_and_nobody_is_lost(tmp_path: Path) -> None:
+    """link-sim stopped 3 s of wall time at 10x: the station's clock follows the fleet, so it
+    stands still too; nobody is lost, the mission goes on when the fleet does."""
+    out = tmp_path / "run"
+    with Station(4, out) as gcs, fleet(gcs, 4) as sim:
+        gcs.wait_line("phase 1/", 120)
+        stop_for(sim.proc, 3.0)
+        assert gcs.finish(240) == 0, gcs.transcript()
+    assert_fully_linked(out, 4)
+    assert "fleet_silent" in kinds(out) and "fleet_heard" in kinds(out)
+    assert "vehicle_lost" not in kinds(out)
+
+
+def test_a_rebooted_vehicle_is_seen_and_its_mate_pairs_again(tmp_path: Path) -> None:
+    """Vehicle 4 is its own process: killed and started again at once (within the lost
+    timeout), it comes back disarmed on the ground with its boot time reset. The station sees
+    the reboot, takes it out of the mission, the other three link: PARTIAL, exit 3. (A lost
+    timeout of 30 s keeps the restart, a second of wall time, within it at 10x.)"""
+    positions = [[0.0, 0.0], [12.0, 0.0], [0.0, 14.0], [14.0, 16.0]]
+    out = tmp_path / "run"
+    with Station(4, out, "--lost-timeout-s", "30") as gcs, \
+            fleet(gcs, 3, tmp=tmp_path, positions=positions):
+        lone_argv = [*LINK_SIM, "vehicle", "--instance", "3", "--speed", f"{SPEED:g}",
+                     "--positions", str(tmp_path / "positions.json"), "--gcs-port",
+                     str(gcs.port), "--gcs-local-base-port", "0", "--no-api-links"]
+        with Program(lone_argv) as lone:
+            gcs.wait_line("phase 1/", 120)
+            lone.kill()
+        with Program(lone_argv) as again:
+            again.wait_line("ready", 60)
+            assert gcs.finish(240) == 3, gcs.transcript()
+    summary = read_summary(out)
+    assert summary["outcome"] == "partial"
+    assert summary["final_ensemble"] == [1, 2, 3]
+    assert "rebooted" in summary["left_mission"]["4"], summary["left_mission"]
+    assert any("PARTIAL" in line and "4: failsafe: rebooted" in line for line in gcs.err)
+
+
+def test_one_foreign_datagram_cannot_move_the_clock(tmp_path: Path) -> None:
+    """An ATTITUDE stamped 4e9 ms from sysid 200 (not in the fleet), bare and after a
+    heartbeat of its own: the mission's time stays the fleet's."""
+    out = tmp_path / "run"
+    stranger = mavlink.MAVLink(None, srcSystem=200, srcComponent=1)
+    attitude = mavlink.MAVLink_attitude_message(4_000_000_000, 0, 0, 0, 0, 0, 0)
+    heartbeat = mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, mavlink.MAV_STATE_STANDBY,
+        3)
+    with Station(4, out) as gcs, fleet(gcs, 4):
+        gcs.wait_line("phase 1/", 120)
+        udp_to(gcs.port, attitude.pack(stranger))
+        udp_to(gcs.port, heartbeat.pack(stranger) + attitude.pack(stranger))
+        assert gcs.finish(240) == 0, gcs.transcript()
+    summary = assert_fully_linked(out, 4)
+    assert summary["total_time_s"] < 300
+    assert summary["missed_ticks"] < 1000
+    assert max(e["t_s"] for e in read_events(out)) < 400
+
+
+def _spoof(port: int, sysid: int, wall_s: float, north_offset_m: float) -> socket.socket:
+    """Send sysid's HEARTBEAT and a LOCAL_POSITION_NED 50 m off from a second source for
+    wall_s seconds at 20 Hz; returns the (still open) socket, to see what it was sent."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
+    heartbeat = mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 129, 6 << 16,
+        mavlink.MAV_STATE_ACTIVE, 3)
+    end = time.monotonic() + wall_s
+    k = 0
+    while time.monotonic() < end:
+        pos = mavlink.MAVLink_local_position_ned_message(k * 50, north_offset_m, 0, -10, 0, 0, 0)
+        sock.sendto(heartbeat.pack(mav) + pos.pack(mav), ("127.0.0.1", port))
+        k += 1
+        time.sleep(0.05)
+    return sock
+
+
+def _received(sock: socket.socket) -> list[bytes]:
+    sock.setblocking(False)
+    got = []
+    while True:
+        try:
+            got.append(sock.recv(65535))
+        except BlockingIOError:
+            return got
+
+
+def test_a_spoofer_in_flight_is_reported_and_gets_nothing(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with Station(4, out) as gcs, fleet(gcs, 4):
+        gcs.wait_line("phase 1/", 120)
+        spoofer = _spoof(gcs.port, 3, 1.0, 50.0)
+        assert gcs.finish(240) == 0, gcs.transcript()
+    with spoofer:
+        port = spoofer.getsockname()[1]
+        assert _received(spoofer) == []  # no setpoint, no heartbeat: the first source is kept
+    summary = assert_fully_linked(out, 4)
+    dup = [e for e in read_events(out) if e["event"] == "duplicate_sysid"]
+    assert [e["vehicle"] for e in dup] == [3]
+    assert f"127.0.0.1:{port}" in summary["mavlink"]["duplicate_sources"]["vehicle sysid 3"]
+    assert summary["mavlink"]["dropped_by_reason"]["duplicate_sysid"] > 10
+    assert any("DUPLICATE SYSID" in line for line in gcs.out)
+
+
+def test_two_fleets_with_the_same_sysids_fail_preflight_in_one_line(tmp_path: Path) -> None:
+    """Both fleets start together (neither waits for the other's ready line), so the second
+    source of sysids 1 and 2 is heard before the vehicles fly offboard (in preflight, or
+    during the climb on a loaded machine): the mission fails in one line, never linked."""
+    out = tmp_path / "run"
+    with Station(2, out) as gcs:
+        argv = [*LINK_SIM, "fleet", "--count", "2", "--speed", f"{SPEED:g}", "--gcs-port",
+                str(gcs.port), "--gcs-local-base-port", "0", "--no-api-links"]
+        with Program(argv), Program([*argv, "--seed", "5"]):
+            assert gcs.finish(120) == 1, gcs.transcript()
+    errors = [line for line in gcs.err if line.strip()]
+    assert len(errors) == 1, gcs.transcript()
+    assert re.search(r"(preflight|take-off): two sources claim vehicle sysid [12]: ", errors[0])
+    assert "Traceback" not in gcs.transcript()
+    summary = read_summary(out)
+    assert summary["linked"] is False and summary["outcome"] == "failed"
+    assert "offboard_entered" not in kinds(out)
+
+
+def test_a_flood_from_many_sources_gets_nothing_and_changes_nothing(tmp_path: Path) -> None:
+    """2,000 datagrams, each from a new source port: garbage, MAVLink 1 heartbeats, telemetry
+    of an unknown sysid. None of those addresses hears from the station; the MAVLink 1
+    frames are dropped and counted; the mission links."""
+    out = tmp_path / "run"
+    rng = random.Random(8)
+    v1 = mavlink1.MAVLink(None, srcSystem=77, srcComponent=1)
+    v1_heartbeat = mavlink1.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3).pack(v1)
+    v2 = mavlink.MAVLink(None, srcSystem=201, srcComponent=1)
+    kept: list[socket.socket] = []
+    with Station(4, out) as gcs, fleet(gcs, 4):
+        gcs.wait_line("phase 1/", 120)
+        for k in range(2000):
+            payload = [bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 80))),
+                       v1_heartbeat,
+                       mavlink.MAVLink_attitude_message(k, 0, 0, 0, 0, 0, 0).pack(v2)][k % 3]
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind(("127.0.0.1", 0))
+            s.sendto(payload, ("127.0.0.1", gcs.port))
+            if k % 40 == 0:
+                kept.append(s)
+            else:
+                s.close()
+        assert gcs.finish(240) == 0, gcs.transcript()
+    try:
+        assert all(_received(s) == [] for s in kept)  # not even the GCS heartbeat
+    finally:
+        for s in kept:
+            s.close()
+    summary = assert_fully_linked(out, 4)
+    dropped = summary["mavlink"]["dropped_by_reason"]
+    assert dropped["mavlink1"] == 667
+    assert dropped["no_heartbeat_yet"] >= 666
+    assert summary["mavlink"]["peers"] <= 1024
+
+
+def test_thirty_percent_loss_on_every_link_links(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with Station(4, out) as gcs, fleet(gcs, 4, "--loss", "30", "--fault-seed", "2") as sim:
+        assert gcs.finish(300) == 0, gcs.transcript()
+        final = sim.stop()
+    assert_fully_linked(out, 4)
+    assert "injected faults" in final

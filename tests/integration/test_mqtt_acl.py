@@ -97,6 +97,8 @@ def test_the_broker_drops_the_observers_commands_and_passes_the_operators(
                     assert fake not in w.json_on("status")
                 assert retained_status(acl_broker.port, PREFIX, username="observer",
                                        password=USERS["observer"])["online"] is True
+                # subscribed to PREFIX/#, the observer gets what it may read: not the commands
+                assert operator.on("commands") and not observer.on("commands")
 
                 operator.command({"id": "op-abort", "command": "abort", "reason": "acl test"})
                 assert operator.result_for("op-abort")["ok"] is True

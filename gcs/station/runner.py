@@ -63,6 +63,9 @@ LATCH_REPORT_WAIT_S = 0.5
 STATION_STALL_WALL_S = 0.25
 #: How long (simulated s) a re-engage try waits for the heartbeat to show OFFBOARD/GUIDED.
 REENGAGE_WAIT_S = 2.0
+#: A lost vehicle heard again gets this long (simulated s) to look healthy before the
+#: station says why it does not rejoin.
+REJOIN_SETTLE_S = 2.0
 #: How long (simulated s) the end waits for every heartbeat to show HOLD.
 END_CONFIRM_S = 3.0
 #: A vehicle's own collision report (link-sim's STATUSTEXT).
@@ -203,6 +206,7 @@ class MissionRunner:
         self._reengaging: dict[int, asyncio.Task[None]] = {}
         self._reengage_tries: dict[int, int] = {}
         self._rejoin_pending: set[int] = set()
+        self._back_since: dict[int, float] = {}
         self.failsafes = 0
         self._grace_from_s = -math.inf  # silence before this (a stall) does not count
         self._last_tick_wall: float | None = None
@@ -711,6 +715,7 @@ class MissionRunner:
             return
         t.lost = True
         self.left_mission[t.vehicle_id] = reason
+        self._back_since.pop(t.vehicle_id, None)
         self._held.discard(t.vehicle_id)
         self._record(self.controller.drop_vehicle(now, t.vehicle_id, reason))
 
@@ -737,13 +742,19 @@ class MissionRunner:
             and abs(-self._common_ned(t)[2] - self.cfg.altitude_m) < 1.0
         )
         if not healthy:
+            since = self._back_since.setdefault(vid, now)
+            if why.startswith("silent") and not self.cfg.rejoin:
+                note = "not rejoined: --no-rejoin"
+            elif t.reboots > self._reboots_at_start.get(vid, 0):
+                note = "not rejoined: it rebooted"
+            elif not why.startswith("silent"):
+                note = f"not rejoined: it left the mission for good ({why})"
+            elif now - since > REJOIN_SETTLE_S:  # a moment to settle, then say why not
+                note = "not rejoined yet: not armed and airborne at the mission altitude"
+            else:
+                return
             if vid not in self._back_reported:
                 self._back_reported.add(vid)
-                note = ("not rejoined: --no-rejoin" if not self.cfg.rejoin and why.startswith(
-                    "silent") else "not rejoined: it stays out of the mission (" + (
-                        "rebooted" if t.reboots > self._reboots_at_start.get(vid, 0)
-                        else "not armed and airborne at the mission altitude"
-                        if why.startswith("silent") else why) + ")")
                 self.emit(EventKind.VEHICLE_BACK, vehicle=vid, note=note)
             return
         if vid in self._reengaging or vid in self._rejoin_pending:
@@ -757,6 +768,7 @@ class MissionRunner:
         t.lost = False
         reason = self.left_mission.pop(t.vehicle_id, "")
         self._back_reported.discard(t.vehicle_id)
+        self._back_since.pop(t.vehicle_id, None)
         self._rejoin_pending.add(t.vehicle_id)
         self.emit(EventKind.VEHICLE_REJOINED, vehicle=t.vehicle_id, was=reason,
                   note="back in the mission from the next phase")

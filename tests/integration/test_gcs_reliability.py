@@ -264,3 +264,67 @@ def test_thirty_percent_loss_on_every_link_links(tmp_path: Path) -> None:
         final = sim.stop()
     assert_fully_linked(out, 4)
     assert "injected faults" in final
+
+
+@pytest.mark.parametrize("policy", ["drop", "abort"])
+def test_the_failsafe_policy_decides_and_the_verdict_says_so(tmp_path: Path, policy: str) -> None:
+    """The same 1 s station stall (every vehicle's offboard-loss failsafe trips) under
+    `--on-failsafe drop` and `abort`: never linked, exit 1, the reason names the failsafe."""
+    out = tmp_path / "run"
+    with Station(4, out, "--on-failsafe", policy) as gcs, fleet(gcs, 4):
+        gcs.wait_line("phase 1/", 120)
+        stop_for(gcs.proc, 1.0)
+        assert gcs.finish(240) == 1, gcs.transcript()
+    summary = read_summary(out)
+    assert summary["linked"] is False and summary["outcome"] == "failed"
+    failsafes = [e for e in read_events(out) if e["event"] == "failsafe"]
+    assert failsafes and {e["action"] for e in failsafes} == {policy}
+    assert "failsafe_recovered" not in kinds(out)
+    reasons = " ".join(summary["reasons"])
+    if policy == "abort":
+        assert "--on-failsafe abort" in reasons and "left offboard control" in reasons
+    else:
+        assert all("failsafe: left offboard control" in why
+                   for why in summary["left_mission"].values())
+        assert summary["left_mission"]
+
+
+def test_a_lost_vehicle_that_comes_back_rejoins_and_the_fleet_links(tmp_path: Path) -> None:
+    """Vehicle 4 (its own process) stopped for 1 s of wall time at 10x: 10 s silent, lost.
+    When it runs again it is still airborne: re-engaged, it rejoins at the next phase, and
+    every vehicle that started ends in the final ensemble. (Two link-sim processes are two
+    worlds, whose vehicles cannot latch to each other: no latches here, virtual links.)"""
+    positions = [[0.0, 0.0], [12.0, 0.0], [0.0, 14.0], [14.0, 16.0]]
+    out = tmp_path / "run"
+    with Station(4, out) as gcs, \
+            fleet(gcs, 3, "--no-latch", tmp=tmp_path, positions=positions):
+        lone_argv = [*LINK_SIM, "vehicle", "--instance", "3", "--speed", f"{SPEED:g}",
+                     "--positions", str(tmp_path / "positions.json"), "--gcs-port",
+                     str(gcs.port), "--gcs-local-base-port", "0", "--no-api-links",
+                     "--no-latch"]
+        with Program(lone_argv) as lone:
+            gcs.wait_line("phase 1/", 120)
+            stop_for(lone.proc, 1.0)
+            assert gcs.finish(240) == 0, gcs.transcript()
+    assert_fully_linked(out, 4)
+    events = kinds(out)
+    assert events.index("vehicle_lost") < events.index("vehicle_rejoined")
+    assert "vehicle_back" not in events  # it came back healthy: no "not rejoined" note
+    assert any("rejoins the mission" in line for line in gcs.out)
+
+
+def test_with_no_rejoin_a_returning_vehicle_stays_out(tmp_path: Path) -> None:
+    positions = [[0.0, 0.0], [12.0, 0.0], [0.0, 14.0], [14.0, 16.0]]
+    out = tmp_path / "run"
+    with Station(4, out, "--no-rejoin") as gcs, fleet(gcs, 3, tmp=tmp_path, positions=positions):
+        lone_argv = [*LINK_SIM, "vehicle", "--instance", "3", "--speed", f"{SPEED:g}",
+                     "--positions", str(tmp_path / "positions.json"), "--gcs-port",
+                     str(gcs.port), "--gcs-local-base-port", "0", "--no-api-links"]
+        with Program(lone_argv) as lone:
+            gcs.wait_line("phase 1/", 120)
+            stop_for(lone.proc, 1.0)
+            assert gcs.finish(240) == 3, gcs.transcript()
+    summary = read_summary(out)
+    assert summary["outcome"] == "partial" and summary["final_ensemble"] == [1, 2, 3]
+    back = [e for e in read_events(out) if e["event"] == "vehicle_back"]
+    assert back and "--no-rejoin" in back[0]["note"]

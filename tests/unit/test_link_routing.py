@@ -46,7 +46,7 @@ def test_the_first_source_of_a_sysid_keeps_it_and_a_second_is_dropped_and_report
 
 def test_a_silent_route_is_taken_over_by_a_new_address_and_said(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    lk, got, _ = links()
+    lk, _, _ = links()
     changes: list[Any] = []
     lk.on_route_change = lambda key, old, new: changes.append((old, new))
     clock = [100.0]

@@ -21,6 +21,16 @@ START_SQUARE_M = 100.0
 MIN_START_SEPARATION_M = 0.5
 #: Positions farther than this from the origin are refused as absurd.
 MAX_START_DISTANCE_M = 100_000.0
+#: The most vehicles a positions file may hold (`link-gcs simulate`'s largest fleet).
+MAX_FILE_VEHICLES = 4096
+#: A positions file longer than this is refused before it is parsed: 4096 pairs at full
+#: precision, pretty-printed, take about 300 KB.
+MAX_FILE_BYTES = 1 << 20
+#: The seeded square holds at most this many vehicles MIN_START_SEPARATION_M apart without
+#: long redraws (about 30 draws at 300 vehicles, 500 at 400, no end in sight at 1000).
+MAX_SQUARE_COUNT = 300
+#: Draws of the seeded square before giving up (as vehicle_sim.positions).
+MAX_REDRAWS = 100_000
 
 
 class PositionsError(ValueError):
@@ -51,22 +61,50 @@ def random_positions(count: int, seed: int, square_m: float = START_SQUARE_M) ->
     """Seeded uniform positions in [0, square_m]^2, redrawn until no two are too close."""
     if count < 1:
         raise PositionsError(f"--count must be at least 1, got {count}")
+    if count > MAX_SQUARE_COUNT:
+        raise PositionsError(
+            f"--count {count}: the seeded {square_m:g} m square holds at most "
+            f"{MAX_SQUARE_COUNT} vehicles {MIN_START_SEPARATION_M} m apart; give --positions "
+            "FILE for more"
+        )
     rng = np.random.default_rng(seed)
-    while True:
+    for _ in range(MAX_REDRAWS):
         pos = rng.uniform(0.0, square_m, size=(count, 2))
         if count == 1 or closest_pair(pos)[2] >= MIN_START_SEPARATION_M:
             return pos
+    raise PositionsError(
+        f"could not place {count} vehicles {MIN_START_SEPARATION_M} m apart in the "
+        f"{square_m:g} m square (seed {seed}); give --positions FILE"
+    )
 
 
-def load_positions(path: str | Path) -> FloatArray:
-    """Read and validate a positions file."""
-    p = Path(path)
+def _read_text(p: Path) -> str:
+    """The file's text: at most MAX_FILE_BYTES of UTF-8."""
     try:
-        text = p.read_text(encoding="utf-8")
+        with p.open("rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise PositionsError(f"positions file {p} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PositionsError(f"positions file {p} cannot be read: {exc}") from None
+    except OSError as exc:
+        raise PositionsError(f"positions file {p} cannot be read: "
+                             f"{exc.strerror or exc}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise PositionsError(f"positions file {p} is larger than {MAX_FILE_BYTES >> 20} MiB "
+                             f"(at most {MAX_FILE_VEHICLES} pairs are read)")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise PositionsError(f"positions file {p} is not UTF-8 text (byte "
+                             f"0x{raw[exc.start]:02x} at offset {exc.start})") from None
+
+
+def load_positions(
+    path: str | Path, *, count: int | None = None, max_count: int = MAX_FILE_VEHICLES
+) -> FloatArray:
+    """Read and validate a positions file: at most max_count pairs (exactly count when given),
+    checked in that order before their values and spacing."""
+    p = Path(path)
+    text = _read_text(p)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -76,6 +114,11 @@ def load_positions(path: str | Path) -> FloatArray:
         ) from None
     if not isinstance(data, list) or not data:
         raise PositionsError(f"positions file {p} must hold a non-empty JSON array of pairs")
+    if len(data) > max_count:
+        raise PositionsError(f"positions file {p} has {len(data)} entries, more than the "
+                             f"{max_count} vehicles allowed")
+    if count is not None and count != len(data):
+        raise PositionsError(f"--count {count} does not match the {len(data)} positions in {p}")
     rows: list[tuple[float, float]] = []
     for k, entry in enumerate(data):
         ok = (

@@ -4,8 +4,9 @@
     link-sim vehicle --instance I [...]
 
 Prints one line when every link is bound ("link-sim: 16 PX4 vehicles ready, ...") and one
-line when stopped (Ctrl-C or SIGTERM). Errors are one line on stderr and a non-zero exit;
-no Python traceback reaches the user.
+line when stopped (Ctrl-C or SIGTERM). Errors are one line on stderr and a non-zero exit
+(2 for a bad option or file: every number option has a range, shown in --help, and every
+host name must resolve); no Python traceback reaches the user.
 """
 
 from __future__ import annotations
@@ -15,9 +16,11 @@ import asyncio
 import contextlib
 import math
 import signal
+import socket
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import NoReturn
 
@@ -45,46 +48,101 @@ class UsageError(Exception):
     """A bad option or file: reported in one line, exit status 2."""
 
 
-def _speed(text: str) -> float:
-    if text.strip().lower() in ("max", "inf"):
-        return math.inf
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
+
+
+@dataclass(frozen=True)
+class _RangedInt:
+    """argparse type: a whole number from lo to hi; str() is the range, for --help."""
+
+    lo: int
+    hi: int
+
+    def __str__(self) -> str:
+        return f"{self.lo} to {self.hi}"
+
+    def __call__(self, text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if self.lo <= value <= self.hi:
+            return value
+        rule = f"at least {self.lo}" if value < self.lo else f"at most {self.hi}"
+        raise argparse.ArgumentTypeError(f"must be {rule}, got {value} (allowed: {self})")
+
+
+@dataclass(frozen=True)
+class _RangedFloat:
+    """argparse type: a finite number from lo (excluded if lo_open) to hi, or +inf for one of
+    the words in `infinite`; str() is the range with its unit, for --help."""
+
+    lo: float
+    hi: float
+    unit: str = ""
+    lo_open: bool = False
+    infinite: tuple[str, ...] = ()
+
+    def __str__(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        span = (f"more than {_num(self.lo)}, up to {_num(self.hi)}{unit}" if self.lo_open
+                else f"{_num(self.lo)} to {_num(self.hi)}{unit}")
+        return f"{span}, or {self.infinite[0]}" if self.infinite else span
+
+    def __call__(self, text: str) -> float:
+        if text.strip().lower() in self.infinite:
+            return math.inf
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not math.isfinite(value):
+            rule = "be a finite number"
+        elif value < self.lo or (self.lo_open and value == self.lo):
+            if value < 0 <= self.lo:
+                rule = "not be negative"
+            elif value <= 0 <= self.lo:
+                rule = "be positive"
+            else:
+                rule = f"be {'more than' if self.lo_open else 'at least'} {_num(self.lo)}"
+        elif value > self.hi:
+            rule = f"be at most {_num(self.hi)}"
+        else:
+            return value
+        raise argparse.ArgumentTypeError(f"must {rule}, got {text.strip()} (allowed: {self})")
+
+
+def _help(text: str, kind: _RangedInt | _RangedFloat, default: float | str | None = None) -> str:
+    """`TEXT (RANGE, default D)` for --help (a % escaped for argparse)."""
+    if isinstance(default, int | float):
+        default = _num(default)
+    tail = "" if default is None else f", default {default}"
+    return f"{text} ({kind}{tail})".replace("%", "%%")
+
+
+#: The number options' ranges (docs/vehicle-sim.md).
+COUNT = _RangedInt(1, MAX_SYSID)
+INSTANCE = _RangedInt(0, MAX_SYSID - 1)
+SEED = _RangedInt(0, 2**32 - 1)
+PORT = _RangedInt(0, 65535)
+SPEED = _RangedFloat(0.1, 100.0, infinite=("max", "inf"))
+CAPTURE_DISTANCE_M = _RangedFloat(0.0, 10.0, "m", lo_open=True)
+COLLISION_RADIUS_M = _RangedFloat(0.0, 10.0, "m")
+PERCENT = _RangedFloat(0.0, 100.0, "%")
+LATENCY_MS = _RangedFloat(0.0, 60_000.0, "ms")
+DURATION_S = _RangedFloat(0.1, 86_400.0, "s")
+
+
+def _check_host(flag: str, host: str) -> None:
+    """Refuse, in one line, a host name that does not resolve (before anything binds)."""
     try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v > 0 or math.isnan(v):
-        raise argparse.ArgumentTypeError(f"must be positive (or 'max'), got {text!r}")
-    return v
-
-
-def _port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"port must be 0-65535, got {v}")
-    return v
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must not be negative, got {v}")
-    return v
-
-
-def _finite(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return v
+        socket.getaddrinfo(host, None, type=socket.SOCK_DGRAM)
+    except UnicodeError:
+        raise UsageError(f"{flag} {host!r}: not a valid host name") from None
+    except OSError as exc:
+        raise UsageError(f"{flag} {host!r}: cannot resolve the address "
+                         f"({exc.strerror or exc})") from None
 
 
 def _home(text: str) -> tuple[float, float, float]:
@@ -112,61 +170,69 @@ def _sysid_list(text: str) -> frozenset[int]:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description="Simulated PX4-SITL-style autopilots over MAVLink 2.")
-    sub = parser.add_subparsers(dest="command", metavar="{fleet,vehicle}")
+    sub = parser.add_subparsers(dest="command", metavar="{fleet,vehicle}",
+                                parser_class=_Parser)
     sub.required = True
     fleet = sub.add_parser("fleet", help="N vehicles in one world")
-    fleet.add_argument("--count", type=int, required=True, help="number of vehicles")
+    fleet.add_argument("--count", type=COUNT, required=True,
+                       help=_help("number of vehicles, at most 254 - K with --first-instance K",
+                                  COUNT))
     vehicle = sub.add_parser("vehicle", help="a single vehicle")
-    vehicle.add_argument("--instance", type=_nonneg_int, required=True,
-                         help="instance number I (sysid I+1, API port base+I)")
+    vehicle.add_argument("--instance", type=INSTANCE, required=True,
+                         help=_help("instance number I (sysid I+1, API port base+I)", INSTANCE))
     for p in (fleet, vehicle):
-        p.add_argument("--seed", type=int, default=1, help="start-layout seed (default 1)")
+        p.add_argument("--seed", type=SEED, default=1, help=_help("start-layout seed", SEED, 1))
         p.add_argument("--positions", type=Path, metavar="FILE",
-                       help="JSON list of [north_m, east_m] start positions (row k = instance k)")
-        p.add_argument("--speed", type=_speed, default=1.0, metavar="X",
-                       help="simulated seconds per wall second, or 'max' (default 1)")
+                       help="JSON list of [north_m, east_m] start positions (row k = instance "
+                       "k), no two closer than 0.5 m")
+        p.add_argument("--speed", type=SPEED, default=1.0, metavar="X",
+                       help=_help("simulated seconds per wall second; max = as fast as "
+                                  "possible", SPEED, 1))
         p.add_argument("--autopilot", choices=[x.value for x in Personality], default="px4")
         p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
                        help="local address of the vehicle links (default 127.0.0.1)")
-        p.add_argument("--gcs-host", default="127.0.0.1", metavar="ADDR")
-        p.add_argument("--gcs-port", type=_port, default=14550, metavar="P",
-                       help="where every GCS link sends (default 14550)")
-        p.add_argument("--gcs-local-base-port", type=_port, default=18570, metavar="P",
-                       help="GCS link of instance i binds P+i (default 18570; 0 = ephemeral)")
-        p.add_argument("--api-host", default="127.0.0.1", metavar="ADDR")
-        p.add_argument("--api-base-port", type=_port, default=14540, metavar="P0",
-                       help="API link of instance i sends to P0+i (default 14540)")
-        p.add_argument("--api-local-base-port", type=_port, default=14580, metavar="P",
-                       help="API link of instance i binds P+i (default 14580; 0 = ephemeral)")
+        p.add_argument("--gcs-host", default="127.0.0.1", metavar="ADDR",
+                       help="where every GCS link sends (default 127.0.0.1)")
+        p.add_argument("--gcs-port", type=PORT, default=14550, metavar="P",
+                       help=_help("where every GCS link sends", PORT, 14550))
+        p.add_argument("--gcs-local-base-port", type=PORT, default=18570, metavar="P",
+                       help=_help("GCS link of instance i binds P+i; 0 = ephemeral", PORT, 18570))
+        p.add_argument("--api-host", default="127.0.0.1", metavar="ADDR",
+                       help="where every API link sends (default 127.0.0.1)")
+        p.add_argument("--api-base-port", type=PORT, default=14540, metavar="P0",
+                       help=_help("API link of instance i sends to P0+i", PORT, 14540))
+        p.add_argument("--api-local-base-port", type=PORT, default=14580, metavar="P",
+                       help=_help("API link of instance i binds P+i; 0 = ephemeral", PORT, 14580))
         p.add_argument("--no-api-links", action="store_true", help="GCS links only")
         if p is fleet:
-            p.add_argument("--first-instance", type=_nonneg_int, default=0, metavar="K",
-                           help="number this fleet's vehicles from instance K (sysid K+1)")
+            p.add_argument("--first-instance", type=INSTANCE, default=0, metavar="K",
+                           help=_help("number this fleet's vehicles from instance K (sysid K+1)",
+                                      INSTANCE, 0))
         p.add_argument("--home", type=_home, default=PX4_SITL_HOME, metavar="LAT,LON,ALT",
                        help="the world's origin (default PX4 SITL's 47.397742,8.545594,488)")
-        p.add_argument("--capture-distance", type=_finite, default=0.10, metavar="M",
-                       help="latch capture distance (default 0.10 m)")
+        p.add_argument("--capture-distance", type=CAPTURE_DISTANCE_M, default=0.10, metavar="M",
+                       help=_help("latch capture distance", CAPTURE_DISTANCE_M, 0.1))
         p.add_argument("--no-latch", action="store_true",
                        help="vehicles without the latch: its command answers UNSUPPORTED, as "
                        "on a stock PX4 (a ground station then flies virtual links)")
-        p.add_argument("--collision-radius", type=_finite, default=0.3, metavar="M",
-                       help="collision radius (default 0.3 m)")
+        p.add_argument("--collision-radius", type=COLLISION_RADIUS_M, default=0.3, metavar="M",
+                       help=_help("collision radius", COLLISION_RADIUS_M, 0.3))
         p.add_argument("--on-collision", choices=[x.value for x in CollisionAction],
                        default="log", help="log (default) or stop (both vehicles' motors cut)")
         p.add_argument("--signing-key", type=Path, metavar="FILE",
                        help="MAVLink 2 signing key: 64 hex digits, 32 bytes, or a passphrase")
-        p.add_argument("--loss", type=_finite, default=0.0, metavar="PCT",
-                       help="packet loss in %% (both directions)")
-        p.add_argument("--latency-ms", type=_finite, default=0.0, metavar="MS",
-                       help="added latency, simulated ms")
-        p.add_argument("--duplicate", type=_finite, default=0.0, metavar="PCT",
-                       help="duplicated datagrams in %%")
+        p.add_argument("--loss", type=PERCENT, default=0.0, metavar="PCT",
+                       help=_help("packet loss, both directions", PERCENT, 0))
+        p.add_argument("--latency-ms", type=LATENCY_MS, default=0.0, metavar="MS",
+                       help=_help("added latency, simulated", LATENCY_MS, 0))
+        p.add_argument("--duplicate", type=PERCENT, default=0.0, metavar="PCT",
+                       help=_help("duplicated datagrams", PERCENT, 0))
         p.add_argument("--fault-sysids", type=_sysid_list, metavar="LIST",
                        help="apply the faults to these sysids only (default all)")
-        p.add_argument("--fault-seed", type=int, default=None,
-                       help="seed of the fault generators (default: --seed)")
-        p.add_argument("--duration", type=_finite, default=None, metavar="S",
-                       help="stop after S simulated seconds")
+        p.add_argument("--fault-seed", type=SEED, default=None,
+                       help=_help("seed of the fault generators", SEED, "--seed"))
+        p.add_argument("--duration", type=DURATION_S, default=None, metavar="S",
+                       help=_help("stop after S simulated seconds", DURATION_S, "until stopped"))
     return parser
 
 
@@ -175,8 +241,6 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
         count, first = 1, args.instance
     else:
         count, first = args.count, args.first_instance
-    if count < 1:
-        raise UsageError(f"--count must be at least 1, got {count}")
     if first + count > MAX_SYSID:
         raise UsageError(
             f"{count} vehicles from instance {first} need sysids {first + 1}-{first + count}, "
@@ -184,6 +248,9 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
             "its own network (its own --gcs-port, sysids from 1 again) and give link-gcs one "
             "--connect per network"
         )
+    for flag, host in (("--bind", args.bind), ("--gcs-host", args.gcs_host),
+                       ("--api-host", args.api_host)):
+        _check_host(flag, host)
     personality = Personality(args.autopilot)
     try:
         start = fleet_positions(count, first, args.seed, args.positions)

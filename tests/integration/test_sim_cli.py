@@ -27,7 +27,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
         (["fleet", "--count", "0"], "at least 1"),
         (["fleet", "--count", "2", "--speed", "fast"], "--speed"),
         (["fleet", "--count", "2", "--home", "95,0,0"], "--home"),
-        (["fleet", "--count", "2", "--loss", "150"], "percentage"),
+        (["fleet", "--count", "2", "--loss", "150"], "--loss"),
         (["fleet", "--count", "2", "--positions", "/nonexistent.json"], "cannot read"),
         (["fleet", "--count", "2", "--signing-key", "/nonexistent.key"], "signing key"),
         (["fleet", "--count", "60"], "local port"),

@@ -21,8 +21,9 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from gcs.guidance import GuidanceParams
 from gcs.link.codec import load_signing_key
@@ -44,10 +45,14 @@ from gcs.report.rundir import (
 )
 from gcs.sim import InProcessConfig, PositionsError, load_positions, random_positions
 from gcs.sim.inprocess import run_inprocess
+from gcs.sim.positions import MAX_FILE_VEHICLES, MAX_SQUARE_COUNT
 from gcs.station.runner import Edge, RunConfig, run_mission
 
 PROG = "link-gcs"
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: MAVLink system ids 1-254 tell the vehicles of one network (one --connect URL) apart.
+MAX_SYSIDS_PER_NETWORK = 254
+DEFAULT_CONNECT = "udpin://0.0.0.0:14550"
 
 
 def _say(text: str) -> None:
@@ -58,24 +63,102 @@ class UserError(Exception):
     """A problem the user can fix; printed as one line."""
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line, `PROG: error: MESSAGE (see PROG --help)`, status 2
+    (as link-sim's); subcommands' parsers are of this class too."""
+
+    def error(self, message: str) -> NoReturn:
+        prog = self.prog.split()[0]
+        self.exit(EXIT_USAGE, f"{prog}: error: {' '.join(message.split())} "
+                  f"(see {prog} --help)\n")
 
 
-def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return value
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
+
+
+@dataclass(frozen=True)
+class RangedInt:
+    """argparse type: a whole number from lo to hi; str() is the range, for --help."""
+
+    lo: int
+    hi: int
+
+    def __str__(self) -> str:
+        return f"{self.lo} to {self.hi}"
+
+    def __call__(self, text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if self.lo <= value <= self.hi:
+            return value
+        rule = f"at least {self.lo}" if value < self.lo else f"at most {self.hi}"
+        raise argparse.ArgumentTypeError(f"must be {rule}, got {value} (allowed: {self})")
+
+
+@dataclass(frozen=True)
+class RangedFloat:
+    """argparse type: a finite number from lo (excluded if lo_open) to hi; str() is the range
+    with its unit, for --help. `name` is the quantity's symbol in messages (Wr, K, delta)."""
+
+    lo: float
+    hi: float
+    unit: str = ""
+    lo_open: bool = False
+    name: str = ""
+
+    def __str__(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        if self.lo_open:
+            return f"more than {_num(self.lo)}, up to {_num(self.hi)}{unit}"
+        return f"{_num(self.lo)} to {_num(self.hi)}{unit}"
+
+    def __call__(self, text: str) -> float:
+        subject = f"{self.name} " if self.name else ""
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not math.isfinite(value):
+            rule = "be a finite number"
+        elif value < self.lo or (self.lo_open and value == self.lo):
+            if value < 0 <= self.lo:
+                rule = "not be negative"
+            elif value <= 0 <= self.lo:
+                rule = "be positive"
+            else:
+                rule = f"be {'more than' if self.lo_open else 'at least'} {_num(self.lo)}"
+        elif value > self.hi:
+            rule = f"be at most {_num(self.hi)}"
+        else:
+            return value
+        raise argparse.ArgumentTypeError(
+            f"{subject}must {rule}, got {text.strip()} (allowed: {self})")
+
+
+def range_help(text: str, kind: RangedInt | RangedFloat, default: float | str | None = None) -> str:
+    """`TEXT (RANGE, default D)` for --help (a % escaped for argparse)."""
+    if isinstance(default, int | float):
+        default = _num(default)
+    tail = "" if default is None else f", default {default}"
+    return f"{text} ({kind}{tail})".replace("%", "%%")
+
+
+#: The number options' ranges (docs/ground-station.md, "Bad input").
+SIM_COUNT = RangedInt(1, MAX_FILE_VEHICLES)
+RUN_COUNT = RangedInt(1, MAX_FILE_VEHICLES)  # and at most 254 per network: check_run_options
+SEED = RangedInt(0, 2**32 - 1)
+SPEED = RangedFloat(0.1, 100.0)
+RATE_HZ = RangedFloat(1.0, 200.0, "Hz")
+ALTITUDE_M = RangedFloat(1.0, 500.0, "m")
+TIMEOUT_S = RangedFloat(0.1, 86_400.0, "s")
+MQTT_RATE_HZ = RangedFloat(0.1, 50.0, "Hz")  # gcs.mqtt.config caps it at 50
+PERCENT = RangedFloat(0.0, 100.0, "%")
+K_GAIN = RangedFloat(0.0, 100.0, lo_open=True, name="K")
+DELTA_M = RangedFloat(0.001, 10.0, "m", name="delta")
+MAX_SPEED_M_S = RangedFloat(0.1, 50.0, "m/s")
 
 
 def _add_guidance_options(
@@ -83,38 +166,52 @@ def _add_guidance_options(
 ) -> None:
     d = GuidanceParams()
     g = p.add_argument_group("guidance (paper Table 1 defaults)")
-    g.add_argument("--wa", type=_finite_float, default=d.Wa, help="attraction weight W_a")
-    g.add_argument("--wr", type=_finite_float, default=d.Wr, help="repulsion weight W_r")
-    g.add_argument("--wf", type=_finite_float, default=d.Wf, help="flock-centring weight W_f")
-    g.add_argument("--k-gain", type=_finite_float, default=d.K, help="descent gain K")
-    g.add_argument("--delta-m", type=_finite_float, default=d.delta, help="linking distance")
-    g.add_argument("--max-speed-m-s", type=_finite_float, default=max_speed_default,
-                   help="clamp the commanded horizontal speed (default "
-                   + ("off, as in the paper)" if max_speed_default is None
-                      else f"{max_speed_default:g} m/s)"))
+    for flag, name, what in (("--wa", "Wa", "attraction weight W_a"),
+                             ("--wr", "Wr", "repulsion weight W_r"),
+                             ("--wf", "Wf", "flock-centring weight W_f")):
+        weight = RangedFloat(0.0, 1e6, name=name)
+        g.add_argument(flag, type=weight, default=getattr(d, name),
+                       help=range_help(what, weight, getattr(d, name)))
+    g.add_argument("--k-gain", type=K_GAIN, default=d.K,
+                   help=range_help("descent gain K", K_GAIN, d.K))
+    g.add_argument("--delta-m", type=DELTA_M, default=d.delta,
+                   help=range_help("linking distance delta", DELTA_M, d.delta))
+    g.add_argument("--max-speed-m-s", type=MAX_SPEED_M_S, default=max_speed_default,
+                   help=range_help("clamp the commanded horizontal speed", MAX_SPEED_M_S,
+                                   "off, as in the paper" if max_speed_default is None
+                                   else f"{max_speed_default:g} m/s"))
 
 
 def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
     """The options of `link-gcs run` (and, where they apply, of `link-demo`)."""
     if not demo:
-        p.add_argument("--count", type=_positive_int, required=True,
-                       help="number of vehicles to discover and fly")
+        p.add_argument("--count", type=RUN_COUNT, required=True,
+                       help=f"number of vehicles to discover and fly ({RUN_COUNT}, at most "
+                       f"{MAX_SYSIDS_PER_NETWORK} per --connect URL)")
         p.add_argument("--connect", action="append", metavar="URL", default=None,
-                       help="MAVSDK-style URL, repeatable: udpin://0.0.0.0:14550 (default), "
+                       help=f"MAVSDK-style URL, repeatable: {DEFAULT_CONNECT} (default), "
                        "udpout://HOST:PORT; each URL is one network")
-        p.add_argument("--speed", type=_finite_float, default=1.0,
-                       help="simulated seconds per wall second of the fleet (1 for real vehicles)")
+        p.add_argument("--speed", type=SPEED, default=1.0,
+                       help=range_help("simulated seconds per wall second of the fleet, 1 for "
+                                       "real vehicles", SPEED, 1))
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/*)")
-    p.add_argument("--rate", type=_finite_float, default=20.0, help="guidance rate, Hz")
-    p.add_argument("--altitude-m", type=_finite_float, default=10.0,
-                   help="common flight altitude above the first vehicle's home")
+    p.add_argument("--rate", type=RATE_HZ, default=20.0,
+                   help=range_help("guidance rate", RATE_HZ, 20))
+    p.add_argument("--altitude-m", type=ALTITUDE_M, default=10.0,
+                   help=range_help("common flight altitude above the first vehicle's home",
+                                   ALTITUDE_M, 10))
     p.add_argument("--land", action="store_true", help="land everyone at the end")
     p.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
                    help="MAVLink 2 signing key file (64 hex digits, 32 bytes or a passphrase)")
-    p.add_argument("--preflight-timeout-s", type=_finite_float, default=60.0)
-    p.add_argument("--phase-timeout-s", type=_finite_float, default=300.0)
-    p.add_argument("--lost-timeout-s", type=_finite_float, default=3.0,
-                   help="a vehicle silent this long is dropped from the mission")
+    p.add_argument("--preflight-timeout-s", type=TIMEOUT_S, default=60.0,
+                   help=range_help("how long the vehicles may take to be heard and pass the "
+                                   "pre-arm checks", TIMEOUT_S, 60))
+    p.add_argument("--phase-timeout-s", type=TIMEOUT_S, default=300.0,
+                   help=range_help("simulated seconds a phase may take before the mission aborts",
+                                   TIMEOUT_S, 300))
+    p.add_argument("--lost-timeout-s", type=TIMEOUT_S, default=3.0,
+                   help=range_help("a vehicle silent this long is dropped from the mission",
+                                   TIMEOUT_S, 3))
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
     p.add_argument("--quiet", action="store_true", help="print only the final lines")
     m = p.add_argument_group("MQTT (docs/mqtt.md)")
@@ -123,8 +220,9 @@ def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
                    "mqtt://[USER@]HOST[:PORT][/PREFIX] or mqtts:// (TLS); PREFIX names the "
                    f"fleet (default link/fleet); user and password also from {ENV_USERNAME} "
                    f"and {ENV_PASSWORD}")
-    m.add_argument("--mqtt-rate-hz", type=_finite_float, default=DEFAULT_RATE_HZ,
-                   help=f"fleet snapshots per wall second (default {DEFAULT_RATE_HZ:g})")
+    m.add_argument("--mqtt-rate-hz", type=MQTT_RATE_HZ, default=None,
+                   help=range_help("fleet snapshots per wall second", MQTT_RATE_HZ,
+                                   DEFAULT_RATE_HZ))
     m.add_argument("--mqtt-password-file", type=Path, default=None, metavar="FILE",
                    help=f"the broker password: the file's first line (instead of {ENV_PASSWORD})")
     m.add_argument("--mqtt-ca", type=Path, default=None, metavar="FILE",
@@ -165,7 +263,8 @@ def mqtt_edge_from(args: argparse.Namespace) -> MqttEdge | None:
     if getattr(args, "mqtt", None) is None:
         return None
     try:
-        cfg = mqtt_config_from_options(args.mqtt, rate_hz=args.mqtt_rate_hz,
+        rate = DEFAULT_RATE_HZ if args.mqtt_rate_hz is None else args.mqtt_rate_hz
+        cfg = mqtt_config_from_options(args.mqtt, rate_hz=rate,
                                        password_file=args.mqtt_password_file,
                                        ca_file=args.mqtt_ca)
     except MqttConfigError as exc:
@@ -246,10 +345,11 @@ def _guidance_from(args: argparse.Namespace) -> GuidanceParams:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog=PROG, description="Link! fleet ground station: potential-field in-flight linking."
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=OneLineParser)
 
     sim = sub.add_parser(
         "simulate",
@@ -257,16 +357,22 @@ def build_parser() -> argparse.ArgumentParser:
         description="Fly the whole linking mission on the in-process backend: every vehicle "
         "runs the paper's vehicle model, the guidance runs at --rate. Writes a run directory.",
     )
-    sim.add_argument("--count", type=_positive_int, default=None,
-                     help="number of vehicles (default 16, or the positions file's count)")
-    sim.add_argument("--seed", type=int, default=1, help="seed of the random start positions")
+    sim.add_argument("--count", type=SIM_COUNT, default=None,
+                     help=range_help(f"number of vehicles, at most {MAX_SQUARE_COUNT} without "
+                                     "--positions", SIM_COUNT, "16, or the positions file's count"))
+    sim.add_argument("--seed", type=SEED, default=1,
+                     help=range_help("seed of the random start positions", SEED, 1))
     sim.add_argument("--positions", type=Path, default=None,
                      help="JSON array of [north_m, east_m] pairs; vehicle k is id k+1")
     sim.add_argument("--out", type=Path, default=None, help="run directory (default runs/sim-*)")
-    sim.add_argument("--rate", type=_finite_float, default=20.0, help="guidance rate, Hz")
-    sim.add_argument("--altitude-m", type=_finite_float, default=10.0, help="common altitude")
-    sim.add_argument("--phase-timeout-s", type=_finite_float, default=600.0,
-                     help="simulated seconds a phase may take before the mission aborts")
+    sim.add_argument("--rate", type=RATE_HZ, default=20.0,
+                     help=range_help("guidance rate, a divisor of the 200 Hz physics rate", RATE_HZ,
+                                     20))
+    sim.add_argument("--altitude-m", type=ALTITUDE_M, default=10.0,
+                     help=range_help("common altitude", ALTITUDE_M, 10))
+    sim.add_argument("--phase-timeout-s", type=TIMEOUT_S, default=600.0,
+                     help=range_help("simulated seconds a phase may take before the mission aborts",
+                                     TIMEOUT_S, 600))
     sim.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
     sim.add_argument("--quiet", action="store_true", help="print only the final line")
     _add_guidance_options(sim)
@@ -306,12 +412,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     params = _guidance_from(args)
     try:
         if args.positions is not None:
-            start = load_positions(args.positions)
-            if args.count is not None and args.count != start.shape[0]:
-                raise UserError(
-                    f"--count {args.count} does not match the {start.shape[0]} positions in "
-                    f"{args.positions}"
-                )
+            start = load_positions(args.positions, count=args.count)
         else:
             start = random_positions(16 if args.count is None else args.count, args.seed)
         config = InProcessConfig(
@@ -422,9 +523,29 @@ def guarded(prog: str, action: Callable[[], int]) -> int:
         return EXIT_FAILED
 
 
+def check_run_options(args: argparse.Namespace) -> str | None:
+    """What is wrong across the options of run, serve and link-demo (one line), or None:
+    MQTT options without --mqtt, more vehicles than the networks have sysids."""
+    if args.mqtt is None:
+        for flag in ("--mqtt-rate-hz", "--mqtt-password-file", "--mqtt-ca"):
+            if getattr(args, flag[2:].replace("-", "_")) is not None:
+                return f"{flag} needs --mqtt URL"
+    networks = len(getattr(args, "connect", None) or [DEFAULT_CONNECT])
+    most = MAX_SYSIDS_PER_NETWORK * networks
+    if args.count is not None and args.count > most:
+        these = "one network" if networks == 1 else f"{networks} networks"
+        return (f"--count {args.count} is more than the {most} vehicles {these} can address "
+                f"(MAVLink sysids 1-{MAX_SYSIDS_PER_NETWORK}): give one --connect URL per "
+                "network")
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    problem = check_run_options(args) if args.command in ("run", "serve") else None
+    if problem:
+        parser.error(problem)
     handlers = {"simulate": cmd_simulate, "report": cmd_report, "run": cmd_run,
                 "serve": cmd_serve}
     return guarded(PROG, lambda: handlers[args.command](args))

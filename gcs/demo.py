@@ -23,11 +23,15 @@ from pathlib import Path
 
 from gcs import cli
 from gcs.link.urls import Endpoint, LinkMode
+from gcs.sim import PositionsError, load_positions
 from gcs.station.runner import Edge, MissionRunner
 
 PROG = "link-demo"
 #: 10x real time: the paper's 16 vehicles link in ~100 simulated seconds, ~15 s of wall time.
 DEFAULT_SPEED = 10.0
+DEFAULT_COUNT = 16
+#: One network (one loopback port): MAVLink sysids 1-254.
+COUNT = cli.RangedInt(1, cli.MAX_SYSIDS_PER_NETWORK)
 READY_TIMEOUT_S = 120.0  # the first run on a machine also compiles the vehicle kernel
 
 
@@ -106,27 +110,38 @@ class Fleet:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = cli.OneLineParser(
         prog=PROG,
         description="Start a simulated fleet (link-sim) and fly the linking mission against it "
         "over real UDP on loopback; write the run directory and its figures.",
     )
-    p.add_argument("--count", type=cli._positive_int, default=16, help="vehicles (default 16)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the random start positions")
+    p.add_argument("--count", type=COUNT, default=None,
+                   help=cli.range_help("vehicles", COUNT,
+                                       f"{DEFAULT_COUNT}, or the positions file's count"))
+    p.add_argument("--seed", type=cli.SEED, default=1,
+                   help=cli.range_help("seed of the random start positions", cli.SEED, 1))
     p.add_argument("--positions", type=Path, default=None,
                    help="JSON array of [north_m, east_m] pairs; vehicle k is sysid k+1")
-    p.add_argument("--speed", type=cli._finite_float, default=DEFAULT_SPEED,
-                   help=f"simulated seconds per wall second (default {DEFAULT_SPEED:g})")
+    p.add_argument("--speed", type=cli.SPEED, default=DEFAULT_SPEED,
+                   help=cli.range_help("simulated seconds per wall second", cli.SPEED,
+                                       DEFAULT_SPEED))
     p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
-    p.add_argument("--loss", type=cli._finite_float, default=0.0, metavar="PCT",
-                   help="packet loss on every vehicle link, percent")
+    p.add_argument("--loss", type=cli.PERCENT, default=0.0, metavar="PCT",
+                   help=cli.range_help("packet loss on every vehicle link", cli.PERCENT, 0))
     cli.add_run_options(p, demo=True)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.positions is not None and not args.positions.exists():
-        raise cli.UserError(f"positions file {args.positions} not found")
+    if args.positions is not None:  # the whole file is checked before the fleet starts
+        try:
+            start = load_positions(args.positions, count=args.count,
+                                   max_count=cli.MAX_SYSIDS_PER_NETWORK)
+        except PositionsError as exc:
+            raise cli.UserError(str(exc)) from None
+        args.count = start.shape[0]
+    elif args.count is None:
+        args.count = DEFAULT_COUNT
     port = free_udp_port()
     argv = [*sim_command(), "fleet", "--count", str(args.count), "--seed", str(args.seed),
             "--speed", f"{args.speed:g}", "--autopilot", args.autopilot,
@@ -159,7 +174,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    problem = cli.check_run_options(args)
+    if problem:
+        parser.error(problem)
     return cli.guarded(PROG, lambda: run(args))
 
 

@@ -215,6 +215,8 @@ class MissionRunner:
         self.stalls: list[dict[str, float]] = []
         self.end_unconfirmed: list[int] = []
         self.collisions_reported = 0
+        self.docking_contacts = 0  # reported contacts between vehicles meant to meet
+        self._docking: set[frozenset[int]] = set()
         self._collision_seen_s: dict[tuple[int, int], float] = {}
         station.table.on_statustext = self._on_statustext
         station.links.on_conflict = self._on_conflict
@@ -387,14 +389,36 @@ class MissionRunner:
         m = COLLISION_TEXT.search(text)
         if m is None or t not in self.fleet:
             return
-        other = int(m.group(1))
-        pair = (min(t.sysid, other), max(t.sysid, other))
+        other = VehicleTable.vehicle_id_of((t.key[0], int(m.group(1))))
+        pair = (min(t.vehicle_id, other), max(t.vehicle_id, other))
         now = self.station.clock.now_s()
-        if now - self._collision_seen_s.get(pair, -math.inf) > COLLISION_DEDUP_S:
-            self.collisions_reported += 1
-            self.emit(EventKind.COLLISION_REPORTED, vehicles=list(pair),
-                      distance_m=float(m.group(2)), reported_by=t.vehicle_id)
+        new = now - self._collision_seen_s.get(pair, -math.inf) > COLLISION_DEDUP_S
         self._collision_seen_s[pair] = now
+        if not new:
+            return
+        if self._meant_to_meet(*pair):
+            self.docking_contacts += 1
+            return
+        self.collisions_reported += 1
+        self.emit(EventKind.COLLISION_REPORTED, vehicles=list(pair),
+                  distance_m=float(m.group(2)), reported_by=t.vehicle_id)
+
+    def _meant_to_meet(self, a: int, b: int) -> bool:
+        """Two vehicles whose contact is the link itself, as the station's own count has it
+        (mates are meant to meet): the members the latch is sent to, members of one agent,
+        or members of two agents mated in the current phase (two merging ensembles: the
+        paper's linked pair becomes one vehicle). Contacts of anyone else are collisions."""
+        if frozenset((a, b)) in self._docking:
+            return True
+        ctrl = self.controller
+        if ctrl is None:
+            return False
+        plan = ctrl.plan
+        agent_of = {v: k for k, agent in enumerate(plan.agents) for v in agent}
+        ka, kb = agent_of.get(a), agent_of.get(b)
+        if ka is None or kb is None:
+            return False  # a vehicle out of the mission is nobody's mate
+        return ka == kb or (plan.phase is not None and plan.phase.mates[ka] == kb)
 
     async def preflight(self) -> None:
         cfg, clock, st = self.cfg, self.station.clock, self.station
@@ -867,8 +891,6 @@ class MissionRunner:
         latch made earlier, at the closest members' capture distance, would freeze short of.
         Vehicles that answered UNSUPPORTED once are flown as a virtual link, not asked again."""
         pair = (a, b)
-        if pair in self._virtual or pair in self._engaged:
-            return
         by_id = {t.vehicle_id: k for k, t in enumerate(self.fleet)}
         members_a = [v for v in a if not self.fleet[by_id[v]].lost]
         members_b = [v for v in b if not self.fleet[by_id[v]].lost]
@@ -876,6 +898,9 @@ class MissionRunner:
             return
         va, vb = min(((x, y) for x in members_a for y in members_b),
                      key=lambda xy: float(np.hypot(*(pos[by_id[xy[0]]] - pos[by_id[xy[1]]]))))
+        self._docking.add(frozenset((va, vb)))  # these two are meant to meet: no collision
+        if pair in self._virtual or pair in self._engaged:
+            return
         ta, tb = self.fleet[by_id[va]], self.fleet[by_id[vb]]
         if ta.key[0] != tb.key[0]:  # a sysid means nothing on the other network
             if action is LatchAction.ARM:
@@ -1040,6 +1065,7 @@ class MissionRunner:
             "station_stalls": self.stalls,
             "end_unconfirmed": self.end_unconfirmed,
             "collisions_reported_by_vehicles": self.collisions_reported,
+            "docking_contacts_reported": self.docking_contacts,
             "latches": self.latches,
             "missed_ticks": self.missed_ticks,
             "clock": {"follows_vehicles": clock.follows_vehicles, "jumps_refused": clock.jumps,

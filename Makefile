@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 
 # The paper's 16 vehicles: a link-sim fleet subprocess and the ground station over loopback UDP.
 demo: $(STAMP)
-	$(BIN)/link-demo --count 16 --seed 1 --out $(OUT)
+	$(BIN)/link-demo --count 16 --seed 1 --out $(OUT) --overwrite
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -31,22 +31,25 @@ from gcs.link.transport import LinkError
 from gcs.link.urls import Endpoint, UrlError, parse_url
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
+from gcs.mission.verdict import EXIT_STATUS, Outcome
 from gcs.mqtt.bridge import MqttEdge, MqttRefusedError
 from gcs.mqtt.config import DEFAULT_RATE_HZ, ENV_PASSWORD, ENV_USERNAME, MqttConfigError
 from gcs.mqtt.config import config_from_options as mqtt_config_from_options
 from gcs.report.console import progress_printer
+from gcs.report.recorder import RunRecorder, in_progress_summary, recording_edge
 from gcs.report.rundir import (
     RunData,
     RunDirError,
     build_failed_summary,
     build_summary,
+    check_run_dir,
+    clear_run_dir,
     load_run_dir,
-    write_run_dir,
 )
 from gcs.sim import InProcessConfig, PositionsError, load_positions, random_positions
 from gcs.sim.inprocess import run_inprocess
 from gcs.sim.positions import MAX_FILE_VEHICLES, MAX_SQUARE_COUNT
-from gcs.station.runner import Edge, RunConfig, run_mission
+from gcs.station.runner import Edge, FailsafePolicy, RunConfig, run_mission
 
 PROG = "link-gcs"
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -195,6 +198,8 @@ def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
                        help=range_help("simulated seconds per wall second of the fleet, 1 for "
                                        "real vehicles", SPEED, 1))
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/*)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier run in --out (only a run's own files are removed)")
     p.add_argument("--rate", type=RATE_HZ, default=20.0,
                    help=range_help("guidance rate", RATE_HZ, 20))
     p.add_argument("--altitude-m", type=ALTITUDE_M, default=10.0,
@@ -212,6 +217,15 @@ def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
     p.add_argument("--lost-timeout-s", type=TIMEOUT_S, default=3.0,
                    help=range_help("a vehicle silent this long is dropped from the mission",
                                    TIMEOUT_S, 3))
+    p.add_argument("--on-failsafe", choices=[x.value for x in FailsafePolicy],
+                   default=FailsafePolicy.REENGAGE.value,
+                   help="a vehicle that leaves OFFBOARD/GUIDED, disarms or reboots mid-mission: "
+                   "reengage (default: stream setpoints and switch back, 3 tries, then drop it), "
+                   "drop (out of the mission at once, its mate pairs again) or abort (HOLD for "
+                   "everyone, the mission fails)")
+    p.add_argument("--no-rejoin", action="store_true",
+                   help="a lost vehicle that comes back stays out (default: it rejoins at the "
+                   "next phase when armed and at the mission altitude)")
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
     p.add_argument("--quiet", action="store_true", help="print only the final lines")
     m = p.add_argument_group("MQTT (docs/mqtt.md)")
@@ -248,7 +262,8 @@ def run_config_from(args: argparse.Namespace, endpoints: list[Endpoint], speed: 
             rate_hz=args.rate, altitude_m=args.altitude_m, land=args.land, signing_key=key,
             guidance=_guidance_from(args), preflight_timeout_s=args.preflight_timeout_s,
             phase_timeout_s=args.phase_timeout_s, lost_timeout_s=args.lost_timeout_s,
-            wait_for_start=wait_for_start,
+            wait_for_start=wait_for_start, on_failsafe=FailsafePolicy(args.on_failsafe),
+            rejoin=not args.no_rejoin,
         )
     except ValueError as exc:
         raise UserError(str(exc)) from None
@@ -272,22 +287,70 @@ def mqtt_edge_from(args: argparse.Namespace) -> MqttEdge | None:
     return MqttEdge(cfg, say=(lambda _t: None) if args.quiet else _say, warn=_warn)
 
 
+def default_out(prefix: str) -> Path:
+    """runs/PREFIX-YYYYmmdd-HHMMSS, with -2, -3 ... after it when that one exists (two runs
+    started within one second)."""
+    base = Path("runs") / time.strftime(f"{prefix}-%Y%m%d-%H%M%S")
+    out, k = base, 2
+    while out.exists():
+        out, k = base.with_name(f"{base.name}-{k}"), k + 1
+    return out
+
+
+def check_out(out: Path, overwrite: bool) -> list[Path]:
+    """Refuse an --out that would replace an earlier run (unless --overwrite) or that no run
+    should write into (a file, under a file, /, the home directory), in one line; the old
+    run's files to remove (`claim_out`) once the other options are checked."""
+    try:
+        return check_run_dir(out, overwrite=overwrite)
+    except RunDirError as exc:
+        raise UserError(str(exc)) from None
+
+
+def claim_out(out: Path, old_files: list[Path]) -> None:
+    try:
+        clear_run_dir(out, old_files)
+    except RunDirError as exc:
+        raise UserError(str(exc)) from None
+
+
 def fly_over_mavlink(cfg: RunConfig, args: argparse.Namespace,
                      extra_edges: Sequence[Edge] = ()) -> int:
-    """Run the mission, write the run directory, print the outcome; the exit status."""
+    """Run the mission, recording the run directory as it flies (gcs.report.recorder), write
+    the final summary, print the outcome; the exit status."""
     wall0 = time.perf_counter()
     mqtt = mqtt_edge_from(args)
+    recorder = RunRecorder(cfg.out_dir)
+    start_meta: dict[str, Any] = {"backend": "mavlink",
+                                  "connections": [str(e) for e in cfg.endpoints]}
+    try:
+        recorder.open(in_progress_summary(meta=start_meta))
+    except RunDirError as exc:
+        raise UserError(str(exc)) from None
+    try:
+        return _fly_and_record(cfg, args, extra_edges=extra_edges, mqtt=mqtt,
+                               recorder=recorder, start_meta=start_meta, wall0=wall0)
+    finally:
+        with contextlib.suppress(RunDirError):
+            recorder.close()
+
+
+def _fly_and_record(cfg: RunConfig, args: argparse.Namespace, *, extra_edges: Sequence[Edge],
+                    mqtt: MqttEdge | None, recorder: RunRecorder, start_meta: dict[str, Any],
+                    wall0: float) -> int:
     if not args.quiet:
         verb = getattr(args, "command", None) or "run"
         print(f"{PROG} {verb}: waiting for {cfg.count} vehicles on "
               f"{', '.join(map(str, cfg.endpoints))}", flush=True)
+    edges: list[Edge] = [recording_edge(recorder, warn=_warn), *extra_edges,
+                         *([mqtt] if mqtt else [])]
     try:
         result = asyncio.run(run_mission(cfg, progress_printer(args.quiet, _say),
-                                         None if args.quiet else _say,
-                                         edges=[*extra_edges, *([mqtt] if mqtt else [])]))
-    except LinkError as exc:
-        raise UserError(str(exc)) from None
-    except MqttRefusedError as exc:
+                                         None if args.quiet else _say, edges=edges))
+    except (LinkError, MqttRefusedError) as exc:
+        with contextlib.suppress(RunDirError):  # the record says why nothing flew
+            recorder.summary(build_failed_summary([], [], str(exc),
+                                                  {**start_meta, "error": str(exc)}))
         raise UserError(str(exc)) from None
     wall = time.perf_counter() - wall0
     meta = {**result.meta, "wall_time_s": round(wall, 3)}
@@ -297,17 +360,17 @@ def fly_over_mavlink(cfg: RunConfig, args: argparse.Namespace,
         error = result.error or "interrupted"
         vehicles = [int(v) for v in result.meta.get("autopilots", {})]
         with contextlib.suppress(RunDirError):
-            write_run_dir(cfg.out_dir, build_failed_summary(vehicles, result.events, error,
-                                                            meta), result.events, [])
+            recorder.extend_events(result.events)
+            recorder.summary(build_failed_summary(vehicles, result.events, error, meta))
+            recorder.close()
             if not args.quiet:
                 print(f"run directory: {cfg.out_dir} (summary.json, events.jsonl, "
                       "telemetry.tlog)", flush=True)
         print(f"{PROG}: {error}", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED if result.interrupted else EXIT_FAILED
     summary = write_outputs(cfg.out_dir, result.controller, result.events, result.samples,
-                            result.total_time_s, meta=meta, figures=not args.no_figures)
-    if result.error and summary["linked"]:
-        print(f"{PROG}: linked, but: {result.error}", file=sys.stderr, flush=True)
+                            result.total_time_s, meta=meta, figures=not args.no_figures,
+                            recorder=recorder)
     status = report_outcome(summary, cfg.out_dir, wall)
     return EXIT_INTERRUPTED if result.interrupted else status
 
@@ -317,8 +380,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         endpoints = [parse_url(u) for u in (args.connect or ["udpin://0.0.0.0:14550"])]
     except UrlError as exc:
         raise UserError(str(exc)) from None
-    out = args.out or Path("runs") / time.strftime("run-%Y%m%d-%H%M%S")
-    return fly_over_mavlink(run_config_from(args, endpoints, args.speed, out), args)
+    out = args.out or default_out("run")
+    old_files = check_out(out, args.overwrite)
+    cfg = run_config_from(args, endpoints, args.speed, out)
+    claim_out(out, old_files)
+    return fly_over_mavlink(cfg, args)
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
@@ -329,8 +395,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
         endpoints = [parse_url(u) for u in (args.connect or ["udpin://0.0.0.0:14550"])]
     except UrlError as exc:
         raise UserError(str(exc)) from None
-    out = args.out or Path("runs") / time.strftime("serve-%Y%m%d-%H%M%S")
+    out = args.out or default_out("serve")
+    old_files = check_out(out, args.overwrite)
     cfg = run_config_from(args, endpoints, args.speed, out, wait_for_start=True)
+    claim_out(out, old_files)
     return fly_over_mavlink(cfg, args)
 
 
@@ -365,6 +433,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--positions", type=Path, default=None,
                      help="JSON array of [north_m, east_m] pairs; vehicle k is id k+1")
     sim.add_argument("--out", type=Path, default=None, help="run directory (default runs/sim-*)")
+    sim.add_argument("--overwrite", action="store_true",
+                     help="replace an earlier run in --out (only a run's own files are removed)")
     sim.add_argument("--rate", type=RATE_HZ, default=20.0,
                      help=range_help("guidance rate, a divisor of the 200 Hz physics rate", RATE_HZ,
                                      20))
@@ -423,7 +493,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         )
     except (PositionsError, ValueError) as exc:
         raise UserError(str(exc)) from None
-    out = args.out or Path("runs") / time.strftime("sim-%Y%m%d-%H%M%S")
+    out = args.out or default_out("sim")
+    claim_out(out, check_out(out, args.overwrite))
     n = start.shape[0]
     source = f"positions from {args.positions}" if args.positions else f"seed {args.seed}"
     if not args.quiet:
@@ -457,11 +528,19 @@ def write_outputs(
     *,
     meta: dict[str, Any],
     figures: bool,
+    recorder: RunRecorder | None = None,
 ) -> dict[str, Any]:
-    """Write the run directory and (unless told not to) draw its figures; returns the summary."""
+    """Write the run directory (the rest of the events and samples `recorder` has not seen,
+    then the final summary; a new recorder when none) and (unless told not to) draw its
+    figures; returns the summary."""
     summary = build_summary(ctrl, events, samples, total_time_s, meta)
     try:
-        write_run_dir(out, summary, events, samples)
+        if recorder is None:
+            recorder = RunRecorder(out).open()
+        recorder.extend_events(events)
+        recorder.extend_samples(samples)
+        recorder.summary(summary)
+        recorder.close()
         summary["figures"] = [p.name for p in _draw(load_run_dir(out))] if figures else []
     except RunDirError as exc:
         raise UserError(str(exc)) from None
@@ -469,22 +548,31 @@ def write_outputs(
 
 
 def report_outcome(summary: dict[str, Any], out: Path, wall_time_s: float) -> int:
-    """The last lines a user reads: what happened and where the files are."""
+    """The last lines a user reads: what happened and where the files are. The exit status is
+    the verdict's (gcs.mission.verdict): 0 linked, 3 partial (the lost vehicles named), 1
+    failed; `linked` alone never decides it."""
     files = ["summary.json", "events.jsonl", "trace.jsonl"]
     if (out / "telemetry.tlog").exists():
         files.append("telemetry.tlog")
     drawn = f", {len(summary['figures'])} figures" if summary.get("figures") else ""
     n = len(summary["vehicles"])
-    if summary["linked"]:
-        sep = summary["min_nonmate_separation_m"]
-        sep_text = f", closest non-mates {sep:.2f} m" if sep is not None else ""
+    outcome = Outcome(summary.get("outcome", Outcome.FAILED.value))
+    sep = summary["min_nonmate_separation_m"]
+    sep_text = f", closest non-mates {sep:.2f} m" if sep is not None else ""
+    if outcome is Outcome.LINKED and summary["linked"]:
         print(f"linked: {n} vehicles in {len(summary['phases'])} phase(s), "
               f"{summary['total_time_s']:.1f} s simulated in {wall_time_s:.1f} s wall"
               f"{sep_text}, {summary['collisions']} collision(s)")
         print(f"run directory: {out} ({', '.join(files)}{drawn})", flush=True)
         return EXIT_OK
-    reason = summary.get("error") or summary["abort_reason"]
-    print(f"{PROG}: mission not linked: {reason} (run directory: {out})", file=sys.stderr,
+    reasons = "; ".join(summary.get("reasons") or []) or summary.get("error") or summary[
+        "abort_reason"] or "not linked"
+    if outcome is Outcome.PARTIAL:
+        print(f"{PROG}: PARTIAL, not linked: {reasons} ({len(summary['phases'])} phase(s), "
+              f"{summary['collisions']} collision(s); run directory: {out})", file=sys.stderr,
+              flush=True)
+        return EXIT_STATUS[Outcome.PARTIAL]
+    print(f"{PROG}: mission not linked: {reasons} (run directory: {out})", file=sys.stderr,
           flush=True)
     return EXIT_FAILED
 
@@ -495,10 +583,17 @@ def cmd_report(args: argparse.Namespace) -> int:
         figures = _draw(run)
     except RunDirError as exc:
         raise UserError(str(exc)) from None
-    except (KeyError, IndexError, TypeError, ValueError) as exc:
-        raise UserError(f"{args.run_dir}: the recorded data is incomplete ({exc})") from None
+    except (KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:
+        raise UserError(f"{args.run_dir}: the recorded data is incomplete ({exc!r})") from None
+    notes = list(run.notes)
+    if run.summary.get("state") == "in_progress":
+        notes.insert(0, "the run did not finish (summary state in_progress, the station "
+                     "stopped mid-run?)")
     if not figures:
-        print(f"{args.run_dir}: no phase was flown, nothing to draw")
+        notes.append("no phase was flown, nothing to draw" if not run.summary["phases"]
+                     else "no guidance tick was recorded, nothing to draw")
+    if notes:
+        print(f"{args.run_dir}: {'; '.join(notes)}")
     for path in figures:
         print(path)
     return EXIT_OK

@@ -1,9 +1,9 @@
 """`link-demo`: a simulated fleet and the ground station over real UDP on loopback, one command.
 
-Once the station listens on a free loopback port, it starts `link-sim fleet` as a real
-subprocess (GCS links only) sending there, waits for its ready line, flies the linking mission
-with `link-gcs run`'s code against it, stops the fleet, writes the run directory with its
-figures and prints where they are.
+Once the station listens on a loopback port the OS chose (port 0, read back), it starts
+`link-sim fleet` as a real subprocess (GCS links only) sending there, waits for its ready line,
+flies the linking mission with `link-gcs run`'s code against it, stops the fleet, writes the
+run directory with its figures and prints where they are.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import asyncio
 import contextlib
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -33,12 +32,6 @@ DEFAULT_COUNT = 16
 #: One network (one loopback port): MAVLink sysids 1-254.
 COUNT = cli.RangedInt(1, cli.MAX_SYSIDS_PER_NETWORK)
 READY_TIMEOUT_S = 120.0  # the first run on a machine also compiles the vehicle kernel
-
-
-def free_udp_port(host: str = "127.0.0.1") -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((host, 0))
-        return int(s.getsockname()[1])
 
 
 def sim_command() -> list[str]:
@@ -88,8 +81,11 @@ class Fleet:
         that no vehicle socket can take the station's port first), stopped when it ends."""
 
         @contextlib.asynccontextmanager
-        async def running(_runner: MissionRunner) -> AsyncIterator[None]:
+        async def running(runner: MissionRunner) -> AsyncIterator[None]:
             try:
+                # The station bound port 0: the OS chose it, the fleet is told which.
+                port = runner.station.links.local_port(0)
+                self.argv += ["--gcs-port", str(port)]
                 await self.start()
                 say(self.lines[-1])
                 yield
@@ -142,23 +138,24 @@ def run(args: argparse.Namespace) -> int:
         args.count = start.shape[0]
     elif args.count is None:
         args.count = DEFAULT_COUNT
-    port = free_udp_port()
+    out = args.out or cli.default_out("demo")
+    old_files = cli.check_out(out, args.overwrite)  # before anything binds or starts
     argv = [*sim_command(), "fleet", "--count", str(args.count), "--seed", str(args.seed),
             "--speed", f"{args.speed:g}", "--autopilot", args.autopilot,
-            "--gcs-port", str(port), "--gcs-local-base-port", "0", "--no-api-links"]
+            "--gcs-local-base-port", "0", "--no-api-links"]
     if args.positions is not None:
         argv += ["--positions", str(args.positions)]
     if args.loss:
         argv += ["--loss", f"{args.loss:g}"]
     if args.signing_key is not None:
         argv += ["--signing-key", str(args.signing_key)]
-    out = args.out or Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")
-    endpoint = Endpoint(LinkMode.LISTEN, "127.0.0.1", port)
+    endpoint = Endpoint(LinkMode.LISTEN, "127.0.0.1", 0)  # the fleet starts once it listens
     cfg = cli.run_config_from(args, [endpoint], args.speed, out)
+    cli.claim_out(out, old_files)
     fleet = Fleet(argv)
     if not args.quiet:
         print(f"{PROG}: starting {args.count} simulated {args.autopilot.upper()} vehicles "
-              f"at {args.speed:g}x (GCS link on udp 127.0.0.1:{port})", flush=True)
+              f"at {args.speed:g}x", flush=True)
     say = (lambda _text: None) if args.quiet else (lambda text: print(text, flush=True))
     try:
         status = cli.fly_over_mavlink(cfg, args, extra_edges=[fleet.edge(say)])

@@ -11,10 +11,14 @@ Files (ARCHITECTURE.md's contract, plus trace.jsonl, which is this project's):
 
 from __future__ import annotations
 
+import contextlib
+import fnmatch
 import json
 import math
+import os
+import secrets
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,10 +26,17 @@ import numpy as np
 
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
+from gcs.mission.verdict import Outcome, Verdict, judge
 
 SUMMARY = "summary.json"
 EVENTS = "events.jsonl"
 TRACE = "trace.jsonl"
+TLOG = "telemetry.tlog"
+#: The recorder's temporary summaries (written, fsynced, then renamed onto summary.json).
+SUMMARY_TMP_PREFIX, SUMMARY_TMP_SUFFIX = ".summary.json.", ".tmp"
+#: What a run writes into its directory, and so all that --overwrite may remove.
+RUN_FILE_PATTERNS = (SUMMARY, EVENTS, TRACE, TLOG, "fig*.png",
+                     f"{SUMMARY_TMP_PREFIX}*{SUMMARY_TMP_SUFFIX}")
 
 
 class RunDirError(ValueError):
@@ -45,6 +56,15 @@ def sample_to_json(sample: TickSample) -> dict[str, Any]:
         "pair_distance_m": _rounded(sample.pair_distance_m, 5),
         "vel_cmd_ne_m_s": _rounded(sample.agent_vel_cmd_ne_m_s, 4),
     }
+
+
+def judge_run(controller: LinkingController, meta: dict[str, Any]) -> Verdict:
+    """The verdict of a run from its controller and what the backend recorded in `meta`
+    (`left_mission`, `latches`, `end_unconfirmed`, `error`; absent in process)."""
+    left = {int(vid): str(why) for vid, why in dict(meta.get("left_mission") or {}).items()}
+    return judge(controller, dropped=left, latches=meta.get("latches"),
+                 end_unconfirmed=list(meta.get("end_unconfirmed") or []),
+                 error=meta.get("error"))
 
 
 def build_summary(
@@ -85,8 +105,14 @@ def build_summary(
         )
     final_potential = float(samples[-1].agent_potential.max()) if samples else 0.0
     min_sep = controller.min_nonmate_separation_m
+    verdict = judge_run(controller, meta)
+    # The vehicles' own collision reports count too (docs/run-directory.md).
+    reported = int(meta.get("collisions_reported_by_vehicles", 0))
     return {
-        "linked": controller.state.value == "completed",
+        "linked": verdict.linked,
+        "outcome": verdict.outcome.value,
+        "reasons": verdict.reasons,
+        "final_ensemble": verdict.final_ensemble,
         "state": controller.state.value,
         "abort_reason": controller.abort_reason,
         "vehicles": list(plan.vehicle_ids),
@@ -94,7 +120,8 @@ def build_summary(
         "phases_expected": plan.total_phases,
         "total_time_s": round(total_time_s, 4),
         "min_nonmate_separation_m": round(min_sep, 4) if math.isfinite(min_sep) else None,
-        "collisions": controller.collisions,
+        "collisions": max(controller.collisions, reported),
+        "collisions_by_source": {"station": controller.collisions, "vehicles": reported},
         "collision_radius_m": controller.collision_radius_m,
         "final_potential": final_potential,
         "guidance": controller.params.as_dict(),
@@ -109,6 +136,9 @@ def build_failed_summary(
     refused arm ...): the same required keys, nothing linked, the reason."""
     return {
         "linked": False,
+        "outcome": Outcome.FAILED.value,
+        "reasons": [error],
+        "final_ensemble": [],
         "state": "failed",
         "abort_reason": error,
         "vehicles": list(vehicles),
@@ -144,6 +174,81 @@ def write_run_dir(
     return out
 
 
+def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
+    """Replace `path` with `data` as indented JSON so that a reader (or a crash) sees the old
+    file or the new one, never a part: a temporary file in the same directory, fsynced, then
+    renamed over it. Raises OSError."""
+    text = json.dumps(data, indent=2) + "\n"
+    name = f"{SUMMARY_TMP_PREFIX}{os.getpid()}.{secrets.token_hex(4)}{SUMMARY_TMP_SUFFIX}"
+    tmp = path.parent / name
+    # Created as open() creates (0666 less the umask), not 0600 as mkstemp would.
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def is_run_file(name: str) -> bool:
+    """A file name that a run writes (summary, events, trace, tlog, figures, temp summaries)."""
+    return any(fnmatch.fnmatchcase(name, pattern) for pattern in RUN_FILE_PATTERNS)
+
+
+def check_run_dir(out: Path, *, overwrite: bool) -> list[Path]:
+    """May a new run write into `out`? Raises RunDirError (one line) when not: `out` is a
+    file, lies under a file, is a filesystem root or the home directory, or holds files
+    (an earlier run) and `overwrite` is false; with `overwrite`, when it holds anything a run
+    does not write. Returns the earlier run's files, which `clear_run_dir` removes."""
+    resolved = out.expanduser().resolve()
+    if resolved == Path(resolved.anchor) or os.path.ismount(resolved):
+        raise RunDirError(f"run directory {out} is a filesystem root: choose a directory "
+                          "of its own for --out")
+    if resolved == Path.home().resolve():
+        raise RunDirError(f"run directory {out} is the home directory: choose a directory "
+                          "of its own for --out")
+    for parent in resolved.parents:
+        if parent.exists() and not parent.is_dir():
+            raise RunDirError(f"run directory {out} cannot be made: {parent} is a file, not a "
+                              "directory: choose another --out")
+    if not resolved.exists():
+        return []
+    if not resolved.is_dir():
+        raise RunDirError(f"run directory {out} is a file, not a directory: choose another "
+                          "--out")
+    try:
+        entries = sorted(resolved.iterdir())
+    except OSError as exc:
+        raise RunDirError(f"cannot read run directory {out}: {exc.strerror or exc}") from None
+    if not entries:
+        return []
+    if not overwrite:
+        raise RunDirError(f"run directory {out} is not empty (an earlier run?): choose another "
+                          "--out or pass --overwrite")
+    foreign = [e.name for e in entries
+               if (e.is_dir() and not e.is_symlink()) or not is_run_file(e.name)]
+    if foreign:
+        more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
+        raise RunDirError(f"run directory {out} holds {foreign[0]!r}{more}, which no run "
+                          "writes: --overwrite removes only a run's files; choose another --out")
+    return entries
+
+
+def clear_run_dir(out: Path, old_files: Iterable[Path]) -> None:
+    """Remove an earlier run's files (from `check_run_dir`) and make sure `out` exists."""
+    try:
+        for path in old_files:
+            path.unlink(missing_ok=True)
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunDirError(f"cannot prepare run directory {out}: {exc.strerror or exc}") from None
+
+
 @dataclass
 class RunData:
     """A run directory read back: what the figures are drawn from."""
@@ -152,18 +257,31 @@ class RunData:
     summary: dict[str, Any]
     events: list[dict[str, Any]]
     trace: list[dict[str, Any]]
+    #: What was read around: a last line cut by a crash mid-write (one note a file).
+    notes: list[str] = field(default_factory=list)
 
 
-def _read_jsonl(path: Path) -> list[dict[str, Any]]:
+def _read_jsonl(path: Path, notes: list[str] | None = None) -> list[dict[str, Any]]:
+    """One JSON object a line. A last line that does not parse is a write cut short (the
+    station killed mid-write): it is left out, with a note; any other bad line is an error."""
     rows = []
-    with path.open(encoding="utf-8") as f:
-        for lineno, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                raise RunDirError(f"{path}: line {lineno} is not valid JSON") from None
+    with path.open(encoding="utf-8", errors="replace") as f:
+        lines = f.read().split("\n")
+    last = max((k for k, line in enumerate(lines) if line.strip()), default=-1)
+    for k, line in enumerate(lines[: last + 1]):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            if k == last:
+                if notes is not None:
+                    notes.append(f"{path.name}: the last line was cut short (left out)")
+                break
+            raise RunDirError(f"{path}: line {k + 1} is not valid JSON") from None
+        if not isinstance(row, dict):
+            raise RunDirError(f"{path}: line {k + 1} is not a JSON object")
+        rows.append(row)
     return rows
 
 
@@ -173,10 +291,15 @@ def load_run_dir(path: str | Path) -> RunData:
         raise RunDirError(f"run directory {p} not found")
     try:
         summary = json.loads((p / SUMMARY).read_text(encoding="utf-8"))
-        if not isinstance(summary, dict) or "phases" not in summary:
+        if not isinstance(summary, dict) or not isinstance(summary.get("phases"), list):
             raise RunDirError(f"{p / SUMMARY} is not a run summary")
-        return RunData(p, summary, _read_jsonl(p / EVENTS), _read_jsonl(p / TRACE))
+        notes: list[str] = []
+        events = _read_jsonl(p / EVENTS, notes)
+        trace = _read_jsonl(p / TRACE, notes)
+        return RunData(p, summary, events, trace, notes)
     except FileNotFoundError as exc:
         raise RunDirError(f"run directory {p} lacks {Path(exc.filename).name}") from None
     except json.JSONDecodeError:
         raise RunDirError(f"{p / SUMMARY} is not valid JSON") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RunDirError(f"cannot read run directory {p}: {exc}") from None

@@ -56,7 +56,6 @@ def nothing_binds(monkeypatch: pytest.MonkeyPatch) -> None:
     async def refuse_async(*_args: object, **_kwargs: object) -> None:
         refuse()
 
-    monkeypatch.setattr(gcs.demo, "free_udp_port", refuse)
     monkeypatch.setattr(gcs.cli, "fly_over_mavlink", refuse)
     monkeypatch.setattr(FleetServer, "open", refuse_async)
 

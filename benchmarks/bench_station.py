@@ -87,14 +87,6 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
-def free_udp_port() -> int:
-    import socket  # noqa: PLC0415
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def pct(values: Any, q: float) -> float:
     a = np.asarray(values, dtype=float)
     return float(np.percentile(a, q)) if a.size else float("nan")
@@ -501,8 +493,8 @@ def seq_losses(log: Tlog) -> tuple[int, int, int]:
 
 def station_run(count: int, linking_s: float, out: Path, seed: int = 1,
                 rcvbuf: int | None = None) -> dict[str, Any]:
-    """The station first (so that none of the fleet's ephemeral ports can take its port: the
-    race link-demo has, which hit one run here), then the fleet; ~linking_s of linking, SIGINT."""
+    """The station first, on a port the OS chose (`udpin://127.0.0.1:0`; it says which), then
+    the fleet, told that port; ~linking_s of linking, SIGINT."""
     rec: dict[str, Any] = {"count": count, "linking_s_asked": linking_s, "rcvbuf": rcvbuf}
     station = _exe("link-gcs") if rcvbuf is None else [
         sys.executable, "-c", RCVBUF_WRAPPER, str(rcvbuf)]
@@ -512,22 +504,15 @@ def station_run(count: int, linking_s: float, out: Path, seed: int = 1,
     try:
         rcv0 = udp_rcvbuf_errors()
         load0 = os.getloadavg()[0]
-        for _attempt in range(3):
-            port = free_udp_port()
-            gcs = Proc([*station, "run", "--count", str(count), "--connect",
-                        f"udpin://127.0.0.1:{port}", "--speed", "1", "--out", str(out),
-                        "--no-figures", "--phase-timeout-s", "600",
-                        "--preflight-timeout-s", "120"])
-            bound_by = time.monotonic() + 30
-            while (udp_socket_state(port) is None and gcs.proc.poll() is None
-                   and time.monotonic() < bound_by):
-                time.sleep(0.05)
-            if udp_socket_state(port) is not None and gcs.proc.poll() is None:
-                break
-            gcs.interrupt()
-        else:
-            rec["error"] = "station did not bind: " + " | ".join(gcs.text()[-2:] if gcs else [])
+        gcs = Proc([*station, "run", "--count", str(count), "--connect",
+                    "udpin://127.0.0.1:0", "--speed", "1", "--out", str(out),
+                    "--no-figures", "--phase-timeout-s", "600",
+                    "--preflight-timeout-s", "120"])
+        listening = gcs.wait_for(r"^listening on udp 127\.0\.0\.1:\d+$", 30)
+        if listening is None:
+            rec["error"] = "station did not bind: " + " | ".join(gcs.text()[-2:])
             return rec
+        port = int(listening.rsplit(":", 1)[1])
         fleet = Proc([*_exe("link-sim"), "fleet", "--count", str(count), "--speed", "1",
                       "--gcs-port", str(port), "--gcs-local-base-port", "0", "--no-api-links",
                       "--capture-distance", "0.05", "--seed", str(seed)])

@@ -2,6 +2,10 @@
 subprocesses against `link-sim` subprocesses over loopback UDP, and readers of what a run
 leaves behind (summary.json, events.jsonl, telemetry.tlog).
 
+The station binds port 0 (`--connect udpin://127.0.0.1:0`: the OS chooses) and says which
+(`listening on udp 127.0.0.1:PORT`); the fleet is started after it, sending there (`Station`,
+`fleet`). Nothing picks a "free" port for another process to bind later (issue 8).
+
 Waits are on the programs' output with wall-clock deadlines; nothing sleeps to let physics
 happen (the fleet and the station run in simulated time at --speed).
 """
@@ -20,7 +24,7 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from tests.integration.sim_fixtures import console_script
+from tests.integration.sim_fixtures import SimProcess, console_script
 
 LINK_GCS = console_script("link-gcs", "gcs.cli")
 LINK_DEMO = console_script("link-demo", "gcs.demo")
@@ -97,11 +101,42 @@ class Program:
         self.kill()
 
 
-def gcs_run(gcs_port: int, count: int, out: Path, *extra: str, speed: float = SPEED) -> Program:
-    """`link-gcs run` listening where a fleet's GCS links send."""
-    return Program([*LINK_GCS, "run", "--count", str(count), "--connect",
-                    f"udpin://127.0.0.1:{gcs_port}", "--speed", f"{speed:g}", "--out", str(out),
-                    "--no-figures", *extra])
+class Station(Program):
+    """`link-gcs run` (or `serve`) on ports the OS chose: one `--connect udpin://127.0.0.1:0`
+    per network; waits until it says where it listens. `.ports[k]` is network k's port,
+    `.port` the first one."""
+
+    def __init__(self, count: int, out: Path, *extra: str, speed: float = SPEED,
+                 command: str = "run", networks: int = 1,
+                 env: dict[str, str] | None = None) -> None:
+        connects = [arg for _ in range(networks) for arg in ("--connect", "udpin://127.0.0.1:0")]
+        super().__init__([*LINK_GCS, command, "--count", str(count), *connects, "--speed",
+                          f"{speed:g}", "--out", str(out), "--no-figures", *extra], env=env)
+        try:
+            self.ports = self._listening_ports(networks, 60.0)
+        except BaseException:
+            self.kill()
+            raise
+        self.port = self.ports[0]
+
+    def _listening_ports(self, networks: int, timeout_s: float) -> list[int]:
+        """The ports of its `listening on udp HOST:PORT` lines (one per network, in order)."""
+        deadline = time.monotonic() + timeout_s
+        with self.cond:
+            while True:
+                lines = [line for line in self.out if line.startswith("listening on udp ")]
+                if len(lines) >= networks:
+                    return [int(line.rsplit(":", 1)[1]) for line in lines[:networks]]
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or not any(t.is_alive() for t in self.pumps):
+                    raise AssertionError(f"it did not say where it listens; {self.transcript()}")
+                self.cond.wait(min(remaining, 0.25))
+
+
+def fleet(station: Station, count: int, *args: str, network: int = 0, **kw: Any) -> SimProcess:
+    """A `link-sim fleet` at SPEED sending to the station's port of that network."""
+    return SimProcess("--speed", f"{SPEED:g}", *args, count=count,
+                      gcs_port=station.ports[network], **kw)
 
 
 def read_summary(out: Path) -> dict[str, Any]:

@@ -1,5 +1,12 @@
-"""Helpers for the link-sim integration tests: free ports, a link-sim subprocess, and a small
-raw-UDP ground station (pymavlink codec) that routes by sysid.
+"""Helpers for the link-sim integration tests: a link-sim subprocess, a small raw-UDP ground
+station (pymavlink codec) that routes by sysid, and UDP ports chosen by the OS.
+
+Ports (issue 8): whoever listens binds first and the sender is told where. A listener binds
+port 0 and reads back the port the OS chose (`Gcs().port`, a ground station's `listening on
+udp` line); link-sim, which only sends to its GCS port and API ports, is started after it
+with that number. Never "find a free port, close it, let another process bind it later":
+anything may take the number in between. Where link-sim needs a range P..P+n-1 (its API
+links), `bind_udp_range` binds the n sockets and they stay bound for the test to read.
 
 Tests wait on simulated state (telemetry) with bounded wall-clock deadlines; they never sleep
 to let physics happen.
@@ -35,48 +42,81 @@ LINK_SIM = console_script("link-sim", "vehicle_sim.cli")
 
 
 def free_udp_port() -> int:
+    """A port number nobody had bound a moment ago. Only for a destination that nobody is
+    meant to bind (a fleet's GCS port when no ground station listens: test_sim_cli), or for
+    a client that cannot bind port 0 and fails loudly when the port was taken meanwhile
+    (`mavsdk_udpin` in test_sim_mavsdk.py). To listen, bind port 0 and read the port back."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
 
 
-def free_udp_range(n: int) -> int:
-    """A base port P with P..P+n-1 all free now."""
+def bind_udp_range(n: int) -> list[socket.socket]:
+    """n UDP sockets bound to 127.0.0.1:P..P+n-1 (consecutive, as link-sim's API links send to
+    P+i), kept bound: the caller reads them and closes them."""
     for _ in range(200):
-        base = free_udp_port()
-        if base + n >= 65535:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.bind(("127.0.0.1", 0))
+            base = int(probe.getsockname()[1])
+        if base + n > 65535:
             continue
-        socks = []
+        socks: list[socket.socket] = []
         try:
             for k in range(n):
                 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 socks.append(s)
                 s.bind(("127.0.0.1", base + k))
-            return base
-        except OSError:
-            continue
-        finally:
+        except OSError:  # one of them is taken: try elsewhere (nothing is left half-bound)
             for s in socks:
                 s.close()
-    raise RuntimeError("no free UDP port range")
+            continue
+        return socks
+    raise RuntimeError(f"no {n} consecutive free UDP ports")
+
+
+def udp_ports_of(pid: int | str = "self") -> set[int]:
+    """The local ports of the UDP (IPv4) sockets a process holds, read from /proc (Linux):
+    how a test learns the ephemeral ports link-sim bound with `--gcs-local-base-port 0`."""
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        with contextlib.suppress(OSError):  # an fd closed while listing
+            link = os.readlink(f"/proc/{pid}/fd/{fd}")
+            if link.startswith("socket:["):
+                inodes.add(int(link[8:-1]))
+    ports = set()
+    with open(f"/proc/{pid}/net/udp") as table:
+        for row in table.read().splitlines()[1:]:
+            fields = row.split()
+            if int(fields[9]) in inodes:
+                ports.add(int(fields[1].rsplit(":", 1)[1], 16))
+    return ports
 
 
 class SimProcess:
-    """A `link-sim` subprocess on free ports; waits for its ready line."""
+    """A `link-sim` subprocess; waits for its ready line.
+
+    gcs_port: where a ground station already listens (it bound port 0 and said which); without
+    one, a port nobody listens on (the fleet's GCS links then talk to nobody). api=True: API
+    links to api_base+i; without api_base, `bind_udp_range(count)` binds those ports first and
+    keeps them as `api_socks` (read them; they close with the process). Its GCS and API links'
+    own local ports are ephemeral (`--gcs-local-base-port 0 --api-local-base-port 0`)."""
 
     def __init__(self, *args: str, count: int = 1, api: bool = False, command: str = "fleet",
                  tmp: Path | None = None, positions: list[list[float]] | None = None,
-                 gcs_port: int | None = None) -> None:
-        # gcs_port: where a ground station already listens (it bound port 0 and said which).
+                 gcs_port: int | None = None, api_base: int | None = None) -> None:
         self.gcs_port = free_udp_port() if gcs_port is None else gcs_port
-        self.api_base = free_udp_range(count) if api else 0
+        self.api_socks: list[socket.socket] = []
+        if api_base is None and api:
+            self.api_socks = bind_udp_range(count)
+            api_base = int(self.api_socks[0].getsockname()[1])
+        self.api_base = api_base or 0
         argv = [*LINK_SIM, command]
         if command == "fleet":
             argv += ["--count", str(count)]
         argv += ["--gcs-port", str(self.gcs_port), "--gcs-local-base-port", "0",
                  "--api-local-base-port", "0"]
-        if api:
-            argv += ["--api-base-port", str(self.api_base)]
+        if api_base is not None:
+            argv += ["--api-base-port", str(api_base)]
         else:
             argv += ["--no-api-links"]
         if positions is not None:
@@ -95,7 +135,11 @@ class SimProcess:
                          daemon=True).start()
         threading.Thread(target=self._pump, args=(self.proc.stderr, self.stderr_lines.append),
                          daemon=True).start()
-        self.ready_line = self._wait_line("ready", 20.0)
+        try:
+            self.ready_line = self._wait_line("ready", 20.0)
+        except BaseException:
+            self.__exit__()
+            raise
 
     @staticmethod
     def _pump(stream: Any, sink: Callable[[str], None]) -> None:
@@ -115,6 +159,11 @@ class SimProcess:
                 return line
         raise AssertionError(f"link-sim did not print {needle!r}; stderr: {self.stderr_lines}")
 
+    def link_ports(self) -> list[int]:
+        """The local ports of its vehicles' links (ephemeral, read from /proc), sorted, which
+        is no particular vehicle order; with --no-api-links, only GCS links."""
+        return sorted(udp_ports_of(self.proc.pid))
+
     def stop(self, sig: int = signal.SIGINT) -> str:
         """Stop it; returns its final stdout line."""
         if self.proc.poll() is None:
@@ -129,14 +178,26 @@ class SimProcess:
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait(timeout=10)
+        for s in self.api_socks:
+            s.close()
 
 
 class Gcs:
-    """A minimal ground station on one UDP port: pymavlink codec, routing by sysid."""
+    """A minimal ground station on one UDP port: pymavlink codec, routing by sysid.
 
-    def __init__(self, port: int, signing_key: bytes | None = None, sysid: int = 255) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", port))
+    It binds 127.0.0.1:port, by default port 0 (the OS chooses; `.port` says which), before
+    the fleet is started with `gcs_port=gcs.port`. Or it reads a socket the caller bound and
+    keeps (`sock=`: several ground stations in turn on one port, a `SimProcess.api_socks`
+    entry); that socket stays open when this one closes."""
+
+    def __init__(self, port: int = 0, signing_key: bytes | None = None, sysid: int = 255,
+                 sock: socket.socket | None = None) -> None:
+        self.owns_sock = sock is None
+        if sock is None:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            sock.bind(("127.0.0.1", port))
+        self.sock = sock
+        self.port = int(sock.getsockname()[1])
         self.sock.settimeout(0.05)
         self.mav = mavlink.MAVLink(None, sysid, 190)
         self.mav.robust_parsing = True
@@ -151,7 +212,8 @@ class Gcs:
         self.acks: list[Any] = []
 
     def close(self) -> None:
-        self.sock.close()
+        if self.owns_sock:
+            self.sock.close()
 
     def __enter__(self) -> Gcs:
         return self
@@ -261,5 +323,6 @@ def px4_airborne(g: Gcs, sysid: int, alt_m: float = 2.5) -> None:
 
 @contextlib.contextmanager
 def sim_and_gcs(*args: str, count: int = 1, **kw: Any) -> Iterator[tuple[SimProcess, Gcs]]:
-    with SimProcess(*args, count=count, **kw) as sim, Gcs(sim.gcs_port) as gcs:
+    """A Gcs on a port the OS chose, then a fleet sending there."""
+    with Gcs() as gcs, SimProcess(*args, count=count, gcs_port=gcs.port, **kw) as sim:
         yield sim, gcs

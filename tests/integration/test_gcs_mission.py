@@ -3,6 +3,8 @@ subprocesses on loopback UDP (issue 4's scripted missions): PX4 fleets of 2, 5 a
 ArduPilot fleet, a vehicle killed in phase 1, 10 % packet loss, a signed mission with an
 unsigned intruder, the preflight error for a missing vehicle, and Ctrl-C leaving every vehicle
 in HOLD.
+
+Every station binds a port the OS chose and says which; its fleet is started after it.
 """
 
 from __future__ import annotations
@@ -26,23 +28,20 @@ from tests.integration.gcs_fixtures import (
     LINK_GCS,
     SPEED,
     Program,
-    gcs_run,
+    Station,
+    fleet,
     last_heartbeats,
     px4_mode_of,
     read_events,
     read_summary,
     tlog_messages,
 )
-from tests.integration.sim_fixtures import LINK_SIM, SimProcess, free_udp_range
+from tests.integration.sim_fixtures import LINK_SIM
 
 pytestmark = pytest.mark.integration
 
 STATION_SYSID = 255
 FORCE_DISARM = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm even in flight
-
-
-def fleet(count: int, *args: str, **kw: object) -> SimProcess:
-    return SimProcess("--speed", f"{SPEED:g}", *args, count=count, **kw)  # type: ignore[arg-type]
 
 
 def assert_linked(out: Path, count: int, phases: int) -> dict[str, object]:
@@ -58,7 +57,7 @@ def assert_linked(out: Path, count: int, phases: int) -> dict[str, object]:
 
 def test_two_px4_vehicles_link_and_the_tlog_is_readable(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    with fleet(2) as sim, gcs_run(sim.gcs_port, 2, out) as gcs:
+    with Station(2, out) as gcs, fleet(gcs, 2):
         assert gcs.finish(120) == 0, gcs.transcript()
     summary = assert_linked(out, 2, 1)
     assert summary["phases"][0]["pairs"] == [[[1], [2]]]
@@ -85,7 +84,7 @@ def test_two_px4_vehicles_link_and_the_tlog_is_readable(tmp_path: Path) -> None:
 def test_five_vehicles_from_a_positions_file_pair_as_algorithm_1(tmp_path: Path) -> None:
     positions = [[0.0, 0.0], [30.0, 4.0], [6.0, 1.0], [28.0, -9.0], [-15.0, 20.0]]
     out = tmp_path / "run"
-    with fleet(5, tmp=tmp_path, positions=positions) as sim, gcs_run(sim.gcs_port, 5, out) as gcs:
+    with Station(5, out) as gcs, fleet(gcs, 5, tmp=tmp_path, positions=positions):
         assert gcs.finish(180) == 0, gcs.transcript()
     summary = assert_linked(out, 5, 3)
     mates = select_mates(np.array(positions))
@@ -116,7 +115,7 @@ def test_sixteen_vehicles_link_with_the_demo_command(tmp_path: Path) -> None:
 
 def test_four_ardupilot_vehicles_link_in_guided(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    with fleet(4, "--autopilot", "ardupilot") as sim, gcs_run(sim.gcs_port, 4, out) as gcs:
+    with Station(4, out) as gcs, fleet(gcs, 4, "--autopilot", "ardupilot"):
         assert gcs.finish(180) == 0, gcs.transcript()
     summary = assert_linked(out, 4, 2)
     assert set(summary["autopilots"].values()) == {"ardupilot"}
@@ -129,13 +128,13 @@ def test_four_ardupilot_vehicles_link_in_guided(tmp_path: Path) -> None:
 def test_a_vehicle_killed_in_phase_1_leaves_the_rest_to_finish(tmp_path: Path) -> None:
     positions = [[0.0, 0.0], [12.0, 0.0], [0.0, 14.0], [14.0, 16.0]]
     out = tmp_path / "run"
-    with fleet(3, tmp=tmp_path, positions=positions) as sim:
+    with Station(4, out) as gcs, fleet(gcs, 3, tmp=tmp_path, positions=positions):
         # Vehicle 4 (instance 3) is its own process, so it can die alone.
         lone = Program([*LINK_SIM, "vehicle", "--instance", "3", "--speed", f"{SPEED:g}",
                         "--positions", str(tmp_path / "positions.json"),
-                        "--gcs-port", str(sim.gcs_port), "--gcs-local-base-port", "0",
+                        "--gcs-port", str(gcs.port), "--gcs-local-base-port", "0",
                         "--no-api-links"])
-        with lone, gcs_run(sim.gcs_port, 4, out) as gcs:
+        with lone:
             gcs.wait_line("phase 1/", 120)
             lone.proc.kill()
             # The other three linked, but not every vehicle that started: PARTIAL, exit 3.
@@ -156,9 +155,8 @@ def test_a_vehicle_killed_in_phase_1_leaves_the_rest_to_finish(tmp_path: Path) -
 
 def test_a_mission_under_10_percent_packet_loss_links(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    with fleet(4, "--loss", "10", "--fault-seed", "3") as sim:
-        with gcs_run(sim.gcs_port, 4, out) as gcs:
-            assert gcs.finish(240) == 0, gcs.transcript()
+    with Station(4, out) as gcs, fleet(gcs, 4, "--loss", "10", "--fault-seed", "3") as sim:
+        assert gcs.finish(240) == 0, gcs.transcript()
         final = sim.stop()
     assert_linked(out, 4, 2)
     lost = re.search(r"injected faults: (\d+) datagrams lost", final)
@@ -168,7 +166,7 @@ def test_a_mission_under_10_percent_packet_loss_links(tmp_path: Path) -> None:
 
 def test_a_missing_vehicle_gives_one_clear_line(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    with fleet(2) as sim, gcs_run(sim.gcs_port, 3, out, "--preflight-timeout-s", "20") as gcs:
+    with Station(3, out, "--preflight-timeout-s", "20") as gcs, fleet(gcs, 2):
         assert gcs.finish(60) == 1, gcs.transcript()
     assert len(gcs.err) == 1, gcs.err
     line = gcs.err[0]
@@ -181,7 +179,7 @@ def test_a_missing_vehicle_gives_one_clear_line(tmp_path: Path) -> None:
 
 def test_ctrl_c_mid_phase_leaves_every_vehicle_in_hold(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    with fleet(4) as sim, gcs_run(sim.gcs_port, 4, out) as gcs:
+    with Station(4, out) as gcs, fleet(gcs, 4):
         gcs.wait_line("phase 1/", 120)
         gcs.signal(signal.SIGINT)
         assert gcs.finish(60) == 130, gcs.transcript()
@@ -218,9 +216,11 @@ def _intruder_messages(mav: mavlink.MAVLink, sysid: int) -> list[bytes]:
 
 
 def test_a_signed_mission_ignores_an_unsigned_intruder(tmp_path: Path) -> None:
+    """The intruder finds the vehicles' GCS links (the ephemeral ports link-sim bound, read
+    from /proc) but not which vehicle is on which port: it sends every vehicle's commands,
+    unsigned and wrongly signed, to every one of them."""
     key = tmp_path / "key.hex"
     key.write_text("7f" * 32 + "\n")
-    base = free_udp_range(4)  # the vehicles' GCS-link ports, so the intruder can reach them
     unsigned = mavlink.MAVLink(None, 250, 190)
     forged = mavlink.MAVLink(None, 251, 190)  # signs with the wrong key
     forged.signing.secret_key = bytes(32)
@@ -228,17 +228,21 @@ def test_a_signed_mission_ignores_an_unsigned_intruder(tmp_path: Path) -> None:
     forged.signing.timestamp = 10**12
     out = tmp_path / "run"
     sent = 0
-    with fleet(4, "--signing-key", str(key), "--gcs-local-base-port", str(base)) as sim:
-        with gcs_run(sim.gcs_port, 4, out, "--signing-key", str(key)) as gcs, \
-                socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
+    with Station(4, out, "--signing-key", str(key)) as gcs, \
+            fleet(gcs, 4, "--signing-key", str(key)) as sim:
+        ports = sim.link_ports()  # --no-api-links: its GCS links only
+        assert len(ports) == 4, ports
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
             gcs.wait_line("phase 1/", 120)
             for _round in range(25):
-                time.sleep(0.002)  # pacing, so that no receive buffer overflows (not physics)
-                for i in range(4):
+                for port in ports:
+                    # pacing, so that no receive buffer overflows (not physics)
+                    time.sleep(0.002)
                     for mav in (unsigned, forged):
-                        for datagram in _intruder_messages(mav, i + 1):
-                            intruder.sendto(datagram, ("127.0.0.1", base + i))
-                            sent += 1
+                        for sysid in range(1, 5):
+                            for datagram in _intruder_messages(mav, sysid):
+                                intruder.sendto(datagram, ("127.0.0.1", port))
+                                sent += 1
             assert gcs.finish(180) == 0, gcs.transcript()
         final = sim.stop()
     summary = assert_linked(out, 4, 2)
@@ -251,10 +255,8 @@ def test_a_signed_mission_ignores_an_unsigned_intruder(tmp_path: Path) -> None:
 def test_two_networks_fly_as_one_fleet_addressed_by_network_and_sysid(tmp_path: Path) -> None:
     """Past 254 vehicles: several fleets, each its own network with sysids from 1 again."""
     out = tmp_path / "run"
-    with fleet(3, "--seed", "1") as net0, fleet(3, "--seed", "2") as net1, Program(
-        [*LINK_GCS, "run", "--count", "6", "--speed", f"{SPEED:g}", "--out", str(out),
-         "--no-figures", "--connect", f"udpin://127.0.0.1:{net0.gcs_port}",
-         "--connect", f"udpin://127.0.0.1:{net1.gcs_port}"]) as gcs:
+    with Station(6, out, networks=2) as gcs, fleet(gcs, 3, "--seed", "1", network=0), \
+            fleet(gcs, 3, "--seed", "2", network=1):
         assert gcs.finish(240) == 0, gcs.transcript()
     summary = read_summary(out)
     assert summary["linked"] is True, summary.get("abort_reason")
@@ -271,7 +273,7 @@ def test_two_networks_fly_as_one_fleet_addressed_by_network_and_sysid(tmp_path: 
 
 def test_vehicles_without_the_latch_are_flown_as_virtual_links(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    with fleet(4, "--no-latch") as sim, gcs_run(sim.gcs_port, 4, out) as gcs:
+    with Station(4, out) as gcs, fleet(gcs, 4, "--no-latch"):
         assert gcs.finish(180) == 0, gcs.transcript()
     summary = assert_linked(out, 4, 2)
     assert summary["latches"] == {"physical": 0, "virtual": 3, "refused": 0, "unengaged": 0}

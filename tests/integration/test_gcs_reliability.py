@@ -25,30 +25,16 @@ from pymavlink.dialects.v10 import ardupilotmega as mavlink1
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.integration.gcs_fixtures import (
-    LINK_GCS,
     SPEED,
     Program,
+    Station,
+    fleet,
     read_events,
     read_summary,
 )
-from tests.integration.sim_fixtures import LINK_SIM, SimProcess
+from tests.integration.sim_fixtures import LINK_SIM
 
 pytestmark = pytest.mark.integration
-
-
-class Station(Program):
-    """`link-gcs run` on a port the OS chose (`--connect udpin://127.0.0.1:0`)."""
-
-    def __init__(self, count: int, out: Path, *extra: str, speed: float = SPEED) -> None:
-        super().__init__([*LINK_GCS, "run", "--count", str(count), "--connect",
-                          "udpin://127.0.0.1:0", "--speed", f"{speed:g}", "--out", str(out),
-                          "--no-figures", *extra])
-        line = self.wait_line("listening on udp", 60)
-        self.port = int(line.rsplit(":", 1)[1])
-
-
-def fleet(station: Station, count: int, *args: str, **kw: Any) -> SimProcess:
-    return SimProcess("--speed", f"{SPEED:g}", *args, count=count, gcs_port=station.port, **kw)
 
 
 def kinds(out: Path) -> list[str]:

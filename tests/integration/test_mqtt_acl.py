@@ -19,10 +19,8 @@ from typing import Any
 import pytest
 
 from gcs.mqtt.commands import COMMAND_BURST, COMMAND_RATE_PER_S, RATE_LIMITED_RESULT_INTERVAL_S
-from tests.integration.gcs_fixtures import LINK_GCS, gcs_run, read_events, read_summary
-from tests.integration.gcs_fixtures import Program as StationProcess
+from tests.integration.gcs_fixtures import Station, fleet, read_events, read_summary
 from tests.integration.mqtt_fixtures import Mosquitto, Watcher, retained_status
-from tests.integration.sim_fixtures import SimProcess
 
 pytestmark = pytest.mark.integration
 
@@ -71,38 +69,35 @@ def test_the_broker_drops_the_observers_commands_and_passes_the_operators(
     out = tmp_path / "run"
     observer, operator = _as(acl_broker, "observer"), _as(acl_broker, "ops")
     try:
-        with SimProcess("--speed", "10", count=2) as sim:
-            argv = [*LINK_GCS, "serve", "--count", "2", "--connect",
-                    f"udpin://127.0.0.1:{sim.gcs_port}", "--speed", "10", "--out", str(out),
-                    "--no-figures", *_mqtt_options(acl_broker, tmp_path)]
-            with StationProcess(argv, env=NO_ENV_CREDENTIALS) as station:
-                # the observer reads the fleet
-                observer.wait_json("events", lambda e: e["event"] == "ready", 60, "ready")
-                # its commands: acknowledged (MQTT 3.1.1), then dropped by the broker
-                observer.command({"id": "obs-go", "command": "start"})
-                observer.command({"id": "obs-abort", "command": "abort", "reason": "not mine"})
-                fake = {"schema": 1, "online": False, "state": None, "count": 2,
-                        "reason": "connection lost", "t_s": None}
-                observer.client.publish(f"{PREFIX}/status", json.dumps(fake), qos=1,
-                                        retain=True).wait_for_publish(5)
-                # The operator's start, published after the broker took the observer's: had
-                # either of those reached the station, this would be "already started".
-                operator.command({"id": "op-go", "command": "start"})
-                go = operator.result_for("op-go")
-                assert (go["ok"], go["code"], go["error"]) == (True, "ok", None), go
-                # Results go out in the order the commands came: none came before op-go's.
-                observer.result_for("op-go")
-                for w in (observer, operator):
-                    assert [r["id"] for r in w.json_on("results")] == ["op-go"]
-                    assert fake not in w.json_on("status")
-                assert retained_status(acl_broker.port, PREFIX, username="observer",
-                                       password=USERS["observer"])["online"] is True
-                # subscribed to PREFIX/#, the observer gets what it may read: not the commands
-                assert operator.on("commands") and not observer.on("commands")
+        with Station(2, out, *_mqtt_options(acl_broker, tmp_path), command="serve",
+                     env=NO_ENV_CREDENTIALS) as station, fleet(station, 2):
+            # the observer reads the fleet
+            observer.wait_json("events", lambda e: e["event"] == "ready", 60, "ready")
+            # its commands: acknowledged (MQTT 3.1.1), then dropped by the broker
+            observer.command({"id": "obs-go", "command": "start"})
+            observer.command({"id": "obs-abort", "command": "abort", "reason": "not mine"})
+            fake = {"schema": 1, "online": False, "state": None, "count": 2,
+                    "reason": "connection lost", "t_s": None}
+            observer.client.publish(f"{PREFIX}/status", json.dumps(fake), qos=1,
+                                    retain=True).wait_for_publish(5)
+            # The operator's start, published after the broker took the observer's: had
+            # either of those reached the station, this would be "already started".
+            operator.command({"id": "op-go", "command": "start"})
+            go = operator.result_for("op-go")
+            assert (go["ok"], go["code"], go["error"]) == (True, "ok", None), go
+            # Results go out in the order the commands came: none came before op-go's.
+            observer.result_for("op-go")
+            for w in (observer, operator):
+                assert [r["id"] for r in w.json_on("results")] == ["op-go"]
+                assert fake not in w.json_on("status")
+            assert retained_status(acl_broker.port, PREFIX, username="observer",
+                                   password=USERS["observer"])["online"] is True
+            # subscribed to PREFIX/#, the observer gets what it may read: not the commands
+            assert operator.on("commands") and not observer.on("commands")
 
-                operator.command({"id": "op-abort", "command": "abort", "reason": "acl test"})
-                assert operator.result_for("op-abort")["ok"] is True
-                assert station.finish(60) == 1, station.transcript()  # aborted: exit 1
+            operator.command({"id": "op-abort", "command": "abort", "reason": "acl test"})
+            assert operator.result_for("op-abort")["ok"] is True
+            assert station.finish(60) == 1, station.transcript()  # aborted: exit 1
     finally:
         observer.close()
         operator.close()
@@ -136,32 +131,31 @@ def test_an_operators_flood_costs_a_bounded_number_of_events_results_and_lines(
     out = tmp_path / "run"
     operator = _as(acl_broker, "ops")
     # 500 m apart: at 5 m/s each the phase lasts a minute simulated, longer than the flood
-    with SimProcess("--speed", "10", count=2, tmp=tmp_path,
-                    positions=[[0.0, 0.0], [0.0, 500.0]]) as sim:
-        try:
-            with gcs_run(sim.gcs_port, 2, out, *_mqtt_options(acl_broker, tmp_path)) as station:
-                operator.wait_json("events", lambda e: e["event"] == "phase_started", 60,
-                                   "phase 1")
-                t0 = time.monotonic()
-                sent = [operator.client.publish(
-                    f"{PREFIX}/commands",
-                    json.dumps({"id": f"f{i}", "command": "pause" if i % 2 == 0 else "resume"}),
-                    qos=1) for i in range(flood)]
-                sent[-1].wait_for_publish(60)
-                # The station handles commands in order: once a probe sent after the flood is
-                # answered, the whole flood was handled between t0 and now.
-                probes = 0
-                while _probe(operator, probes) is None:
-                    probes += 1
-                    assert probes < 30, "no probe was ever answered"
+    try:
+        with Station(2, out, *_mqtt_options(acl_broker, tmp_path)) as station, \
+                fleet(station, 2, tmp=tmp_path, positions=[[0.0, 0.0], [0.0, 500.0]]):
+            operator.wait_json("events", lambda e: e["event"] == "phase_started", 60,
+                               "phase 1")
+            t0 = time.monotonic()
+            sent = [operator.client.publish(
+                f"{PREFIX}/commands",
+                json.dumps({"id": f"f{i}", "command": "pause" if i % 2 == 0 else "resume"}),
+                qos=1) for i in range(flood)]
+            sent[-1].wait_for_publish(60)
+            # The station handles commands in order: once a probe sent after the flood is
+            # answered, the whole flood was handled between t0 and now.
+            probes = 0
+            while _probe(operator, probes) is None:
                 probes += 1
-                span_s = time.monotonic() - t0
-                operator.command({"id": "op-abort", "command": "abort", "reason": "flood"})
-                abort = operator.result_for("op-abort")  # abort and land: a bucket of their own
-                assert abort["ok"] is True, abort
-                assert station.finish(60) == 1, station.transcript()
-        finally:
-            operator.close()
+                assert probes < 30, "no probe was ever answered"
+            probes += 1
+            span_s = time.monotonic() - t0
+            operator.command({"id": "op-abort", "command": "abort", "reason": "flood"})
+            abort = operator.result_for("op-abort")  # abort and land: a bucket of their own
+            assert abort["ok"] is True, abort
+            assert station.finish(60) == 1, station.transcript()
+    finally:
+        operator.close()
 
     results = [r for r in operator.json_on("results") if str(r["id"]).startswith("f")]
     applied = [r for r in results if r["code"] != "rate_limited"]

@@ -17,15 +17,15 @@ from tests.integration.mqtt_fixtures import (
     Watcher,
     auth_broker_fixture,  # noqa: F401 - `auth_broker`
 )
-from tests.integration.sim_fixtures import free_udp_port
 
 pytestmark = pytest.mark.integration
 
 
 def _station(url: str, *extra: str) -> list[str]:
-    # No vehicles on this port: the MQTT edge starts before discovery, which is what is tested.
+    # No vehicles on this port (one the OS chose): the MQTT edge starts before discovery,
+    # which is what is tested.
     return [*LINK_GCS, "run", "--count", "1", "--connect",
-            f"udpin://127.0.0.1:{free_udp_port()}", "--preflight-timeout-s", "2", "--quiet",
+            "udpin://127.0.0.1:0", "--preflight-timeout-s", "2", "--quiet",
             "--no-figures", "--mqtt", url, *extra]
 
 
@@ -36,8 +36,8 @@ def _station(url: str, *extra: str) -> list[str]:
 def test_refused_credentials_stop_the_station_with_one_line(
         auth_broker: Mosquitto, tmp_path: Path, env: dict[str, str]) -> None:
     clean = {"LINK_MQTT_USERNAME": "", "LINK_MQTT_PASSWORD": "", **env}
-    with StationProcess(_station(f"{auth_broker.url}/link/auth", "--out", str(tmp_path)),
-                        env=clean) as station:
+    with StationProcess(_station(f"{auth_broker.url}/link/auth", "--out",
+                                 str(tmp_path / "run")), env=clean) as station:
         assert station.finish(30) == 2, station.transcript()
     assert len(station.err) == 1, station.transcript()
     line = station.err[0]

@@ -5,6 +5,7 @@ malformed or not valid now get an error result with their id and change nothing.
 from __future__ import annotations
 
 import json
+import socket
 import threading
 import time
 from pathlib import Path
@@ -13,14 +14,13 @@ from typing import Any
 import pytest
 
 from gcs.station.autopilots import Autopilot, mode_name
-from tests.integration.gcs_fixtures import LINK_GCS
-from tests.integration.gcs_fixtures import Program as StationProcess
+from tests.integration.gcs_fixtures import Station, fleet
 from tests.integration.mqtt_fixtures import (
     Mosquitto,
     Watcher,
     broker_fixture,  # noqa: F401 - the `broker` fixture
 )
-from tests.integration.sim_fixtures import Gcs, SimProcess
+from tests.integration.sim_fixtures import Gcs
 
 pytestmark = pytest.mark.integration
 
@@ -29,10 +29,11 @@ COUNT = 4
 
 class HeartbeatObserver:
     """Reads one vehicle's API link all along (so nothing stale waits in the socket) and
-    keeps its heartbeats with the wall time they arrived."""
+    keeps its heartbeats with the wall time they arrived; sock is the port that link sends
+    to, bound by the test before the fleet started (`SimProcess.api_socks`)."""
 
-    def __init__(self, port: int, sysid: int) -> None:
-        self.gcs = Gcs(port)
+    def __init__(self, sock: socket.socket, sysid: int) -> None:
+        self.gcs = Gcs(sock=sock)
         self.sysid = sysid
         self.heartbeats: list[tuple[float, Any]] = []
         self.running = True
@@ -66,15 +67,12 @@ def test_pause_resume_abort_mid_phase_leaves_every_vehicle_in_hold(broker: Mosqu
     prefix = "link/cmd-test"
     out = tmp_path / "run"
     watcher = Watcher(broker.port, prefix)
-    with SimProcess("--speed", "10", "--capture-distance", "0.05", count=COUNT,
-                    api=True) as sim:
-        # Independent observers: each vehicle's own API link (not the station's view).
-        observers = [HeartbeatObserver(sim.api_base + i, i + 1) for i in range(COUNT)]
-        argv = [*LINK_GCS, "run", "--count", str(COUNT), "--connect",
-                f"udpin://127.0.0.1:{sim.gcs_port}", "--speed", "10", "--out", str(out),
-                "--no-figures", "--mqtt", f"{broker.url}/{prefix}"]
-        try:
-            with StationProcess(argv) as station:
+    try:
+        with Station(COUNT, out, "--mqtt", f"{broker.url}/{prefix}") as station, \
+                fleet(station, COUNT, "--capture-distance", "0.05", api=True) as sim:
+            # Independent observers: each vehicle's own API link (not the station's view).
+            observers = [HeartbeatObserver(sim.api_socks[i], i + 1) for i in range(COUNT)]
+            try:
                 watcher.wait_json("events", lambda e: e["event"] == "phase_started", 60,
                                   "phase 1")
                 # malformed for abort (reason must be text): refused, the phase goes on
@@ -100,16 +98,17 @@ def test_pause_resume_abort_mid_phase_leaves_every_vehicle_in_hold(broker: Mosqu
                 assert r["ok"] is True and r["error"] is None
                 rc = station.finish()
                 assert rc == 1, station.transcript()  # aborted, not linked: exit 1, not 130
-            # after the station has gone: each vehicle's next heartbeat says HOLD, armed
-            ended = time.monotonic()
-            for i, obs in enumerate(observers, start=1):
-                hb = obs.first_after(ended)
-                assert mode_name(Autopilot.PX4, hb.custom_mode) == "HOLD", (i, hb)
-                assert hb.base_mode & 128  # MAV_MODE_FLAG_SAFETY_ARMED: hovering, not landed
-        finally:
-            for obs in observers:
-                obs.close()
-            watcher.close()
+                # after the station has gone: each vehicle's next heartbeat says HOLD, armed
+                ended = time.monotonic()
+                for i, obs in enumerate(observers, start=1):
+                    hb = obs.first_after(ended)
+                    assert mode_name(Autopilot.PX4, hb.custom_mode) == "HOLD", (i, hb)
+                    assert hb.base_mode & 128  # MAV_MODE_FLAG_SAFETY_ARMED: hovering, not landed
+            finally:
+                for obs in observers:
+                    obs.close()
+    finally:
+        watcher.close()
 
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
     kinds = [e["event"] for e in events]

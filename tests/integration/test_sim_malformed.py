@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 import random
 import re
-import socket
 import time
 
 import pytest
@@ -60,10 +59,9 @@ def malformed(  # noqa: PLR0911 - one return per kind of hostile datagram
 
 
 def test_ten_thousand_malformed_datagrams_then_normal_flight() -> None:
-    with SimProcess("--speed", "10", count=2, api=True) as sim, Gcs(sim.gcs_port) as g:
+    with Gcs() as g, SimProcess("--speed", "10", count=2, api=True, gcs_port=g.port) as sim:
         g.wait(lambda: 1 in g.addr and 2 in g.addr, 10, "vehicles")
-        api = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        api.bind(("127.0.0.1", sim.api_base))
+        api = sim.api_socks[0]  # vehicle 1's API link sends here (bound before it started)
         api.settimeout(5)
         _data, api_addr = api.recvfrom(65535)
         rng = random.Random(11)

@@ -3,6 +3,9 @@ flow on its offboard-API link, and four vehicles from one Mavsdk instance on a s
 
 MAVSDK's timing is wall-clock (20 Hz setpoints, ~3 s offboard check), so these run at a
 modest --speed (4x) and poll the vehicle's reported state with bounded deadlines.
+
+MAVSDK listens (udpin) and is bound before the fleet starts, which is told its port
+(`listen_udp`: the one place where the port is not read back from a bind to port 0).
 """
 
 from __future__ import annotations
@@ -14,11 +17,12 @@ from typing import Any
 
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.exceptions import MavsdkConnectionError
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityNedYaw
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
-from tests.integration.sim_fixtures import SimProcess
+from tests.integration.sim_fixtures import SimProcess, free_udp_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.asyncio]
 
@@ -37,10 +41,37 @@ def mavsdk() -> Mavsdk:
     return Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
 
 
+def sockets_on_port(port: int) -> int:
+    """How many IPv4 UDP sockets of this network namespace are bound to port (/proc)."""
+    with open("/proc/net/udp") as table:
+        rows = table.read().splitlines()[1:]
+    return sum(int(row.split()[1].rsplit(":", 1)[1], 16) == port for row in rows)
+
+
+async def listen_udp(m: Mavsdk) -> int:
+    """MAVSDK listening on 127.0.0.1 (udpin), bound now, before any fleet starts: its port.
+
+    A documented exception to "bind port 0 and read it back" (issue 8): MAVSDK refuses port 0
+    (CONNECTION_URL_INVALID) and cannot say which port it bound. So: a number nobody held a
+    moment ago, bound by MAVSDK at once. The window is between two calls of this process, and
+    it is checked: if something took the port in it, MAVSDK's bind fails (BIND_ERROR) or,
+    both having set SO_REUSEADDR (MAVSDK does), two sockets share the port; then another."""
+    for _attempt in range(10):
+        port = free_udp_port()
+        try:
+            handle = await m.add_any_connection(f"udpin://127.0.0.1:{port}")
+        except MavsdkConnectionError:
+            continue
+        if sockets_on_port(port) == 1:
+            return port
+        await m.remove_connection(handle)
+    raise AssertionError("MAVSDK could not bind a UDP port of its own")
+
+
 async def test_mavsdk_connect_health_arm_takeoff_offboard_hold_land() -> None:
-    with SimProcess("--speed", "4", count=1, api=True) as sim:
-        async with mavsdk() as m:
-            await m.add_any_connection(f"udpin://127.0.0.1:{sim.api_base}")
+    async with mavsdk() as m:
+        port = await listen_udp(m)  # the vehicle's API link sends there
+        with SimProcess("--speed", "4", count=1, api_base=port) as sim:
             system = await m.first_autopilot(timeout_s=10)
             assert system is not None and await system.get_system_id() == 1
             tel, act, off = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
@@ -83,8 +114,8 @@ async def test_mavsdk_connect_health_arm_takeoff_offboard_hold_land() -> None:
 
             await until(disarmed, 20, "disarmed after landing")
             assert not await tel.in_air()
-        line = sim.stop()
-        assert "stopped by SIGINT" in line
+            line = sim.stop()
+            assert "stopped by SIGINT" in line
 
 
 async def _mode_is(tel: TelemetryAsync, mode: FlightMode) -> bool:
@@ -92,9 +123,9 @@ async def _mode_is(tel: TelemetryAsync, mode: FlightMode) -> bool:
 
 
 async def test_four_vehicles_from_one_mavsdk_on_a_shared_port() -> None:
-    with SimProcess("--speed", "4", count=4) as sim:
-        async with mavsdk() as m:
-            await m.add_any_connection(f"udpin://127.0.0.1:{sim.gcs_port}")
+    async with mavsdk() as m:
+        port = await listen_udp(m)  # the four vehicles' GCS links send there
+        with SimProcess("--speed", "4", count=4, gcs_port=port) as sim:
 
             async def all_four() -> list[Any]:
                 systems = await m.get_systems()
@@ -124,4 +155,4 @@ async def test_four_vehicles_from_one_mavsdk_on_a_shared_port() -> None:
                 return not any([await t.armed() for t in tels])
 
             await until(all_down, 25, "all four disarmed")
-        sim.stop()
+            sim.stop()

@@ -37,11 +37,11 @@ def command(conn: Any, cmd: int, *params: float) -> int:
 
 def test_mavutil_by_hand_with_parameters() -> None:
     os.environ["MAVLINK20"] = "1"
-    with SimProcess("--speed", "10", count=1, api=True) as sim:
-        conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{sim.api_base}",
-                                          source_system=255, source_component=190,
-                                          dialect="common")
-        try:
+    # The client listens first, on a port the OS chose; the vehicle's API link sends there.
+    conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255,
+                                      source_component=190, dialect="common")
+    try:
+        with SimProcess("--speed", "10", count=1, api_base=conn.port.getsockname()[1]) as sim:
             hb = conn.wait_heartbeat(timeout=10)
             assert hb is not None and hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4
             assert conn.target_system == 1
@@ -91,6 +91,6 @@ def test_mavutil_by_hand_with_parameters() -> None:
                  lambda m: not m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 30)
             gp = recv(conn, "GLOBAL_POSITION_INT")
             assert abs(gp.relative_alt) < 100  # on the ground (mm)
-        finally:
-            conn.close()
-        sim.stop()
+            sim.stop()
+    finally:
+        conn.close()

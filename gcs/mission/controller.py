@@ -82,6 +82,11 @@ class LinkingController:
         self._in_contact: set[tuple[int, int]] = set()
         self._n = len(self.plan.vehicle_ids)
         self._last_pair_distance: dict[tuple[int, int], float] = {}
+        #: With await_latches (a backend with physical latches), a pair linked by distance
+        #: waits for `latch_settled`: its phase stays open and the guidance keeps pulling the
+        #: two in, so that the latch can engage before the pair is flown as one agent.
+        self.await_latches = False
+        self._awaiting_latch: set[frozenset[Ensemble]] = set()
 
     @property
     def vehicle_ids(self) -> tuple[int, ...]:
@@ -96,6 +101,19 @@ class LinkingController:
         self.state = MissionState.ABORTED
         self.abort_reason = reason
         return MissionEvent(t_s, EventKind.MISSION_ABORTED, {"reason": reason})
+
+    def latch_settled(self, a: Ensemble, b: Ensemble) -> None:
+        """The backend's latch between these two agents engaged, or will not (no latch, a
+        refusal, a timeout): their phase may complete."""
+        self._awaiting_latch.discard(frozenset((tuple(a), tuple(b))))
+
+    def _latch_pending(self) -> bool:
+        """Whether a pair of the current phase still waits for its latch."""
+        phase = self.plan.phase
+        if phase is None or not self._awaiting_latch:
+            return False
+        return any(frozenset((phase.agents[i], phase.agents[j])) in self._awaiting_latch
+                   for i, j in phase.pairs)
 
     def drop_vehicle(self, t_s: float, vehicle_id: int, reason: str) -> MissionEvent:
         """A vehicle is lost: the mission goes on without it (see LinkingPlan.drop_vehicle)."""
@@ -136,6 +154,8 @@ class LinkingController:
             for pair in plan.update(agent_pos):
                 a, b = phase.agents[pair[0]], phase.agents[pair[1]]
                 out.latch_requests.append((a, b))
+                if self.await_latches:
+                    self._awaiting_latch.add(frozenset((a, b)))
                 d = float(distances[phase.pairs.index(pair)])
                 out.events.append(
                     MissionEvent(
@@ -145,7 +165,7 @@ class LinkingController:
                          "by": "distance"},
                     )
                 )
-            if not plan.is_phase_complete():
+            if not plan.is_phase_complete() or self._latch_pending():
                 break
             duration = t_s - self.phase_started_t_s
             self.phase_durations_s.append(duration)

@@ -24,6 +24,7 @@ class EventKind(enum.Enum):
     TAKEOFF_COMPLETE = "takeoff_complete"
     OFFBOARD_ENTERED = "offboard_entered"
     LATCH_ENGAGED = "latch_engaged"
+    LATCH_NOT_ENGAGED = "latch_not_engaged"  # armed at delta, no engagement in time
     VIRTUAL_LINK = "virtual_link"
     VEHICLE_LOST = "vehicle_lost"
     VEHICLE_BACK = "vehicle_back"

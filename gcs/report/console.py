@@ -46,6 +46,8 @@ def _fmt(event: MissionEvent) -> str | None:  # noqa: PLR0911 - one return per e
                 f"{d['distance_m']:.2f} m")
     if k is EventKind.END_CONFIRMED and d["unconfirmed"]:
         return f"{d['what']} NOT confirmed by vehicle(s) {d['unconfirmed']}"
+    if k is EventKind.LATCH_NOT_ENGAGED:
+        return f"  LATCH NOT ENGAGED {d['pair'][0]} + {d['pair'][1]}: {d['reason']}"
     if k is EventKind.VIRTUAL_LINK:
         return f"  virtual link {d['pair'][0]} + {d['pair'][1]} ({d['reason']})"
     if k is EventKind.PREFLIGHT_OK:

@@ -56,6 +56,9 @@ ARDUPILOT_ALT_GAIN_1_S = 1.0
 ARDUPILOT_MAX_VD_M_S = 1.5
 ORIGIN_SAMPLES = 10
 HOME_POSITION_ID = mavlink.MAVLINK_MSG_ID_HOME_POSITION
+#: How long (simulated s) a pair linked by distance waits for its latch to engage, the guidance
+#: still pulling the two in, before its phase goes on without it (counted `unengaged`).
+LATCH_ENGAGE_TIMEOUT_S = 15.0
 #: After the last link, how long (simulated s) to wait for the vehicles' LATCH reports.
 LATCH_REPORT_WAIT_S = 0.5
 #: A guidance tick later than this (wall s, or 5 periods if longer) means the station's own
@@ -194,6 +197,8 @@ class MissionRunner:
         Pair = tuple[tuple[int, ...], tuple[int, ...]]
         self._armed: dict[Pair, tuple[VehicleTrack, VehicleTrack]] = {}
         self._engaged: set[Pair] = set()
+        self._armed_at_s: dict[Pair, float] = {}
+        self._given_up: set[Pair] = set()
         self._virtual: set[Pair] = set()
         self._failsafe_reported: set[int] = set()
         self._held: set[int] = set()
@@ -592,6 +597,7 @@ class MissionRunner:
         cfg, clock = self.cfg, self.station.clock
         ids = [t.vehicle_id for t in self.fleet]
         self.controller = ctrl = LinkingController(ids, cfg.guidance, cfg.phase_timeout_s)
+        ctrl.await_latches = True  # a pair's phase closes once its latch engaged (or not)
         self._reboots_at_start = {t.vehicle_id: t.reboots for t in self.fleet}
         period = 1.0 / cfg.rate_hz
         stall_wall_s = max(STATION_STALL_WALL_S, 5 * period / cfg.speed)
@@ -635,6 +641,7 @@ class MissionRunner:
                     last_pos[k] = self._common_ned(t)[:2]
                     fresh[k] = now - t.local_fix.received_s <= cfg.stale_s
                 self._confirm_latches()
+                self._expire_latches(now)
                 for vid in sorted(self._rejoin_pending):
                     ctrl.plan.rejoin_vehicle(vid)
                 self._rejoin_pending.clear()
@@ -895,11 +902,13 @@ class MissionRunner:
         members_a = [v for v in a if not self.fleet[by_id[v]].lost]
         members_b = [v for v in b if not self.fleet[by_id[v]].lost]
         if not members_a or not members_b:
+            self._settle(pair)
             return
         va, vb = min(((x, y) for x in members_a for y in members_b),
                      key=lambda xy: float(np.hypot(*(pos[by_id[xy[0]]] - pos[by_id[xy[1]]]))))
         self._docking.add(frozenset((va, vb)))  # these two are meant to meet: no collision
         if pair in self._virtual or pair in self._engaged:
+            self._settle(pair)
             return
         ta, tb = self.fleet[by_id[va]], self.fleet[by_id[vb]]
         if ta.key[0] != tb.key[0]:  # a sysid means nothing on the other network
@@ -909,9 +918,11 @@ class MissionRunner:
                 self.emit(EventKind.VIRTUAL_LINK, pair=[list(a), list(b)],
                           reason=f"{ta.name} and {tb.name} are on different networks: "
                           "no physical latch, the pair flies one command")
+                self._settle(pair)
             return
         if action is LatchAction.ARM:
             self._armed[pair] = (ta, tb)
+            self._armed_at_s.setdefault(pair, self.station.clock.now_s())
         task = asyncio.create_task(self._latch(ta, tb, pair, action))
         self._latch_tasks.add(task)
         task.add_done_callback(self._latch_tasks.discard)
@@ -928,8 +939,10 @@ class MissionRunner:
                 return  # the ARM at delta reports it
             self.latches["refused"] += 1
             self.emit(EventKind.VIRTUAL_LINK, pair=ensembles, reason=str(exc))
+            self._settle(pair)
             return
         if mavlink.MAV_RESULT_UNSUPPORTED in results:
+            self._settle(pair)
             self._virtual.add(pair)
             self.latches["virtual"] += 1
             self.emit(EventKind.VIRTUAL_LINK, pair=ensembles,
@@ -940,6 +953,7 @@ class MissionRunner:
             self.latches["refused"] += 1
             self.emit(EventKind.VIRTUAL_LINK, pair=ensembles, reason="latch answered "
                       + "/".join(result_name(r) for r in results))
+            self._settle(pair)
 
     def _confirm_latches(self) -> None:
         """A latch report that puts both armed vehicles in one rigid group: engaged."""
@@ -953,6 +967,27 @@ class MissionRunner:
                 self.latches["physical"] += 1
                 self.emit(EventKind.LATCH_ENGAGED, pair=[list(pair[0]), list(pair[1])],
                           vehicles=[ta.vehicle_id, tb.vehicle_id])
+                self._settle(pair)
+
+    def _settle(self, pair: tuple[tuple[int, ...], tuple[int, ...]]) -> None:
+        """The pair's latch engaged or will not: its phase may complete."""
+        if self.controller is not None:
+            self.controller.latch_settled(*pair)
+
+    def _expire_latches(self, now: float) -> None:
+        """A latch armed LATCH_ENGAGE_TIMEOUT_S ago and still open: give up waiting (the
+        pair stays `unengaged`, and the verdict says so)."""
+        for pair, since in list(self._armed_at_s.items()):
+            if pair in self._engaged or pair in self._given_up:
+                continue
+            if now - since > LATCH_ENGAGE_TIMEOUT_S:
+                self._given_up.add(pair)
+                ta, tb = self._armed[pair]
+                self.emit(EventKind.LATCH_NOT_ENGAGED, pair=[list(pair[0]), list(pair[1])],
+                          vehicles=[ta.vehicle_id, tb.vehicle_id],
+                          reason=f"armed {LATCH_ENGAGE_TIMEOUT_S:g} s ago, no LATCH report "
+                          "puts them in one group")
+                self._settle(pair)
 
     # --- the end ----------------------------------------------------------------------------
     async def hold_all(self, reason: str) -> None:

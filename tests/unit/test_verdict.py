@@ -92,3 +92,22 @@ def test_a_rejoined_vehicle_is_an_agent_again_from_the_next_phase() -> None:
     assert plan.finish_phase() == [(1, 2), (3,), (4,)]
     assert plan.dropped == set()
     assert plan.total_phases >= 1 + 2  # three agents still need two phases
+
+
+def test_with_latches_awaited_a_phase_closes_only_once_its_latches_settle() -> None:
+    ctrl = LinkingController([1, 2, 3, 4], GuidanceParams())
+    ctrl.await_latches = True
+    far = np.array([[0.0, 0.0], [1.0, 0.0], [20.0, 0.0], [21.0, 0.0]])
+    ctrl.tick(0.0, far)
+    met = np.array([[0.0, 0.0], [0.0, 0.0], [20.0, 0.0], [20.0, 0.0]])
+    out = ctrl.tick(1.0, met)
+    assert sorted(out.latch_requests) == [((1,), (2,)), ((3,), (4,))]
+    assert ctrl.plan.phase is not None and ctrl.plan.phase.index == 1  # still open
+    assert np.abs(ctrl.tick(2.0, met).vel_cmd_ne_m_s).sum() >= 0  # the guidance goes on
+    ctrl.latch_settled((1,), (2,))
+    ctrl.tick(3.0, met)
+    assert ctrl.plan.phase is not None and ctrl.plan.phase.index == 1
+    ctrl.latch_settled((4,), (3,))  # either order of the two ensembles
+    out = ctrl.tick(4.0, met)
+    assert EventKind.PHASE_COMPLETED in [e.kind for e in out.events]
+    assert ctrl.plan.phase is not None and ctrl.plan.phase.index == 2

@@ -142,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
     old_files = cli.check_out(out, args.overwrite)  # before anything binds or starts
     argv = [*sim_command(), "fleet", "--count", str(args.count), "--seed", str(args.seed),
             "--speed", f"{args.speed:g}", "--autopilot", args.autopilot,
-            "--gcs-local-base-port", "0", "--no-api-links"]
+            "--gcs-local-base-port", "0", "--no-api-links", "--stop-with-parent"]
     if args.positions is not None:
         argv += ["--positions", str(args.positions)]
     if args.loss:

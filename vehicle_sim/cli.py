@@ -15,6 +15,7 @@ import argparse
 import asyncio
 import contextlib
 import math
+import os
 import signal
 import socket
 import sys
@@ -33,6 +34,8 @@ from vehicle_sim.udp import FleetServer, LinkPlan
 from vehicle_sim.world import MAX_SYSID, PX4_SITL_HOME, CollisionAction, World, WorldConfig
 
 PROG = "link-sim"
+#: How often (wall s) --stop-with-parent looks whether the parent is still there.
+PARENT_POLL_S = 0.5
 EXIT_USAGE = 2
 EXIT_RUNTIME = 1
 
@@ -212,6 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="the world's origin (default PX4 SITL's 47.397742,8.545594,488)")
         p.add_argument("--capture-distance", type=CAPTURE_DISTANCE_M, default=0.10, metavar="M",
                        help=_help("latch capture distance", CAPTURE_DISTANCE_M, 0.1))
+        p.add_argument("--stop-with-parent", action="store_true",
+                       help="stop when the process that started this one ends (link-demo "
+                       "uses it: a killed demo leaves no fleet behind)")
         p.add_argument("--no-latch", action="store_true",
                        help="vehicles without the latch: its command answers UNSUPPORTED, as "
                        "on a stock PX4 (a ground station then flies virtual links)")
@@ -326,10 +332,24 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
     return world, server, ready
 
 
-async def _serve(world: World, server: FleetServer, ready: str, duration: float | None) -> str:
+async def _watch_parent(stop: asyncio.Event, received: list[str]) -> None:
+    """Stop once the process that started us is gone (we are re-parented): a killed
+    `link-demo` must not leave its fleet running."""
+    parent = os.getppid()
+    while not stop.is_set():
+        await asyncio.sleep(PARENT_POLL_S)
+        if os.getppid() != parent:
+            received.append("the end of its parent process")
+            stop.set()
+
+
+async def _serve(world: World, server: FleetServer, ready: str, duration: float | None,
+                 stop_with_parent: bool = False) -> str:
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     received: list[str] = []
+    watch = (asyncio.create_task(_watch_parent(stop, received)) if stop_with_parent
+             else None)
 
     def on_signal(name: str) -> None:
         received.append(name)
@@ -347,6 +367,8 @@ async def _serve(world: World, server: FleetServer, ready: str, duration: float 
         await server.run(stop, duration)
     finally:
         server.close()
+        if watch is not None:
+            watch.cancel()
     rx = server.rx_totals()
     why = f"stopped by {received[0]}" if received else "finished"
     lost, duplicated = server.fault_totals()
@@ -366,7 +388,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         world, server, ready = _configure(args)
-        summary = asyncio.run(_serve(world, server, ready, args.duration))
+        summary = asyncio.run(_serve(world, server, ready, args.duration,
+                                     args.stop_with_parent))
     except UsageError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr, flush=True)
         return EXIT_USAGE

@@ -25,6 +25,7 @@ from pymavlink.dialects.v10 import ardupilotmega as mavlink1
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.integration.gcs_fixtures import (
+    LINK_DEMO,
     SPEED,
     Program,
     Station,
@@ -314,3 +315,29 @@ def test_with_no_rejoin_a_returning_vehicle_stays_out(tmp_path: Path) -> None:
     assert summary["outcome"] == "partial" and summary["final_ensemble"] == [1, 2, 3]
     back = [e for e in read_events(out) if e["event"] == "vehicle_back"]
     assert back and "--no-rejoin" in back[0]["note"]
+
+
+def test_a_killed_demo_leaves_no_fleet_behind(tmp_path: Path) -> None:
+    """kill -9 of link-demo alone (not its process group): its link-sim fleet, started in a
+    session of its own, sees its parent gone and stops (`--stop-with-parent`)."""
+    with Program([*LINK_DEMO, "--count", "2", "--out", str(tmp_path / "run"),
+                  "--no-figures"]) as demo:
+        demo.wait_line("phase 1/", 120)
+        children = Path(f"/proc/{demo.proc.pid}/task/{demo.proc.pid}/children").read_text()
+        sims = [int(p) for p in children.split()]
+        assert sims, "link-demo runs its fleet as a child process"
+        demo.proc.kill()
+        demo.proc.wait(timeout=10)
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline and any(Path(f"/proc/{p}").exists() and
+                                                  "zombie" not in _state(p) for p in sims):
+            time.sleep(0.1)
+        assert all(not Path(f"/proc/{p}").exists() or "zombie" in _state(p) for p in sims)
+
+
+def _state(pid: int) -> str:
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return "gone"
+    return next((line for line in status.splitlines() if line.startswith("State:")), "")

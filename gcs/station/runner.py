@@ -883,8 +883,10 @@ class MissionRunner:
             shown = ", ".join(f"{d:.2f}" for d in sample.pair_distance_m[:8])
             more = " ..." if sample.pair_distance_m.size > 8 else ""
             dists = f" | pair distances (m): {shown}{more}"
+        failsafe = sum(1 for t in self.fleet if not t.lost and not t.in_offboard)
+        held = f", {failsafe} not in offboard" if failsafe else ""
         return (f"[{now:7.1f} s] phase {phase}/{plan.total_phases}"
-                f"{dists} | {len(self.fleet) - lost} connected, {lost} lost")
+                f"{dists} | {len(self.fleet) - lost} connected, {lost} lost{held}")
 
     def _start_latch(
         self, a: tuple[int, ...], b: tuple[int, ...], pos: NDArray[np.float64],

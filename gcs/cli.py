@@ -16,14 +16,12 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import math
 import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from gcs.guidance import GuidanceParams
 from gcs.link.codec import load_signing_key
@@ -50,6 +48,7 @@ from gcs.sim import InProcessConfig, PositionsError, load_positions, random_posi
 from gcs.sim.inprocess import run_inprocess
 from gcs.sim.positions import MAX_FILE_VEHICLES, MAX_SQUARE_COUNT
 from gcs.station.runner import Edge, FailsafePolicy, RunConfig, run_mission
+from linkwire.argtypes import OneLineParser, RangedFloat, RangedInt, range_help
 
 PROG = "link-gcs"
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -64,89 +63,6 @@ def _say(text: str) -> None:
 
 class UserError(Exception):
     """A problem the user can fix; printed as one line."""
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse whose errors are one line, `PROG: error: MESSAGE (see PROG --help)`, status 2
-    (as link-sim's); subcommands' parsers are of this class too."""
-
-    def error(self, message: str) -> NoReturn:
-        prog = self.prog.split()[0]
-        self.exit(EXIT_USAGE, f"{prog}: error: {' '.join(message.split())} "
-                  f"(see {prog} --help)\n")
-
-
-def _num(x: float) -> str:
-    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
-
-
-@dataclass(frozen=True)
-class RangedInt:
-    """argparse type: a whole number from lo to hi; str() is the range, for --help."""
-
-    lo: int
-    hi: int
-
-    def __str__(self) -> str:
-        return f"{self.lo} to {self.hi}"
-
-    def __call__(self, text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-        if self.lo <= value <= self.hi:
-            return value
-        rule = f"at least {self.lo}" if value < self.lo else f"at most {self.hi}"
-        raise argparse.ArgumentTypeError(f"must be {rule}, got {value} (allowed: {self})")
-
-
-@dataclass(frozen=True)
-class RangedFloat:
-    """argparse type: a finite number from lo (excluded if lo_open) to hi; str() is the range
-    with its unit, for --help. `name` is the quantity's symbol in messages (Wr, K, delta)."""
-
-    lo: float
-    hi: float
-    unit: str = ""
-    lo_open: bool = False
-    name: str = ""
-
-    def __str__(self) -> str:
-        unit = f" {self.unit}" if self.unit else ""
-        if self.lo_open:
-            return f"more than {_num(self.lo)}, up to {_num(self.hi)}{unit}"
-        return f"{_num(self.lo)} to {_num(self.hi)}{unit}"
-
-    def __call__(self, text: str) -> float:
-        subject = f"{self.name} " if self.name else ""
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not math.isfinite(value):
-            rule = "be a finite number"
-        elif value < self.lo or (self.lo_open and value == self.lo):
-            if value < 0 <= self.lo:
-                rule = "not be negative"
-            elif value <= 0 <= self.lo:
-                rule = "be positive"
-            else:
-                rule = f"be {'more than' if self.lo_open else 'at least'} {_num(self.lo)}"
-        elif value > self.hi:
-            rule = f"be at most {_num(self.hi)}"
-        else:
-            return value
-        raise argparse.ArgumentTypeError(
-            f"{subject}must {rule}, got {text.strip()} (allowed: {self})")
-
-
-def range_help(text: str, kind: RangedInt | RangedFloat, default: float | str | None = None) -> str:
-    """`TEXT (RANGE, default D)` for --help (a % escaped for argparse)."""
-    if isinstance(default, int | float):
-        default = _num(default)
-    tail = "" if default is None else f", default {default}"
-    return f"{text} ({kind}{tail})".replace("%", "%%")
 
 
 #: The number options' ranges (docs/ground-station.md, "Bad input").

@@ -24,13 +24,14 @@ from gcs import cli
 from gcs.link.urls import Endpoint, LinkMode
 from gcs.sim import PositionsError, load_positions
 from gcs.station.runner import Edge, MissionRunner
+from linkwire.argtypes import OneLineParser, RangedInt, range_help
 
 PROG = "link-demo"
 #: 10x real time: the paper's 16 vehicles link in ~100 simulated seconds, ~15 s of wall time.
 DEFAULT_SPEED = 10.0
 DEFAULT_COUNT = 16
 #: One network (one loopback port): MAVLink sysids 1-254.
-COUNT = cli.RangedInt(1, cli.MAX_SYSIDS_PER_NETWORK)
+COUNT = RangedInt(1, cli.MAX_SYSIDS_PER_NETWORK)
 READY_TIMEOUT_S = 120.0  # the first run on a machine also compiles the vehicle kernel
 
 
@@ -106,24 +107,24 @@ class Fleet:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = cli.OneLineParser(
+    p = OneLineParser(
         prog=PROG,
         description="Start a simulated fleet (link-sim) and fly the linking mission against it "
         "over real UDP on loopback; write the run directory and its figures.",
     )
     p.add_argument("--count", type=COUNT, default=None,
-                   help=cli.range_help("vehicles", COUNT,
+                   help=range_help("vehicles", COUNT,
                                        f"{DEFAULT_COUNT}, or the positions file's count"))
     p.add_argument("--seed", type=cli.SEED, default=1,
-                   help=cli.range_help("seed of the random start positions", cli.SEED, 1))
+                   help=range_help("seed of the random start positions", cli.SEED, 1))
     p.add_argument("--positions", type=Path, default=None,
                    help="JSON array of [north_m, east_m] pairs; vehicle k is sysid k+1")
     p.add_argument("--speed", type=cli.SPEED, default=DEFAULT_SPEED,
-                   help=cli.range_help("simulated seconds per wall second", cli.SPEED,
+                   help=range_help("simulated seconds per wall second", cli.SPEED,
                                        DEFAULT_SPEED))
     p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
     p.add_argument("--loss", type=cli.PERCENT, default=0.0, metavar="PCT",
-                   help=cli.range_help("packet loss on every vehicle link", cli.PERCENT, 0))
+                   help=range_help("packet loss on every vehicle link", cli.PERCENT, 0))
     cli.add_run_options(p, demo=True)
     return p
 

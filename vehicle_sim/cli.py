@@ -21,10 +21,10 @@ import socket
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import NoReturn
 
+from linkwire.argtypes import OneLineParser, RangedFloat, RangedInt
+from linkwire.argtypes import range_help as _help
 from vehicle_sim.autopilot.modes import Personality
 from vehicle_sim.codec import load_signing_key
 from vehicle_sim.dynamics import VehicleParams
@@ -40,101 +40,20 @@ EXIT_USAGE = 2
 EXIT_RUNTIME = 1
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_USAGE, f"{PROG}: error: {message} (see {PROG} --help)\n")
-
-
 class UsageError(Exception):
     """A bad option or file: reported in one line, exit status 2."""
 
 
-def _num(x: float) -> str:
-    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
-
-
-@dataclass(frozen=True)
-class _RangedInt:
-    """argparse type: a whole number from lo to hi; str() is the range, for --help."""
-
-    lo: int
-    hi: int
-
-    def __str__(self) -> str:
-        return f"{self.lo} to {self.hi}"
-
-    def __call__(self, text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-        if self.lo <= value <= self.hi:
-            return value
-        rule = f"at least {self.lo}" if value < self.lo else f"at most {self.hi}"
-        raise argparse.ArgumentTypeError(f"must be {rule}, got {value} (allowed: {self})")
-
-
-@dataclass(frozen=True)
-class _RangedFloat:
-    """argparse type: a finite number from lo (excluded if lo_open) to hi, or +inf for one of
-    the words in `infinite`; str() is the range with its unit, for --help."""
-
-    lo: float
-    hi: float
-    unit: str = ""
-    lo_open: bool = False
-    infinite: tuple[str, ...] = ()
-
-    def __str__(self) -> str:
-        unit = f" {self.unit}" if self.unit else ""
-        span = (f"more than {_num(self.lo)}, up to {_num(self.hi)}{unit}" if self.lo_open
-                else f"{_num(self.lo)} to {_num(self.hi)}{unit}")
-        return f"{span}, or {self.infinite[0]}" if self.infinite else span
-
-    def __call__(self, text: str) -> float:
-        if text.strip().lower() in self.infinite:
-            return math.inf
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not math.isfinite(value):
-            rule = "be a finite number"
-        elif value < self.lo or (self.lo_open and value == self.lo):
-            if value < 0 <= self.lo:
-                rule = "not be negative"
-            elif value <= 0 <= self.lo:
-                rule = "be positive"
-            else:
-                rule = f"be {'more than' if self.lo_open else 'at least'} {_num(self.lo)}"
-        elif value > self.hi:
-            rule = f"be at most {_num(self.hi)}"
-        else:
-            return value
-        raise argparse.ArgumentTypeError(f"must {rule}, got {text.strip()} (allowed: {self})")
-
-
-def _help(text: str, kind: _RangedInt | _RangedFloat, default: float | str | None = None) -> str:
-    """`TEXT (RANGE, default D)` for --help (a % escaped for argparse)."""
-    if isinstance(default, int | float):
-        default = _num(default)
-    tail = "" if default is None else f", default {default}"
-    return f"{text} ({kind}{tail})".replace("%", "%%")
-
-
-#: The number options' ranges (docs/vehicle-sim.md).
-COUNT = _RangedInt(1, MAX_SYSID)
-INSTANCE = _RangedInt(0, MAX_SYSID - 1)
-SEED = _RangedInt(0, 2**32 - 1)
-PORT = _RangedInt(0, 65535)
-SPEED = _RangedFloat(0.1, 100.0, infinite=("max", "inf"))
-CAPTURE_DISTANCE_M = _RangedFloat(0.0, 10.0, "m", lo_open=True)
-COLLISION_RADIUS_M = _RangedFloat(0.0, 10.0, "m")
-PERCENT = _RangedFloat(0.0, 100.0, "%")
-LATENCY_MS = _RangedFloat(0.0, 60_000.0, "ms")
-DURATION_S = _RangedFloat(0.1, 86_400.0, "s")
+COUNT = RangedInt(1, MAX_SYSID)
+INSTANCE = RangedInt(0, MAX_SYSID - 1)
+SEED = RangedInt(0, 2**32 - 1)
+PORT = RangedInt(0, 65535)
+SPEED = RangedFloat(0.1, 100.0, infinite=("max", "inf"))
+CAPTURE_DISTANCE_M = RangedFloat(0.0, 10.0, "m", lo_open=True)
+COLLISION_RADIUS_M = RangedFloat(0.0, 10.0, "m")
+PERCENT = RangedFloat(0.0, 100.0, "%")
+LATENCY_MS = RangedFloat(0.0, 60_000.0, "ms")
+DURATION_S = RangedFloat(0.1, 86_400.0, "s")
 
 
 def _check_host(flag: str, host: str) -> None:
@@ -172,9 +91,10 @@ def _sysid_list(text: str) -> frozenset[int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description="Simulated PX4-SITL-style autopilots over MAVLink 2.")
+    parser = OneLineParser(prog=PROG,
+                           description="Simulated PX4-SITL-style autopilots over MAVLink 2.")
     sub = parser.add_subparsers(dest="command", metavar="{fleet,vehicle}",
-                                parser_class=_Parser)
+                                parser_class=OneLineParser)
     sub.required = True
     fleet = sub.add_parser("fleet", help="N vehicles in one world")
     fleet.add_argument("--count", type=COUNT, required=True,

@@ -21,6 +21,7 @@ import gcs.cli
 import gcs.demo
 import vehicle_sim.cli
 from gcs.sim import positions as gcs_positions
+from linkwire.argtypes import RangedFloat, RangedInt
 from tests.integration.sim_fixtures import console_script
 from vehicle_sim import positions as sim_positions
 from vehicle_sim.udp import FleetServer
@@ -73,8 +74,8 @@ def _parsers(parser: argparse.ArgumentParser,
     return found
 
 
-INTS = (gcs.cli.RangedInt, vehicle_sim.cli._RangedInt)
-RANGED = (*INTS, gcs.cli.RangedFloat, vehicle_sim.cli._RangedFloat)
+INTS = (RangedInt,)
+RANGED = (RangedInt, RangedFloat)
 NOT_NUMBERS = (Path, vehicle_sim.cli._home, vehicle_sim.cli._sysid_list)
 COMMANDS: list[tuple[str, Main, argparse.ArgumentParser]] = [
     ("link-gcs", gcs.cli.main, gcs.cli.build_parser()),

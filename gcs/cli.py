@@ -142,6 +142,10 @@ def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
     p.add_argument("--no-rejoin", action="store_true",
                    help="a lost vehicle that comes back stays out (default: it rejoins at the "
                    "next phase when armed and at the mission altitude)")
+    p.add_argument("--fleet-silence-timeout-s", type=TIMEOUT_S, default=30.0,
+                   help=range_help("no vehicle at all heard this long (wall seconds: the "
+                                   "fleet's clock stops with it) fails the mission", TIMEOUT_S,
+                                   30))
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
     p.add_argument("--quiet", action="store_true", help="print only the final lines")
     m = p.add_argument_group("MQTT (docs/mqtt.md)")
@@ -179,7 +183,7 @@ def run_config_from(args: argparse.Namespace, endpoints: list[Endpoint], speed: 
             guidance=_guidance_from(args), preflight_timeout_s=args.preflight_timeout_s,
             phase_timeout_s=args.phase_timeout_s, lost_timeout_s=args.lost_timeout_s,
             wait_for_start=wait_for_start, on_failsafe=FailsafePolicy(args.on_failsafe),
-            rejoin=not args.no_rejoin,
+            rejoin=not args.no_rejoin, fleet_silence_abort_wall_s=args.fleet_silence_timeout_s,
         )
     except ValueError as exc:
         raise UserError(str(exc)) from None

@@ -341,3 +341,25 @@ def _state(pid: int) -> str:
     except OSError:
         return "gone"
     return next((line for line in status.splitlines() if line.startswith("State:")), "")
+
+
+def test_a_fleet_gone_silent_fails_and_the_unconfirmed_hold_is_named(tmp_path: Path) -> None:
+    """The fleet stopped for good (as far as the station can tell) at the start of phase 1:
+    after --fleet-silence-timeout-s the mission fails; nobody can acknowledge the HOLD or
+    show it in a heartbeat, and the verdict names every vehicle that did not confirm it."""
+    out = tmp_path / "run"
+    with Station(2, out, "--fleet-silence-timeout-s", "2") as gcs, fleet(gcs, 2) as sim:
+        gcs.wait_line("phase 1/", 120)
+        os.kill(sim.proc.pid, signal.SIGSTOP)
+        try:
+            assert gcs.finish(120) == 1, gcs.transcript()
+        finally:
+            os.kill(sim.proc.pid, signal.SIGCONT)
+    summary = read_summary(out)
+    assert summary["linked"] is False and summary["outcome"] == "failed"
+    assert summary["end_unconfirmed"] == [1, 2]
+    reasons = " ".join(summary["reasons"])
+    assert "no vehicle heard for" in reasons and "link to the fleet is down" in reasons
+    assert "not confirmed by vehicle(s) 1, 2" in reasons
+    assert "vehicle_lost" not in kinds(out)  # a silent fleet is a stall, not everyone lost
+    assert any("HOLD not confirmed" in line for line in gcs.out), gcs.transcript()

@@ -45,6 +45,7 @@ class EventKind(enum.Enum):
     VEHICLE_REJOINED = "vehicle_rejoined"  # a lost vehicle back in the mission
     COLLISION_REPORTED = "collision_reported"  # a vehicle's own collision report
     END_CONFIRMED = "end_confirmed"  # HOLD/LAND acknowledged or seen in every heartbeat
+    VERDICT = "verdict"  # the mission's last event: linked, partial or failed, and why
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ from gcs.link.transport import Address, VehicleKey
 from gcs.link.urls import Endpoint, LinkMode
 from gcs.mission import EventKind, LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
+from gcs.mission.verdict import judge
 from gcs.station.autopilots import Autopilot, offboard_mode
 from gcs.station.commands import CommandError, result_name
 from gcs.station.frame import CommonFrame
@@ -1081,7 +1082,13 @@ class MissionRunner:
             if airborne and self.fleet:
                 await self.hold_all("interrupted")
             raise
-        return self.result(error)
+        result = self.result(error)
+        # The verdict as an event too: events.jsonl and MQTT subscribers read it there.
+        verdict = judge(self.controller, dropped=self.left_mission, latches=self.latches,
+                        end_unconfirmed=self.end_unconfirmed, error=error)
+        self.emit(EventKind.VERDICT, outcome=verdict.outcome.value, linked=verdict.linked,
+                  final_ensemble=verdict.final_ensemble, reasons=verdict.reasons)
+        return result
 
     def result(self, error: str | None) -> RunResult:
         stats = self.station.links.stats

@@ -49,6 +49,8 @@ def assert_fully_linked(out: Path, count: int) -> dict[str, Any]:
     assert summary["final_ensemble"] == list(range(1, count + 1))
     assert summary["lost_vehicles"] == []
     assert summary["end_unconfirmed"] == []
+    last = read_events(out)[-1]  # the verdict is the last event, as in summary.json
+    assert last["event"] == "verdict" and last["outcome"] == "linked" and last["linked"] is True
     return summary
 
 
@@ -120,6 +122,9 @@ def test_a_rebooted_vehicle_is_seen_and_its_mate_pairs_again(tmp_path: Path) -> 
     assert summary["outcome"] == "partial"
     assert summary["final_ensemble"] == [1, 2, 3]
     assert "rebooted" in summary["left_mission"]["4"], summary["left_mission"]
+    verdict = read_events(out)[-1]
+    assert verdict["event"] == "verdict" and verdict["outcome"] == "partial"
+    assert verdict["reasons"] == summary["reasons"]
     assert any("PARTIAL" in line and "4: failsafe: rebooted" in line for line in gcs.err)
 
 

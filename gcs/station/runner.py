@@ -937,12 +937,9 @@ class MissionRunner:
         try:
             results = await asyncio.gather(self.station.latch(ta.key, tb.sysid, action),
                                            self.station.latch(tb.key, ta.sysid, action))
-        except CommandError as exc:
-            if action is LatchAction.APPROACH:
-                return  # the ARM at delta reports it
-            self.latches["refused"] += 1
-            self.emit(EventKind.VIRTUAL_LINK, pair=ensembles, reason=str(exc))
-            self._settle(pair)
+        except CommandError:
+            # No acknowledgement (a lossy link) is no refusal: the ARM may well have arrived.
+            # The vehicles' LATCH reports decide (_confirm_latches), or the engage timeout.
             return
         if mavlink.MAV_RESULT_UNSUPPORTED in results:
             self._settle(pair)

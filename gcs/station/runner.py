@@ -608,7 +608,8 @@ class MissionRunner:
         last_pos = np.full((len(ids), 2), np.nan)
         try:
             while not ctrl.finished:
-                reached = await clock.sleep_until(next_tick, max_wall_s=stall_wall_s)
+                # At most half the stall bound: a stopped fleet's clock is no station stall.
+                reached = await clock.sleep_until(next_tick, max_wall_s=stall_wall_s / 2)
                 now = clock.now_s()
                 self._watch_station_stall(now, stall_wall_s)
                 if self.abort_requested is not None:
@@ -705,7 +706,7 @@ class MissionRunner:
         Silence before now is then the station's, not the vehicles'."""
         wall = time.monotonic()
         last, self._last_tick_wall = self._last_tick_wall, wall
-        if last is None or wall - last <= stall_wall_s * 2:
+        if last is None or wall - last <= stall_wall_s:
             return
         self._grace_from_s = now
         self._stall_resumed_wall = wall

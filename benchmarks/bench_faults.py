@@ -25,7 +25,8 @@ Per run the verdict is one of
 "Events lost" compares events.jsonl with what the station printed ("[   t s] ..." lines, per
 kind) and with the summary (phases, collisions, lost vehicles, the failed summary's event
 count); events.jsonl must parse, be non-empty once the phases began, and end with the final
-`hold` (only `end_confirmed`/`landed` after it) or `mission_*` event.
+`hold` (only `end_confirmed`/`landed` after it) or `mission_*` event, then the `verdict`
+event where the code has it, which must say what the summary says.
 
     .venv/bin/python benchmarks/bench_faults.py [--quick] [--seeds K] [--loss-seeds K]
         [--vehicles N] [--speeds 10 5] [--faults NAME ...] [--out DIR] [--json FILE]
@@ -636,6 +637,13 @@ def events_lost(summary: dict[str, Any], events: list[dict[str, Any]],
         problems.append(f"the failed summary counts {summary['events']} events, "
                         f"events.jsonl has {len(events)}")
     began = bool(summary.get("phases")) or k["mission_started"] > 0
+    if events and events[-1]["event"] == "verdict":  # the last event (from ec4741a on)
+        verdict = events[-1]
+        if verdict.get("outcome") != summary.get("outcome") or verdict.get(
+                "reasons") != summary.get("reasons"):
+            problems.append(f"the verdict event ({verdict.get('outcome')}) is not the "
+                            f"summary's ({summary.get('outcome')})")
+        events = events[:-1]
     if began and not events:
         problems.append("events.jsonl is empty")
     if began and events:

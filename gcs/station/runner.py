@@ -47,8 +47,9 @@ from gcs.mission import EventKind, LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
 from gcs.mission.verdict import judge
 from gcs.station.autopilots import Autopilot, offboard_mode
-from gcs.station.commands import CommandError, result_name
+from gcs.station.commands import CommandError
 from gcs.station.frame import CommonFrame
+from gcs.station.latches import LatchCoordinator
 from gcs.station.station import LatchAction, Station
 from gcs.station.vehicles import GPS_3D_FIX, VehicleTable, VehicleTrack
 
@@ -57,9 +58,6 @@ ARDUPILOT_ALT_GAIN_1_S = 1.0
 ARDUPILOT_MAX_VD_M_S = 1.5
 ORIGIN_SAMPLES = 10
 HOME_POSITION_ID = mavlink.MAVLINK_MSG_ID_HOME_POSITION
-#: How long (simulated s) a pair linked by distance waits for its latch to engage, the guidance
-#: still pulling the two in, before its phase goes on without it (counted `unengaged`).
-LATCH_ENGAGE_TIMEOUT_S = 15.0
 #: After the last link, how long (simulated s) to wait for the vehicles' LATCH reports.
 LATCH_REPORT_WAIT_S = 0.5
 #: A guidance tick later than this (wall s, or 5 periods if longer) means the station's own
@@ -191,17 +189,8 @@ class MissionRunner:
         self.signalled = False  # Ctrl-C or SIGTERM (exit 130), not an operator's abort
         self.mission_t0_s = 0.0
         self.missed_ticks = 0
-        #: physical: engaged; virtual: no latch (UNSUPPORTED), flown as one; refused: the latch
-        #: answered otherwise; unengaged: armed at delta, members beyond the capture distance.
+        #: The latch counts (gcs.station.latches): physical, virtual, refused, unengaged.
         self.latches = {"physical": 0, "virtual": 0, "refused": 0, "unengaged": 0}
-        self._latch_tasks: set[asyncio.Task[None]] = set()
-        Pair = tuple[tuple[int, ...], tuple[int, ...]]
-        self._armed: dict[Pair, tuple[VehicleTrack, VehicleTrack]] = {}
-        self._engaged: set[Pair] = set()
-        self._armed_at_s: dict[Pair, float] = {}
-        self._given_up: set[Pair] = set()
-        self._virtual: set[Pair] = set()
-        self._failsafe_reported: set[int] = set()
         self._held: set[int] = set()
         self._warned_behind = False
         self._back_reported: set[int] = set()
@@ -210,7 +199,6 @@ class MissionRunner:
         self._stream_problems: dict[int, str] = {}
         self._reboots_at_start: dict[int, int] = {}
         self._reengaging: dict[int, asyncio.Task[None]] = {}
-        self._reengage_tries: dict[int, int] = {}
         self._rejoin_pending: set[int] = set()
         self._back_since: dict[int, float] = {}
         self.failsafes = 0
@@ -222,7 +210,7 @@ class MissionRunner:
         self.end_unconfirmed: list[int] = []
         self.collisions_reported = 0
         self.docking_contacts = 0  # reported contacts between vehicles meant to meet
-        self._docking: set[frozenset[int]] = set()
+        self.latching: LatchCoordinator | None = None  # from the first phase on
         self._collision_seen_s: dict[tuple[int, int], float] = {}
         station.table.on_statustext = self._on_statustext
         station.links.on_conflict = self._on_conflict
@@ -414,7 +402,7 @@ class MissionRunner:
         (mates are meant to meet): the members the latch is sent to, members of one agent,
         or members of two agents mated in the current phase (two merging ensembles: the
         paper's linked pair becomes one vehicle). Contacts of anyone else are collisions."""
-        if frozenset((a, b)) in self._docking:
+        if self.latching is not None and frozenset((a, b)) in self.latching.docking:
             return True
         ctrl = self.controller
         if ctrl is None:
@@ -599,6 +587,8 @@ class MissionRunner:
         ids = [t.vehicle_id for t in self.fleet]
         self.controller = ctrl = LinkingController(ids, cfg.guidance, cfg.phase_timeout_s)
         ctrl.await_latches = True  # a pair's phase closes once its latch engaged (or not)
+        self.latching = latching = LatchCoordinator(self.station, self.fleet, ctrl, self.emit,
+                                                    self.latches)
         self._reboots_at_start = {t.vehicle_id: t.reboots for t in self.fleet}
         period = 1.0 / cfg.rate_hz
         stall_wall_s = max(STATION_STALL_WALL_S, 5 * period / cfg.speed)
@@ -642,8 +632,8 @@ class MissionRunner:
                         continue
                     last_pos[k] = self._common_ned(t)[:2]
                     fresh[k] = now - t.local_fix.received_s <= cfg.stale_s
-                self._confirm_latches()
-                self._expire_latches(now)
+                latching.confirm()
+                latching.expire(now)
                 for vid in sorted(self._rejoin_pending):
                     ctrl.plan.rejoin_vehicle(vid)
                 self._rejoin_pending.clear()
@@ -657,9 +647,9 @@ class MissionRunner:
                 for event in out.events:  # mates announced: their meeting is no collision
                     if event.kind is EventKind.PHASE_STARTED:
                         for a, b in event.details["pairs"]:
-                            self._start_latch(tuple(a), tuple(b), last_pos, LatchAction.APPROACH)
+                            latching.start(tuple(a), tuple(b), last_pos, LatchAction.APPROACH)
                 for a, b in out.latch_requests:  # linked within delta: latch them physically
-                    self._start_latch(a, b, last_pos, LatchAction.ARM)
+                    latching.start(a, b, last_pos, LatchAction.ARM)
                 if ctrl.finished:
                     break
                 for k, t in enumerate(self.fleet):
@@ -686,15 +676,14 @@ class MissionRunner:
         # The last latches' answers and reports, with hold setpoints streaming meanwhile.
         stream = asyncio.create_task(self._stream_hold_until_cancelled())
         try:
-            if self._latch_tasks:
-                await asyncio.wait(self._latch_tasks, timeout=2.0 / cfg.speed + 1.0)
+            await latching.drain(timeout_wall_s=2.0 / cfg.speed + 1.0)
             await clock.sleep(LATCH_REPORT_WAIT_S)
-            self._confirm_latches()
+            latching.confirm()
         finally:
             stream.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await stream
-        self.latches["unengaged"] = len(set(self._armed) - self._engaged)
+        latching.finish()
 
     def _commanded(self) -> list[VehicleTrack]:
         """The vehicles the station flies now."""
@@ -855,7 +844,6 @@ class MissionRunner:
         clock, vid = self.station.clock, t.vehicle_id
         assert t.autopilot is not None
         for attempt in range(1, self.cfg.failsafe_tries + 1):
-            self._reengage_tries[vid] = self._reengage_tries.get(vid, 0) + 1
             if rejoin:  # a returning vehicle streams hold setpoints before the switch
                 for _ in range(5):
                     self._send_hold_setpoint(t)
@@ -889,106 +877,6 @@ class MissionRunner:
         held = f", {failsafe} not in offboard" if failsafe else ""
         return (f"[{now:7.1f} s] phase {phase}/{plan.total_phases}"
                 f"{dists} | {len(self.fleet) - lost} connected, {lost} lost{held}")
-
-    def _start_latch(
-        self, a: tuple[int, ...], b: tuple[int, ...], pos: NDArray[np.float64],
-        action: LatchAction,
-    ) -> None:
-        """Send the latch command to the two closest members of a pair's ensembles, each
-        towards the other (docs/mavlink.md): APPROACH when the phase pairs them (their meeting
-        is then no collision), ARM once the pair is within delta (it engages within the
-        vehicle's capture distance, at once if already there). Engaging only at delta keeps
-        the paper's rule: ensembles link when their centroids are within delta, which a rigid
-        latch made earlier, at the closest members' capture distance, would freeze short of.
-        Vehicles that answered UNSUPPORTED once are flown as a virtual link, not asked again."""
-        pair = (a, b)
-        by_id = {t.vehicle_id: k for k, t in enumerate(self.fleet)}
-        members_a = [v for v in a if not self.fleet[by_id[v]].lost]
-        members_b = [v for v in b if not self.fleet[by_id[v]].lost]
-        if not members_a or not members_b:
-            self._settle(pair)
-            return
-        va, vb = min(((x, y) for x in members_a for y in members_b),
-                     key=lambda xy: float(np.hypot(*(pos[by_id[xy[0]]] - pos[by_id[xy[1]]]))))
-        self._docking.add(frozenset((va, vb)))  # these two are meant to meet: no collision
-        if pair in self._virtual or pair in self._engaged:
-            self._settle(pair)
-            return
-        ta, tb = self.fleet[by_id[va]], self.fleet[by_id[vb]]
-        if ta.key[0] != tb.key[0]:  # a sysid means nothing on the other network
-            if action is LatchAction.ARM:
-                self._virtual.add(pair)
-                self.latches["virtual"] += 1
-                self.emit(EventKind.VIRTUAL_LINK, pair=[list(a), list(b)],
-                          reason=f"{ta.name} and {tb.name} are on different networks: "
-                          "no physical latch, the pair flies one command")
-                self._settle(pair)
-            return
-        if action is LatchAction.ARM:
-            self._armed[pair] = (ta, tb)
-            self._armed_at_s.setdefault(pair, self.station.clock.now_s())
-        task = asyncio.create_task(self._latch(ta, tb, pair, action))
-        self._latch_tasks.add(task)
-        task.add_done_callback(self._latch_tasks.discard)
-
-    async def _latch(self, ta: VehicleTrack, tb: VehicleTrack,
-                     pair: tuple[tuple[int, ...], tuple[int, ...]],
-                     action: LatchAction) -> None:
-        ensembles = [list(pair[0]), list(pair[1])]
-        try:
-            results = await asyncio.gather(self.station.latch(ta.key, tb.sysid, action),
-                                           self.station.latch(tb.key, ta.sysid, action))
-        except CommandError:
-            # No acknowledgement (a lossy link) is no refusal: the ARM may well have arrived.
-            # The vehicles' LATCH reports decide (_confirm_latches), or the engage timeout.
-            return
-        if mavlink.MAV_RESULT_UNSUPPORTED in results:
-            self._settle(pair)
-            self._virtual.add(pair)
-            self.latches["virtual"] += 1
-            self.emit(EventKind.VIRTUAL_LINK, pair=ensembles,
-                      reason="no physical latch (UNSUPPORTED): the pair flies one command")
-        elif action is LatchAction.APPROACH:
-            return  # a refusal is reported by the ARM at delta
-        elif any(r != mavlink.MAV_RESULT_ACCEPTED for r in results):
-            self.latches["refused"] += 1
-            self.emit(EventKind.VIRTUAL_LINK, pair=ensembles, reason="latch answered "
-                      + "/".join(result_name(r) for r in results))
-            self._settle(pair)
-
-    def _confirm_latches(self) -> None:
-        """A latch report that puts both armed vehicles in one rigid group: engaged."""
-        for pair, (ta, tb) in list(self._armed.items()):
-            if pair in self._engaged or ta.latch_group_sysid is None:
-                continue
-            # Both are on one network (_start_latch arms no other pair), where a group's
-            # lowest sysid names it.
-            if ta.latch_group_sysid == tb.latch_group_sysid:
-                self._engaged.add(pair)
-                self.latches["physical"] += 1
-                self.emit(EventKind.LATCH_ENGAGED, pair=[list(pair[0]), list(pair[1])],
-                          vehicles=[ta.vehicle_id, tb.vehicle_id])
-                self._settle(pair)
-
-    def _settle(self, pair: tuple[tuple[int, ...], tuple[int, ...]]) -> None:
-        """The pair's latch engaged or will not: its phase may complete."""
-        if self.controller is not None:
-            self.controller.latch_settled(*pair)
-
-    def _expire_latches(self, now: float) -> None:
-        """A latch armed LATCH_ENGAGE_TIMEOUT_S ago and still open: give up waiting (the
-        pair stays `unengaged`, and the verdict says so)."""
-        for pair, since in list(self._armed_at_s.items()):
-            if pair in self._engaged or pair in self._given_up:
-                continue
-            if now - since > LATCH_ENGAGE_TIMEOUT_S:
-                self._given_up.add(pair)
-                ta, tb = self._armed[pair]
-                self.emit(EventKind.LATCH_NOT_ENGAGED, pair=[list(pair[0]), list(pair[1])],
-                          vehicles=[ta.vehicle_id, tb.vehicle_id],
-                          reason=f"armed {LATCH_ENGAGE_TIMEOUT_S:g} s ago, no LATCH report "
-                          "puts them in one group")
-                self._settle(pair)
 
     # --- the end ----------------------------------------------------------------------------
     async def hold_all(self, reason: str) -> None:

@@ -187,8 +187,8 @@ class MavlinkLinks:
         return peer
 
     def _forget_a_stranger(self) -> None:
-        """Drop the codec of the least recently heard address that is no route (its counts
-        are kept in `forgotten`)."""
+        """Drop the codec of the least recently heard address that is no route (its drop
+        counts are kept in `route_drops`)."""
         in_use = {(net, addr) for (net, _), addr in self.routes.items()} | self._fixed
         for slot in self._peers:
             if slot not in in_use:

@@ -63,7 +63,6 @@ class CommandClient:
         self.attempt_timeout_s = attempt_timeout_s
         self.backoff = backoff
         self.max_attempt_timeout_s = max(max_attempt_timeout_s, attempt_timeout_s)
-        self.retries = 0
         self._pending: dict[tuple[VehicleKey, int], asyncio.Future[int]] = {}
         self.acks = 0
 
@@ -108,7 +107,6 @@ class CommandClient:
                 except TimeoutError:
                     waited_s += timeout_s
                     timeout_s = min(timeout_s * self.backoff, self.max_attempt_timeout_s)
-                    self.retries += 1
                     continue
             else:
                 raise CommandError(

@@ -65,10 +65,11 @@ class StationClock:
     At --speed 1 (real vehicles) it is the wall clock. At any other speed it follows the
     simulated time that the mission's vehicles stamp on their messages (time_boot_ms):
     each vehicle's stamps are mapped onto the clock by an offset fixed at its first message
-    (so fleets booted at different times, and a rebooted vehicle, agree), the clock runs at
+    and again after each reboot the vehicle table saw (so fleets booted at different times, and
+    a rebooted vehicle, agree), the clock runs at
     the nominal speed between messages, at most MAX_LEAD_S beyond the latest stamp, and never
-    backwards. Only the vehicles that `moves_clock` admits move it (the station admits the
-    discovered vehicles, then only the mission's), and a stamp more than MAX_JUMP_S ahead is
+    backwards. Only the vehicles in `Station.clock_keys` move it (the discovered vehicles,
+    then only the mission's), and a stamp more than MAX_JUMP_S ahead is
     counted in `jumps` and re-based, not followed: one datagram cannot throw the clock ahead.
     A fleet that cannot keep up with the asked speed slows the mission down instead of
     starving it of fresh telemetry; a stalled fleet stops it.
@@ -81,30 +82,29 @@ class StationClock:
         self.follows_vehicles = speed != 1.0
         self._t0 = time.monotonic()
         self._ref: tuple[float, float] | None = None  # (clock s, wall at that stamp's receipt)
-        self._offset_s: dict[Any, float] = {}  # clock minus vehicle time, per vehicle
-        self._stamp_s: dict[Any, float] = {}  # each vehicle's latest stamp
+        #: Per vehicle: (its reboot count, clock minus its time since that boot).
+        self._offset_s: dict[Any, tuple[int, float]] = {}
         self._last = 0.0
         self.jumps = 0
         self.rebased = 0
 
-    def observe(self, source: Any, time_boot_ms: int) -> None:
-        """A message stamped with a mission vehicle's simulated time arrived."""
+    def observe(self, source: Any, time_boot_ms: int, reboots: int = 0) -> None:
+        """A message stamped with a mission vehicle's simulated time arrived; `reboots` is how
+        often the vehicle table saw that vehicle's boot time go back."""
         if not self.follows_vehicles:
             return
         stamp = time_boot_ms / 1000.0
         now = self.now_s()
-        previous = self._stamp_s.get(source)
-        self._stamp_s[source] = stamp
-        offset = self._offset_s.get(source)
-        if offset is None or (previous is not None and stamp < previous - 1.0):
-            self._offset_s[source] = now - stamp  # first stamp, or the vehicle rebooted
-            if offset is not None:
+        known = self._offset_s.get(source)
+        if known is None or known[0] != reboots:
+            self._offset_s[source] = (reboots, now - stamp)  # first stamp, or a new boot
+            if known is not None:
                 self.rebased += 1
             return
-        t = stamp + offset
+        t = stamp + known[1]
         if t > now + MAX_JUMP_S:
             self.jumps += 1
-            self._offset_s[source] = now - stamp
+            self._offset_s[source] = (reboots, now - stamp)
             return
         if self._ref is None or t > self._ref[0]:
             self._ref = (t, time.monotonic())
@@ -195,7 +195,7 @@ class Station:
             self.last_fleet_message_wall = time.monotonic()
             stamp = getattr(msg, "time_boot_ms", None)
             if stamp is not None and msg.get_srcComponent() == 1:
-                self.clock.observe(key, int(stamp))
+                self.clock.observe(key, int(stamp), track.reboots)
         if msg.get_type() == "COMMAND_ACK":
             self.commands.on_ack(key, msg)
 

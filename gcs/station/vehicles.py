@@ -67,7 +67,6 @@ class VehicleTrack:
     #: The autopilot's latest time_boot_ms (s), and how often it went back (a reboot).
     boot_time_s: float | None = None
     reboots: int = 0
-    rebooted_s: float = -math.inf
 
     @property
     def sysid(self) -> int:
@@ -135,18 +134,17 @@ class VehicleTable:
         track.last_message_s = now
         stamp = getattr(msg, "time_boot_ms", None)
         if stamp is not None and msg.get_srcComponent() == 1:
-            self._boot_time(track, int(stamp) / 1000.0, now)
+            self._boot_time(track, int(stamp) / 1000.0)
         update = self._dispatch.get(msg.get_type())
         if update is not None:
             update(track, msg, now)
         return track
 
     @staticmethod
-    def _boot_time(t: VehicleTrack, boot_s: float, now: float) -> None:
+    def _boot_time(t: VehicleTrack, boot_s: float) -> None:
         """Boot time going back by more than REBOOT_BACKSTEP_S is a reboot."""
         if t.boot_time_s is not None and boot_s < t.boot_time_s - REBOOT_BACKSTEP_S:
             t.reboots += 1
-            t.rebooted_s = now
         t.boot_time_s = boot_s
 
     def _heartbeat(self, t: VehicleTrack, msg: Any, now: float) -> None:

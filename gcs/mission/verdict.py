@@ -17,6 +17,7 @@ from __future__ import annotations
 import enum
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from gcs.mission.controller import LinkingController, MissionState
 
@@ -96,3 +97,13 @@ def judge(
     if gone and completed:
         reasons.append("left the mission: " + _names(sorted(gone)))
     return Verdict(Outcome.FAILED, False, final, reasons or ["not linked"])
+
+
+def judge_run(controller: LinkingController, meta: dict[str, Any]) -> Verdict:
+    """The verdict of a run from its controller and what the backend recorded in its summary's
+    `meta` (`left_mission`, `latches`, `end_unconfirmed`, `error`; absent in process): the
+    one judgement both summary.json and the MAVLink runner's `verdict` event come from."""
+    left = {int(vid): str(why) for vid, why in dict(meta.get("left_mission") or {}).items()}
+    return judge(controller, dropped=left, latches=meta.get("latches"),
+                 end_unconfirmed=list(meta.get("end_unconfirmed") or []),
+                 error=meta.get("error"))

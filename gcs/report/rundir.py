@@ -26,7 +26,7 @@ import numpy as np
 
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
-from gcs.mission.verdict import Outcome, Verdict, judge
+from gcs.mission.verdict import Outcome, judge_run
 
 SUMMARY = "summary.json"
 EVENTS = "events.jsonl"
@@ -56,15 +56,6 @@ def sample_to_json(sample: TickSample) -> dict[str, Any]:
         "pair_distance_m": _rounded(sample.pair_distance_m, 5),
         "vel_cmd_ne_m_s": _rounded(sample.agent_vel_cmd_ne_m_s, 4),
     }
-
-
-def judge_run(controller: LinkingController, meta: dict[str, Any]) -> Verdict:
-    """The verdict of a run from its controller and what the backend recorded in `meta`
-    (`left_mission`, `latches`, `end_unconfirmed`, `error`; absent in process)."""
-    left = {int(vid): str(why) for vid, why in dict(meta.get("left_mission") or {}).items()}
-    return judge(controller, dropped=left, latches=meta.get("latches"),
-                 end_unconfirmed=list(meta.get("end_unconfirmed") or []),
-                 error=meta.get("error"))
 
 
 def build_summary(
@@ -129,27 +120,34 @@ def build_summary(
     }
 
 
-def build_failed_summary(
-    vehicles: Sequence[int], events: Sequence[MissionEvent], error: str, meta: dict[str, Any]
-) -> dict[str, Any]:
-    """The summary of a mission that ended before its linking phases (a preflight timeout, a
-    refused arm ...): the same required keys, nothing linked, the reason."""
+def unflown_summary(vehicles: Sequence[int], *, state: str, outcome: str, reasons: list[str],
+                    abort_reason: str | None, meta: dict[str, Any]) -> dict[str, Any]:
+    """summary.json's required keys for a run that flew no phase (yet): nothing linked."""
     return {
         "linked": False,
-        "outcome": Outcome.FAILED.value,
-        "reasons": [error],
+        "outcome": outcome,
+        "reasons": reasons,
         "final_ensemble": [],
-        "state": "failed",
-        "abort_reason": error,
+        "state": state,
+        "abort_reason": abort_reason,
         "vehicles": list(vehicles),
         "phases": [],
         "phases_expected": None,
         "total_time_s": 0.0,
         "min_nonmate_separation_m": None,
         "collisions": 0,
-        "events": len(events),
         **meta,
     }
+
+
+def build_failed_summary(
+    vehicles: Sequence[int], events: Sequence[MissionEvent], error: str, meta: dict[str, Any]
+) -> dict[str, Any]:
+    """The summary of a mission that ended before its linking phases (a preflight timeout, a
+    refused arm ...): the same required keys, nothing linked, the reason."""
+    return unflown_summary(vehicles, state="failed", outcome=Outcome.FAILED.value,
+                           reasons=[error], abort_reason=error,
+                           meta={"events": len(events), **meta})
 
 
 def write_run_dir(

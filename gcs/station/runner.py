@@ -45,7 +45,7 @@ from gcs.link.transport import Address, VehicleKey
 from gcs.link.urls import Endpoint, LinkMode
 from gcs.mission import EventKind, LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
-from gcs.mission.verdict import judge
+from gcs.mission.verdict import judge, judge_run
 from gcs.station.autopilots import Autopilot, offboard_mode
 from gcs.station.commands import CommandError
 from gcs.station.frame import CommonFrame
@@ -205,7 +205,7 @@ class MissionRunner:
         self._grace_from_s = -math.inf  # silence before this (a stall) does not count
         self._last_tick_wall: float | None = None
         self._stall_resumed_wall = -math.inf
-        self._fleet_silent_since_wall: float | None = None
+        self._fleet_silent = False  # no mission vehicle heard (see _watch_fleet_silence)
         self.stalls: list[dict[str, float]] = []
         self.end_unconfirmed: list[int] = []
         self.collisions_reported = 0
@@ -714,8 +714,8 @@ class MissionRunner:
         silent_wall = wall - max(self.station.last_fleet_message_wall, self._stall_resumed_wall)
         threshold = max(0.3, min(1.0, cfg.lost_timeout_s / 2) / cfg.speed)
         if silent_wall > threshold:
-            if self._fleet_silent_since_wall is None:
-                self._fleet_silent_since_wall = self.station.last_fleet_message_wall
+            if not self._fleet_silent:
+                self._fleet_silent = True
                 self.emit(EventKind.FLEET_SILENT, silent_wall_s=round(silent_wall, 3))
                 self.say(f"[{now:7.1f} s] no vehicle heard for {silent_wall:.1f} s (wall): "
                          "waiting for the link (nobody is dropped for it)")
@@ -724,8 +724,8 @@ class MissionRunner:
                     now, f"no vehicle heard for {silent_wall:.0f} s (wall): the link to the "
                     "fleet is down"))
                 return False
-        elif self._fleet_silent_since_wall is not None:
-            self._fleet_silent_since_wall = None
+        elif self._fleet_silent:
+            self._fleet_silent = False
             self._grace_from_s = now
             self.emit(EventKind.FLEET_HEARD, silent_wall_s=round(silent_wall, 3))
         return True
@@ -743,7 +743,7 @@ class MissionRunner:
 
     def _watch_links(self, now: float) -> None:
         assert self.controller is not None
-        if self._fleet_silent_since_wall is not None:
+        if self._fleet_silent:
             return  # everyone silent: a stall, see _watch_fleet_silence
         for t in self.fleet:
             silent = now - max(t.last_message_s, self._grace_from_s)
@@ -969,9 +969,9 @@ class MissionRunner:
                 await self.hold_all("interrupted")
             raise
         result = self.result(error)
-        # The verdict as an event too: events.jsonl and MQTT subscribers read it there.
-        verdict = judge(self.controller, dropped=self.left_mission, latches=self.latches,
-                        end_unconfirmed=self.end_unconfirmed, error=error)
+        # The verdict as an event too (events.jsonl, MQTT), judged as summary.json judges it.
+        verdict = (judge(None, error=error) if self.controller is None
+                   else judge_run(self.controller, result.meta))
         self.emit(EventKind.VERDICT, outcome=verdict.outcome.value, linked=verdict.linked,
                   final_ensemble=verdict.final_ensemble, reasons=verdict.reasons)
         return result

@@ -38,6 +38,7 @@ from gcs.report.rundir import (
     RunDirError,
     build_summary,
     sample_to_json,
+    unflown_summary,
     write_json_atomic,
 )
 
@@ -54,20 +55,8 @@ def in_progress_summary(vehicles: Sequence[int] = (), meta: dict[str, Any] | Non
                         ) -> dict[str, Any]:
     """The summary of a run that has not flown a phase yet: summary.json's required keys,
     `"state": "in_progress"`, nothing linked."""
-    return {
-        "linked": False,
-        "state": IN_PROGRESS,
-        "outcome": IN_PROGRESS,
-        "reasons": [],
-        "abort_reason": None,
-        "vehicles": list(vehicles),
-        "phases": [],
-        "phases_expected": None,
-        "total_time_s": 0.0,
-        "min_nonmate_separation_m": None,
-        "collisions": 0,
-        **(meta or {}),
-    }
+    return unflown_summary(vehicles, state=IN_PROGRESS, outcome=IN_PROGRESS, reasons=[],
+                           abort_reason=None, meta=meta or {})
 
 
 class RunRecorder:

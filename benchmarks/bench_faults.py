@@ -47,7 +47,6 @@ import argparse
 import contextlib
 import json
 import os
-import random
 import re
 import signal
 import socket
@@ -66,6 +65,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.common import machine
+from tests.integration.faults import flood_from_new_ports
 
 BIN = Path(sys.executable).parent
 EXIT_OF = {"linked": 0, "partial": 3, "failed": 1}
@@ -324,7 +324,8 @@ def _split_fleet(r: Run) -> list[str]:
     return r.sim_argv("vehicle", "--instance", str(r.vehicles - 1), "--positions", str(path))
 
 
-def f_vehicle_killed(r: Run) -> None:
+def _kill_lone_vehicle(r: Run) -> list[str]:
+    """A split fleet whose last vehicle is its own process, killed mid phase 1; its argv."""
     r.station()
     lone_argv = _split_fleet(r)
     lone = Proc("link-sim vehicle", lone_argv)
@@ -332,16 +333,15 @@ def f_vehicle_killed(r: Run) -> None:
     lone.wait_line("ready", 60)
     r.mid_phase_1()
     lone.kill()
+    return lone_argv
+
+
+def f_vehicle_killed(r: Run) -> None:
+    _kill_lone_vehicle(r)
 
 
 def f_vehicle_rebooted(r: Run) -> None:
-    r.station()
-    lone_argv = _split_fleet(r)
-    lone = Proc("link-sim vehicle", lone_argv)
-    r.fleets.append(lone)
-    lone.wait_line("ready", 60)
-    r.mid_phase_1()
-    lone.kill()
+    lone_argv = _kill_lone_vehicle(r)
     again = Proc("link-sim vehicle (rebooted)", lone_argv)
     r.fleets.append(again)
     again.wait_line("ready", 60)
@@ -420,29 +420,11 @@ def f_two_fleets(r: Run) -> None:
 def f_flood(r: Run) -> None:
     """2,000 datagrams, each from a new source port: random bytes, MAVLink 1 heartbeats,
     MAVLink 2 telemetry of an unknown sysid (201)."""
-    from pymavlink.dialects.v10 import ardupilotmega as mavlink1  # noqa: PLC0415
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: PLC0415
-
     r.station()
     r.fleet()
     r.mid_phase_1()
-    rng = random.Random(r.seed)
-    v1 = mavlink1.MAVLink(None, srcSystem=77, srcComponent=1)
-    v1_heartbeat = mavlink1.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3).pack(v1)
-    v2 = mavlink.MAVLink(None, srcSystem=201, srcComponent=1)
-    kept: list[socket.socket] = []
     t0 = time.monotonic()
-    for k in range(2000):
-        payload = [bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 80))),
-                   v1_heartbeat,
-                   mavlink.MAVLink_attitude_message(k, 0, 0, 0, 0, 0, 0).pack(v2)][k % 3]
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind(("127.0.0.1", 0))
-        s.sendto(payload, ("127.0.0.1", r.port))
-        if k % 40 == 0:
-            kept.append(s)
-        else:
-            s.close()
+    kept = flood_from_new_ports(r.port, seed=r.seed)
     r.notes.append(f"flood sent in {time.monotonic() - t0:.2f} s wall")
     r.extra["flood"] = kept
 

@@ -12,7 +12,6 @@ stopped), never a wait for physics.
 from __future__ import annotations
 
 import os
-import random
 import re
 import signal
 import socket
@@ -21,9 +20,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from pymavlink.dialects.v10 import ardupilotmega as mavlink1
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from tests.integration.faults import flood_from_new_ports
 from tests.integration.gcs_fixtures import (
     LINK_DEMO,
     SPEED,
@@ -52,6 +51,18 @@ def assert_fully_linked(out: Path, count: int) -> dict[str, Any]:
     last = read_events(out)[-1]  # the verdict is the last event, as in summary.json
     assert last["event"] == "verdict" and last["outcome"] == "linked" and last["linked"] is True
     return summary
+
+
+#: Vehicles 1-3 in one fleet, 4 in a process of its own (so that it can stop or die alone).
+SPLIT_POSITIONS = [[0.0, 0.0], [12.0, 0.0], [0.0, 14.0], [14.0, 16.0]]
+
+
+def lone_vehicle(station: Station, tmp_path: Path, *extra: str) -> list[str]:
+    """The argv of vehicle 4 (instance 3) as its own `link-sim vehicle` process, beside a
+    3-vehicle fleet started with positions=SPLIT_POSITIONS and tmp=tmp_path."""
+    return [*LINK_SIM, "vehicle", "--instance", "3", "--speed", f"{SPEED:g}", "--positions",
+            str(tmp_path / "positions.json"), "--gcs-port", str(station.port),
+            "--gcs-local-base-port", "0", "--no-api-links", *extra]
 
 
 def stop_for(proc: Any, wall_s: float) -> None:
@@ -105,13 +116,10 @@ def test_a_rebooted_vehicle_is_seen_and_its_mate_pairs_again(tmp_path: Path) -> 
     timeout), it comes back disarmed on the ground with its boot time reset. The station sees
     the reboot, takes it out of the mission, the other three link: PARTIAL, exit 3. (A lost
     timeout of 30 s keeps the restart, a second of wall time, within it at 10x.)"""
-    positions = [[0.0, 0.0], [12.0, 0.0], [0.0, 14.0], [14.0, 16.0]]
     out = tmp_path / "run"
     with Station(4, out, "--lost-timeout-s", "30") as gcs, \
-            fleet(gcs, 3, tmp=tmp_path, positions=positions):
-        lone_argv = [*LINK_SIM, "vehicle", "--instance", "3", "--speed", f"{SPEED:g}",
-                     "--positions", str(tmp_path / "positions.json"), "--gcs-port",
-                     str(gcs.port), "--gcs-local-base-port", "0", "--no-api-links"]
+            fleet(gcs, 3, tmp=tmp_path, positions=SPLIT_POSITIONS):
+        lone_argv = lone_vehicle(gcs, tmp_path)
         with Program(lone_argv) as lone:
             gcs.wait_line("phase 1/", 120)
             lone.kill()
@@ -218,24 +226,9 @@ def test_a_flood_from_many_sources_gets_nothing_and_changes_nothing(tmp_path: Pa
     of an unknown sysid. None of those addresses hears from the station; the MAVLink 1
     frames are dropped and counted; the mission links."""
     out = tmp_path / "run"
-    rng = random.Random(8)
-    v1 = mavlink1.MAVLink(None, srcSystem=77, srcComponent=1)
-    v1_heartbeat = mavlink1.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3).pack(v1)
-    v2 = mavlink.MAVLink(None, srcSystem=201, srcComponent=1)
-    kept: list[socket.socket] = []
     with Station(4, out) as gcs, fleet(gcs, 4):
         gcs.wait_line("phase 1/", 120)
-        for k in range(2000):
-            payload = [bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 80))),
-                       v1_heartbeat,
-                       mavlink.MAVLink_attitude_message(k, 0, 0, 0, 0, 0, 0).pack(v2)][k % 3]
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.bind(("127.0.0.1", 0))
-            s.sendto(payload, ("127.0.0.1", gcs.port))
-            if k % 40 == 0:
-                kept.append(s)
-            else:
-                s.close()
+        kept = flood_from_new_ports(gcs.port, seed=8)
         assert gcs.finish(240) == 0, gcs.transcript()
     try:
         assert all(_received(s) == [] for s in kept)  # not even the GCS heartbeat
@@ -286,14 +279,10 @@ def test_a_lost_vehicle_that_comes_back_rejoins_and_the_fleet_links(tmp_path: Pa
     When it runs again it is still airborne: re-engaged, it rejoins at the next phase, and
     every vehicle that started ends in the final ensemble. (Two link-sim processes are two
     worlds, whose vehicles cannot latch to each other: no latches here, virtual links.)"""
-    positions = [[0.0, 0.0], [12.0, 0.0], [0.0, 14.0], [14.0, 16.0]]
     out = tmp_path / "run"
     with Station(4, out) as gcs, \
-            fleet(gcs, 3, "--no-latch", tmp=tmp_path, positions=positions):
-        lone_argv = [*LINK_SIM, "vehicle", "--instance", "3", "--speed", f"{SPEED:g}",
-                     "--positions", str(tmp_path / "positions.json"), "--gcs-port",
-                     str(gcs.port), "--gcs-local-base-port", "0", "--no-api-links",
-                     "--no-latch"]
+            fleet(gcs, 3, "--no-latch", tmp=tmp_path, positions=SPLIT_POSITIONS):
+        lone_argv = lone_vehicle(gcs, tmp_path, "--no-latch")
         with Program(lone_argv) as lone:
             gcs.wait_line("phase 1/", 120)
             stop_for(lone.proc, 1.0)
@@ -306,12 +295,10 @@ def test_a_lost_vehicle_that_comes_back_rejoins_and_the_fleet_links(tmp_path: Pa
 
 
 def test_with_no_rejoin_a_returning_vehicle_stays_out(tmp_path: Path) -> None:
-    positions = [[0.0, 0.0], [12.0, 0.0], [0.0, 14.0], [14.0, 16.0]]
     out = tmp_path / "run"
-    with Station(4, out, "--no-rejoin") as gcs, fleet(gcs, 3, tmp=tmp_path, positions=positions):
-        lone_argv = [*LINK_SIM, "vehicle", "--instance", "3", "--speed", f"{SPEED:g}",
-                     "--positions", str(tmp_path / "positions.json"), "--gcs-port",
-                     str(gcs.port), "--gcs-local-base-port", "0", "--no-api-links"]
+    with Station(4, out, "--no-rejoin") as gcs, \
+            fleet(gcs, 3, tmp=tmp_path, positions=SPLIT_POSITIONS):
+        lone_argv = lone_vehicle(gcs, tmp_path)
         with Program(lone_argv) as lone:
             gcs.wait_line("phase 1/", 120)
             stop_for(lone.proc, 1.0)

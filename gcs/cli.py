@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import Any
 
 from gcs.guidance import GuidanceParams
-from gcs.link.codec import load_signing_key
 from gcs.link.transport import LinkError
 from gcs.link.urls import Endpoint, UrlError, parse_url
 from gcs.mission import LinkingController, MissionEvent
@@ -49,6 +48,7 @@ from gcs.sim.inprocess import run_inprocess
 from gcs.sim.positions import MAX_FILE_VEHICLES, MAX_SQUARE_COUNT
 from gcs.station.runner import Edge, FailsafePolicy, RunConfig, run_mission
 from linkwire.argtypes import OneLineParser, RangedFloat, RangedInt, range_help
+from linkwire.signing import load_signing_key
 
 PROG = "link-gcs"
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130

@@ -1,7 +1,9 @@
 """What `link-gcs` (gcs/) and `link-sim` (vehicle_sim/) share, written once.
 
 Both sides import this package; it imports neither (a vehicle does not depend on a ground
-station, nor a ground station on a simulator). Today it holds the command-line number types;
-the wire contract proper (the latch command, mode tables, signing) is to move here next
-(issue 10).
+station, nor a ground station on a simulator).
+- `latch`: the project's latch command, its actions and the LATCH report;
+- `modes`: which autopilot a vehicle is, and the PX4 and ArduCopter mode tables;
+- `signing`: the MAVLink 2 signing key file and timestamp;
+- `argtypes`: one-line argparse errors and the ranged number types shown in `--help`.
 """

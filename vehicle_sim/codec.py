@@ -15,14 +15,14 @@ dropped, never joined to the next datagram. Every drop is counted by reason in `
 
 from __future__ import annotations
 
-import hashlib
 import struct
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from linkwire.signing import signing_timestamp
 
 try:  # pymavlink's own CRC backend; fall back to its class when fastcrc is absent
     import fastcrc
@@ -174,7 +174,7 @@ class LinkCodec:
             sig.secret_key = signing.secret_key
             sig.link_id = signing.link_id
             sig.sign_outgoing = True
-            sig.timestamp = _signing_timestamp_now()
+            sig.timestamp = signing_timestamp()
             sig.allow_unsigned_callback = _allow_unsigned
 
     # --- encoding ------------------------------------------------------------------------------
@@ -285,25 +285,3 @@ def _crc_with_extra(body: bytes, crc_extra: int) -> int:
 
 def _allow_unsigned(_mav: Any, msg_id: int) -> bool:
     return msg_id in UNSIGNED_ALLOWED_IDS
-
-
-def _signing_timestamp_now() -> int:
-    """MAVLink 2 signing time: 10 us units since 2015-01-01 (as pymavlink and PX4)."""
-    epoch_2015 = 1420070400
-    return int(max(time.time() - epoch_2015, 0) * 100_000)
-
-
-def load_signing_key(text_or_bytes: bytes) -> bytes:
-    """A 32-byte key from a key file: 64 hex digits, 32 raw bytes, or a passphrase
-    (hashed with SHA-256, the MAVProxy convention)."""
-    stripped = text_or_bytes.strip()
-    if len(stripped) == 64:
-        try:
-            return bytes.fromhex(stripped.decode("ascii"))
-        except (UnicodeDecodeError, ValueError):
-            pass
-    if len(text_or_bytes) == 32:
-        return bytes(text_or_bytes)
-    if not stripped:
-        raise ValueError("the signing key file is empty")
-    return hashlib.sha256(stripped).digest()

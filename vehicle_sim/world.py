@@ -30,8 +30,9 @@ import numpy as np
 import pymap3d
 from numpy.typing import NDArray
 
-from vehicle_sim.autopilot.core import Autopilot, AutopilotConfig, LatchAction, VehicleState
-from vehicle_sim.autopilot.modes import Personality
+from linkwire.latch import LatchAction
+from linkwire.modes import AutopilotKind
+from vehicle_sim.autopilot.core import Autopilot, AutopilotConfig, VehicleState
 from vehicle_sim.dynamics import FleetCommand, QuadrotorFleet, VehicleParams
 
 FloatArray = NDArray[np.float64]
@@ -53,7 +54,7 @@ class CollisionAction(Enum):
 class WorldConfig:
     """Everything that defines a world except the start positions."""
 
-    personality: Personality = Personality.PX4
+    personality: AutopilotKind = AutopilotKind.PX4
     first_instance: int = 0
     home: tuple[float, float, float] = PX4_SITL_HOME
     capture_distance_m: float = 0.10

@@ -8,12 +8,12 @@ signed incoming frames are dropped and counted.
 
 from __future__ import annotations
 
-import hashlib
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from linkwire.signing import signing_timestamp
 
 #: The ground station's MAVLink identity (QGroundControl's convention).
 GCS_SYSID = 255
@@ -22,20 +22,6 @@ GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 MAVLINK2_MAGIC = bytes([mavlink.PROTOCOL_MARKER_V2])
 
 
-def load_signing_key(raw: bytes) -> bytes:
-    """A 32-byte key from a key file: 64 hex digits, 32 raw bytes, or a passphrase
-    (SHA-256 of it, as MAVProxy's `signing setup` does)."""
-    text = raw.strip()
-    if len(text) == 64:
-        try:
-            return bytes.fromhex(text.decode("ascii"))
-        except (UnicodeDecodeError, ValueError):
-            pass
-    if len(raw) == 32:
-        return raw
-    if not text:
-        raise ValueError("the signing key file is empty")
-    return hashlib.sha256(text).digest()
 
 
 @dataclass
@@ -51,9 +37,6 @@ class CodecStats:
         self.dropped_by_reason[reason] = self.dropped_by_reason.get(reason, 0) + 1
 
 
-def _signing_timestamp() -> int:
-    """MAVLink 2 signing time: 10 us units since 2015-01-01."""
-    return int((time.time() - 1420070400) * 100_000)
 
 
 class PeerCodec:
@@ -74,7 +57,7 @@ class PeerCodec:
             sig = self.mav.signing
             sig.secret_key = signing_key
             sig.link_id = link_id
-            sig.timestamp = _signing_timestamp()
+            sig.timestamp = signing_timestamp()
             sig.sign_outgoing = True
             sig.allow_unsigned_callback = None
 

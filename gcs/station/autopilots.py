@@ -8,10 +8,11 @@ full 3-D velocity (mask 3527) with vz from the altitude error.
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from linkwire.modes import AutopilotKind, CopterMode, PX4Mode, px4_main_sub
 
 _IGNORE = {
     "x": mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE,
@@ -31,50 +32,6 @@ MASK_VEL_XY_POS_Z = sum(_IGNORE[k] for k in ("x", "y", "vz", *ACCEL_AND_YAW))
 MASK_VEL_ONLY = sum(_IGNORE[k] for k in ("x", "y", "z", *ACCEL_AND_YAW))
 
 
-class Px4MainMode(enum.IntEnum):
-    MANUAL = 1
-    ALTCTL = 2
-    POSCTL = 3
-    AUTO = 4
-    ACRO = 5
-    OFFBOARD = 6
-    STABILIZED = 7
-    RATTITUDE = 8
-
-
-class Px4AutoSubMode(enum.IntEnum):
-    READY = 1
-    TAKEOFF = 2
-    LOITER = 3
-    MISSION = 4
-    RTL = 5
-    LAND = 6
-
-
-class CopterMode(enum.IntEnum):
-    STABILIZE = 0
-    ALT_HOLD = 2
-    AUTO = 3
-    GUIDED = 4
-    LOITER = 5
-    RTL = 6
-    LAND = 9
-    BRAKE = 17
-
-
-class Autopilot(enum.Enum):
-    PX4 = "px4"
-    ARDUPILOT = "ardupilot"
-
-    @classmethod
-    def from_heartbeat(cls, autopilot: int) -> Autopilot | None:
-        if autopilot == mavlink.MAV_AUTOPILOT_PX4:
-            return cls.PX4
-        if autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
-            return cls.ARDUPILOT
-        return None
-
-
 @dataclass(frozen=True)
 class ModeRequest:
     """DO_SET_MODE parameters (param1 = custom-mode flag)."""
@@ -83,49 +40,39 @@ class ModeRequest:
     custom_sub: int = 0
 
 
-def px4_mode(custom_mode: int) -> tuple[int, int]:
-    return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+def mode_name(autopilot: AutopilotKind, custom_mode: int) -> str:
+    """The mode's name as QGroundControl shows it (PX4 AUTO.LOITER is "HOLD")."""
+    if autopilot is AutopilotKind.PX4:
+        mode = PX4Mode.from_custom_mode(custom_mode)
+        if mode is not None:
+            return mode.name
+        main, sub = px4_main_sub(custom_mode)
+        return f"AUTO.{sub}" if main == PX4Mode.HOLD.main else f"MODE.{main}"
+    copter = CopterMode.from_number(custom_mode)
+    return copter.name if copter is not None else f"MODE.{custom_mode}"
 
 
-def mode_name(autopilot: Autopilot, custom_mode: int) -> str:
-    if autopilot is Autopilot.PX4:
-        main, sub = px4_mode(custom_mode)
-        if main == Px4MainMode.AUTO:
-            try:
-                return "HOLD" if sub == Px4AutoSubMode.LOITER else Px4AutoSubMode(sub).name
-            except ValueError:
-                return f"AUTO.{sub}"
-        try:
-            return Px4MainMode(main).name
-        except ValueError:
-            return f"MODE.{main}"
-    try:
-        return CopterMode(custom_mode).name
-    except ValueError:
-        return f"MODE.{custom_mode}"
-
-
-def offboard_mode(autopilot: Autopilot) -> ModeRequest:
+def offboard_mode(autopilot: AutopilotKind) -> ModeRequest:
     """The mode in which the vehicle follows streamed setpoints."""
-    if autopilot is Autopilot.PX4:
-        return ModeRequest(Px4MainMode.OFFBOARD)
+    if autopilot is AutopilotKind.PX4:
+        return ModeRequest(PX4Mode.OFFBOARD.main)
     return ModeRequest(CopterMode.GUIDED)
 
 
-def hold_mode(autopilot: Autopilot) -> ModeRequest:
+def hold_mode(autopilot: AutopilotKind) -> ModeRequest:
     """Hold position where it is (PX4 Hold, ArduCopter LOITER)."""
-    if autopilot is Autopilot.PX4:
-        return ModeRequest(Px4MainMode.AUTO, Px4AutoSubMode.LOITER)
+    if autopilot is AutopilotKind.PX4:
+        return ModeRequest(PX4Mode.HOLD.main, PX4Mode.HOLD.sub)
     return ModeRequest(CopterMode.LOITER)
 
 
-def is_offboard(autopilot: Autopilot, custom_mode: int) -> bool:
-    if autopilot is Autopilot.PX4:
-        return px4_mode(custom_mode)[0] == Px4MainMode.OFFBOARD
+def is_offboard(autopilot: AutopilotKind, custom_mode: int) -> bool:
+    if autopilot is AutopilotKind.PX4:
+        return px4_main_sub(custom_mode)[0] == PX4Mode.OFFBOARD.main
     return custom_mode == CopterMode.GUIDED
 
 
-def is_hold(autopilot: Autopilot, custom_mode: int) -> bool:
-    if autopilot is Autopilot.PX4:
-        return px4_mode(custom_mode) == (Px4MainMode.AUTO, Px4AutoSubMode.LOITER)
+def is_hold(autopilot: AutopilotKind, custom_mode: int) -> bool:
+    if autopilot is AutopilotKind.PX4:
+        return px4_main_sub(custom_mode) == PX4Mode.HOLD.value
     return custom_mode in (CopterMode.LOITER, CopterMode.BRAKE)

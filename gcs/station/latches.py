@@ -22,8 +22,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.mission import EventKind, LinkingController
 from gcs.station.commands import CommandError, result_name
-from gcs.station.station import LatchAction, Station
+from gcs.station.station import Station
 from gcs.station.vehicles import VehicleTrack
+from linkwire.latch import LatchAction
 
 #: How long (simulated s) a pair linked by distance waits for its latch to engage, the guidance
 #: still pulling the two in, before its phase goes on without it (counted `unengaged`).

@@ -46,12 +46,14 @@ from gcs.link.urls import Endpoint, LinkMode
 from gcs.mission import EventKind, LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
 from gcs.mission.verdict import judge, judge_run
-from gcs.station.autopilots import Autopilot, offboard_mode
+from gcs.station.autopilots import offboard_mode
 from gcs.station.commands import CommandError
 from gcs.station.frame import CommonFrame
 from gcs.station.latches import LatchCoordinator
-from gcs.station.station import LatchAction, Station
+from gcs.station.station import Station
 from gcs.station.vehicles import GPS_3D_FIX, VehicleTable, VehicleTrack
+from linkwire.latch import LatchAction
+from linkwire.modes import AutopilotKind
 
 #: ArduCopter's climb-rate loop from the altitude error (it rejects "velocity xy + position z").
 ARDUPILOT_ALT_GAIN_1_S = 1.0
@@ -485,8 +487,8 @@ class MissionRunner:
         amsl = self.frame.reference.alt_m + cfg.altitude_m
 
         async def one(t: VehicleTrack) -> None:
-            if t.autopilot is Autopilot.ARDUPILOT:  # ArduCopter: GUIDED, arm, then take off
-                await st.set_mode(t.key, offboard_mode(Autopilot.ARDUPILOT))
+            if t.autopilot is AutopilotKind.ARDUPILOT:  # ArduCopter: GUIDED, arm, then take off
+                await st.set_mode(t.key, offboard_mode(AutopilotKind.ARDUPILOT))
             await st.arm(t.key)
             await st.takeoff(t, amsl, cfg.altitude_m)
 
@@ -526,8 +528,8 @@ class MissionRunner:
             await clock.sleep(1.0 / self.cfg.rate_hz)
 
         async def one(t: VehicleTrack) -> None:
-            if t.autopilot is Autopilot.PX4:
-                await self.station.set_mode(t.key, offboard_mode(Autopilot.PX4))
+            if t.autopilot is AutopilotKind.PX4:
+                await self.station.set_mode(t.key, offboard_mode(AutopilotKind.PX4))
 
         stream = asyncio.create_task(self._stream_hold_until_cancelled())
         try:
@@ -559,7 +561,7 @@ class MissionRunner:
     def _send_velocity(self, t: VehicleTrack, vel_ne: tuple[float, float]) -> None:
         z_target = self._target_local_down(t)
         vd = 0.0
-        if t.autopilot is Autopilot.ARDUPILOT and t.local_fix is not None:
+        if t.autopilot is AutopilotKind.ARDUPILOT and t.local_fix is not None:
             vd = float(np.clip(ARDUPILOT_ALT_GAIN_1_S * (z_target - t.local_fix.down_m),
                                -ARDUPILOT_MAX_VD_M_S, ARDUPILOT_MAX_VD_M_S))
         self.station.send_velocity(t, vel_ne, z_target, vd)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import enum
 import math
 import time
 from collections.abc import Sequence
@@ -21,27 +20,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from gcs.link.tlog import TlogWriter
 from gcs.link.transport import MavlinkLinks, VehicleKey
 from gcs.link.urls import Endpoint
-from gcs.station.autopilots import (
-    MASK_VEL_ONLY,
-    MASK_VEL_XY_POS_Z,
-    Autopilot,
-    ModeRequest,
-    hold_mode,
-)
+from gcs.station.autopilots import MASK_VEL_ONLY, MASK_VEL_XY_POS_Z, ModeRequest, hold_mode
 from gcs.station.commands import CommandClient
 from gcs.station.vehicles import VehicleTable, VehicleTrack
-
-#: The project's latch command (docs/mavlink.md): param1 = mate sysid, param2 = LatchAction.
-MAV_CMD_LINK_LATCH = mavlink.MAV_CMD_USER_1
-
-
-class LatchAction(enum.IntEnum):
-    """param2 of the latch command (docs/mavlink.md)."""
-
-    RELEASE = 0
-    ARM = 1  # engage within the capture distance, at once if already within it
-    APPROACH = 2  # the mate is coming: not a collision, but no engagement yet
-
+from linkwire.latch import MAV_CMD_LATCH, LatchAction
+from linkwire.modes import AutopilotKind
 
 #: COMMAND_LONG retry interval, simulated seconds, and its floor in wall seconds (loopback and
 #: the fleet's step must answer within it; MAVSDK retries after 0.5 s of wall time).
@@ -235,7 +218,7 @@ class Station:
     async def takeoff(self, track: VehicleTrack, altitude_amsl_m: float, rel_alt_m: float) -> None:
         """PX4: param7 is an AMSL altitude; ArduCopter: a relative one."""
         nan = math.nan
-        alt = altitude_amsl_m if track.autopilot is Autopilot.PX4 else rel_alt_m
+        alt = altitude_amsl_m if track.autopilot is AutopilotKind.PX4 else rel_alt_m
         await self.commands.send(
             track.key, mavlink.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, alt
         )
@@ -253,7 +236,7 @@ class Station:
         """Announce the mate or arm the physical latch; returns the MAV_RESULT
         (UNSUPPORTED: no latch)."""
         return await self.commands.send(
-            key, MAV_CMD_LINK_LATCH, mate_sysid, int(action),
+            key, MAV_CMD_LATCH, mate_sysid, int(action),
             accept=(mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_UNSUPPORTED,
                     mavlink.MAV_RESULT_TEMPORARILY_REJECTED, mavlink.MAV_RESULT_DENIED),
         )
@@ -271,7 +254,7 @@ class Station:
         full velocity (mask 3527) with the caller's vd from the altitude error.
         """
         time_boot_ms = int(self.clock.now_s() * 1000) & 0xFFFFFFFF
-        if track.autopilot is Autopilot.ARDUPILOT:
+        if track.autopilot is AutopilotKind.ARDUPILOT:
             mask, z, vz = MASK_VEL_ONLY, 0.0, vd_m_s
         else:
             mask, z, vz = MASK_VEL_XY_POS_Z, local_down_target_m, 0.0

@@ -17,11 +17,12 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.link.transport import VehicleKey
-from gcs.station.autopilots import Autopilot, is_hold, is_offboard, mode_name
+from gcs.station.autopilots import is_hold, is_offboard, mode_name
+from linkwire.latch import LATCH_REPORT_NAME
+from linkwire.modes import AutopilotKind
 
 PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 GPS_3D_FIX = mavlink.GPS_FIX_TYPE_3D_FIX
-LATCH_REPORT_NAME = "LATCH"
 #: A vehicle's time_boot_ms going back by more than this (s) means it rebooted.
 REBOOT_BACKSTEP_S = 1.0
 
@@ -49,7 +50,7 @@ class LocalFix:
 class VehicleTrack:
     key: VehicleKey
     vehicle_id: int
-    autopilot: Autopilot | None = None
+    autopilot: AutopilotKind | None = None
     base_mode: int = 0
     custom_mode: int = 0
     heartbeat_s: float = -math.inf
@@ -150,7 +151,7 @@ class VehicleTable:
     def _heartbeat(self, t: VehicleTrack, msg: Any, now: float) -> None:
         if msg.get_srcComponent() != 1:
             return
-        t.autopilot = Autopilot.from_heartbeat(msg.autopilot) or t.autopilot
+        t.autopilot = AutopilotKind.from_heartbeat(msg.autopilot) or t.autopilot
         t.base_mode = int(msg.base_mode)
         t.custom_mode = int(msg.custom_mode)
         t.heartbeat_s = now

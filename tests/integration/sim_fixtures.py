@@ -31,6 +31,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from linkwire.signing import signing_timestamp
+
 
 def console_script(name: str, module: str) -> list[str]:
     """The installed console script when there is one (what users run), else the module."""
@@ -205,7 +207,7 @@ class Gcs:
             self.mav.signing.secret_key = signing_key
             self.mav.signing.sign_outgoing = True
             self.mav.signing.link_id = 7
-            self.mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
+            self.mav.signing.timestamp = signing_timestamp()
         self.addr: dict[int, tuple[str, int]] = {}
         self.latest: dict[tuple[int, str], Any] = {}
         self.statustexts: list[tuple[int, str]] = []

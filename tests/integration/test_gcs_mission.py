@@ -22,7 +22,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.guidance import select_mates
-from gcs.station.autopilots import MASK_VEL_ONLY, MASK_VEL_XY_POS_Z, Px4AutoSubMode, Px4MainMode
+from gcs.station.autopilots import MASK_VEL_ONLY, MASK_VEL_XY_POS_Z
+from linkwire.modes import PX4Mode
 from tests.integration.gcs_fixtures import (
     LINK_DEMO,
     LINK_GCS,
@@ -190,7 +191,7 @@ def test_ctrl_c_mid_phase_leaves_every_vehicle_in_hold(tmp_path: Path) -> None:
     # The tlog's last heartbeat of each vehicle, after the station's HOLD commands were acked.
     beats = last_heartbeats(tlog_messages(out / "telemetry.tlog"))
     modes = {sysid: px4_mode_of(beats[sysid]) for sysid in (1, 2, 3, 4)}
-    assert set(modes.values()) == {(Px4MainMode.AUTO, Px4AutoSubMode.LOITER)}, modes
+    assert set(modes.values()) == {PX4Mode.HOLD.value}, modes
     assert not read_summary(out)["linked"]
 
 

@@ -13,7 +13,8 @@ from typing import Any
 
 import pytest
 
-from gcs.station.autopilots import Autopilot, mode_name
+from gcs.station.autopilots import mode_name
+from linkwire.modes import AutopilotKind
 from tests.integration.gcs_fixtures import Station, fleet
 from tests.integration.mqtt_fixtures import (
     Mosquitto,
@@ -102,7 +103,7 @@ def test_pause_resume_abort_mid_phase_leaves_every_vehicle_in_hold(broker: Mosqu
                 ended = time.monotonic()
                 for i, obs in enumerate(observers, start=1):
                     hb = obs.first_after(ended)
-                    assert mode_name(Autopilot.PX4, hb.custom_mode) == "HOLD", (i, hb)
+                    assert mode_name(AutopilotKind.PX4, hb.custom_mode) == "HOLD", (i, hb)
                     assert hb.base_mode & 128  # MAV_MODE_FLAG_SAFETY_ARMED: hovering, not landed
             finally:
                 for obs in observers:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.modes import CopterMode, Personality
+from linkwire.modes import AutopilotKind, CopterMode
 from vehicle_sim.loopback import LoopbackGcs
 from vehicle_sim.world import World, WorldConfig
 
@@ -19,7 +19,7 @@ VEL_XY_POS_Z = 3555  # PX4 accepts it; ArduCopter drops every group
 
 
 def make() -> LoopbackGcs:
-    cfg = WorldConfig(personality=Personality.ARDUPILOT, link_count=1)
+    cfg = WorldConfig(personality=AutopilotKind.ARDUPILOT, link_count=1)
     return LoopbackGcs(World(np.array([[0.0, 0.0]]), cfg, log=lambda _t: None))
 
 

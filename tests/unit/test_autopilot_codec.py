@@ -11,7 +11,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.streams import STREAMABLE
-from vehicle_sim.codec import LinkCodec, OutMsg, SigningConfig, load_signing_key
+from vehicle_sim.codec import LinkCodec, OutMsg, SigningConfig
 from vehicle_sim.world import World, WorldConfig
 
 KEY = bytes(range(32))
@@ -110,14 +110,6 @@ def test_signing_drops_unsigned_and_wrongly_signed_frames() -> None:
     # outgoing frames are signed
     frame = codec.encode(OutMsg(mavlink.MAVLink_heartbeat_message, 2, 12, 1, 0, 3, 3))
     assert frame[2] & mavlink.MAVLINK_IFLAG_SIGNED
-
-
-def test_signing_key_file_formats() -> None:
-    assert load_signing_key(KEY.hex().encode() + b"\n") == KEY
-    assert load_signing_key(KEY) == KEY
-    assert len(load_signing_key(b"my passphrase")) == 32
-    with pytest.raises(ValueError, match="empty"):
-        load_signing_key(b"  \n")
 
 
 def test_nan_fields_encode() -> None:

@@ -14,7 +14,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.modes import PX4Mode
+from linkwire.modes import PX4Mode
 from vehicle_sim.loopback import LoopbackGcs
 from vehicle_sim.world import World, WorldConfig
 

@@ -9,7 +9,7 @@ import pymap3d
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.core import MAV_CMD_LATCH, LatchAction
+from linkwire.latch import MAV_CMD_LATCH, LatchAction
 from vehicle_sim.loopback import LoopbackGcs
 from vehicle_sim.world import CollisionAction, World, WorldConfig
 

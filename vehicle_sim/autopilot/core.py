@@ -14,7 +14,6 @@ EKF origin, as on a real PX4).
 
 from __future__ import annotations
 
-import enum
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,16 +22,9 @@ from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.modes import (
-    COPTER_ARMABLE,
-    COPTER_NAV,
-    PX4_MANUAL_MODES,
-    PX4_NAV,
-    CopterMode,
-    Nav,
-    Personality,
-    PX4Mode,
-)
+from linkwire.latch import LATCH_REPORT_NAME, MAV_CMD_LATCH, LatchAction
+from linkwire.modes import AutopilotKind, CopterMode, PX4Mode
+from vehicle_sim.autopilot.modes import COPTER_ARMABLE, COPTER_NAV, PX4_MANUAL_MODES, PX4_NAV, Nav
 from vehicle_sim.autopilot.params import ParamStore
 from vehicle_sim.autopilot.setpoint import Setpoint, SetpointError, parse_local_ned
 from vehicle_sim.autopilot.streams import DATA_STREAM_GROUPS, STREAMABLE, LinkStreams
@@ -45,10 +37,6 @@ API_LINK = 1
 CONTROL_RATE_HZ = 50.0
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces arming/disarming (MAVLink convention).
 FORCE_ARM_MAGIC = 21196
-#: The project's latch command (docs/mavlink.md): MAV_CMD_USER_1.
-MAV_CMD_LATCH = mavlink.MAV_CMD_USER_1
-#: NAMED_VALUE_INT name of the latch report.
-LATCH_REPORT_NAME = "LATCH"
 #: PX4 streams setpoints must beat (s): a gap longer than this breaks the >2 Hz stream.
 OFFBOARD_MIN_RATE_GAP_S = 0.5
 #: Altitude above the ground (m) at which a vehicle counts as airborne.
@@ -79,13 +67,6 @@ PX4_ARMABLE = frozenset(
     {PX4Mode.HOLD, PX4Mode.TAKEOFF, PX4Mode.READY, PX4Mode.OFFBOARD, PX4Mode.MISSION}
 )
 
-
-class LatchAction(enum.IntEnum):
-    """param2 of the latch command (docs/mavlink.md)."""
-
-    RELEASE = 0  # leave the rigid group, disarm the latch
-    ARM = 1  # engage within the capture distance (at once if already within it)
-    APPROACH = 2  # the mate is coming: no collision between the two groups, no engagement yet
 
 
 class Result(int, Enum):
@@ -151,7 +132,7 @@ class Command:
 class AutopilotConfig:
     sysid: int
     row: int
-    personality: Personality
+    personality: AutopilotKind
     boot_pos_ned_m: tuple[float, float, float]
     home_geodetic: tuple[float, float, float]  # lat deg, lon deg, alt m AMSL (boot position)
     unix_epoch_at_start_s: float = 1.7e9
@@ -168,7 +149,7 @@ class Autopilot:
         self.sysid = config.sysid
         self.row = config.row
         self.personality = config.personality
-        self.px4 = config.personality is Personality.PX4
+        self.px4 = config.personality is AutopilotKind.PX4
         self.world = world
         self.outbox: list[tuple[int, OutMsg]] = []
         self.control = Control()

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.modes import Personality
+from linkwire.modes import AutopilotKind
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
@@ -128,12 +128,12 @@ class ParamStore:
 
     def __init__(
         self,
-        personality: Personality,
+        personality: AutopilotKind,
         sysid: int,
         model_get: Callable[[str], float],
         model_set: Callable[[str, float], None],
     ) -> None:
-        specs = px4_specs(sysid) if personality is Personality.PX4 else ardupilot_specs(sysid)
+        specs = px4_specs(sysid) if personality is AutopilotKind.PX4 else ardupilot_specs(sysid)
         self.personality = personality
         self.specs = specs
         self._index = {s.name: i for i, s in enumerate(specs)}
@@ -187,13 +187,13 @@ class ParamStore:
     # --- wire encoding -------------------------------------------------------------------------
     def encode_value(self, spec: ParamSpec, value: float) -> float:
         """The float sent in PARAM_VALUE.param_value."""
-        if spec.is_int and self.personality is Personality.PX4:
+        if spec.is_int and self.personality is AutopilotKind.PX4:
             return float(_F32.unpack(_I32.pack(int(value)))[0])
         return float(value)
 
     def decode_value(self, spec: ParamSpec, wire_value: float, wire_type: int) -> float:
         """The value a PARAM_SET carries, decoded the way this autopilot encodes."""
-        if spec.is_int and self.personality is Personality.PX4 and wire_type in _INT_TYPES:
+        if spec.is_int and self.personality is AutopilotKind.PX4 and wire_type in _INT_TYPES:
             try:
                 return float(_I32.unpack(_F32.pack(wire_value))[0])
             except (OverflowError, struct.error):

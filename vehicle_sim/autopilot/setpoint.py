@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.modes import Personality
+from linkwire.modes import AutopilotKind
 
 IGNORE_PX = mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE
 IGNORE_PY = mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
@@ -93,7 +93,7 @@ def _clamp(v: float, limit: float, sp: Setpoint) -> float:
 
 
 def parse_local_ned(
-    personality: Personality,
+    personality: AutopilotKind,
     *,
     t_s: float,
     frame: int,
@@ -107,7 +107,7 @@ def parse_local_ned(
     pos_now_local_m: tuple[float, float, float],
 ) -> Setpoint:
     """Decode one SET_POSITION_TARGET_LOCAL_NED; raises SetpointError when refused."""
-    if personality is Personality.PX4:
+    if personality is AutopilotKind.PX4:
         return _parse_px4(t_s, frame, type_mask, pos, vel, acc, (yaw, yaw_rate, yaw_now_rad))
     return _parse_ardupilot(
         t_s, frame, type_mask, pos, vel, acc, (yaw, yaw_rate, yaw_now_rad), pos_now_local_m

@@ -13,6 +13,8 @@ import ipaddress
 import re
 from dataclasses import dataclass
 
+from gcs.link.urls import AddressError, split_host_port, split_url
+
 DEFAULT_PREFIX = "link/fleet"
 _HOSTNAME = re.compile(r"^(?=.{1,253}$)([A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)"
                        r"(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*$")
@@ -75,43 +77,26 @@ def parse_broker_url(text: str) -> BrokerUrl:
     except ValueError:
         raise MqttUrlError(f"{where}: scheme {scheme_text!r} is not supported (mqtt:// or "
                            "mqtts://)") from None
+    # The prefix is a topic, not a URL path: '#' and '+' in it are MQTT wildcards (refused by
+    # check_prefix), so only the authority goes through urllib.
     authority, slash, path = rest.partition("/")
     prefix = check_prefix(path.strip("/"), where) if slash and path.strip("/") else DEFAULT_PREFIX
-    username: str | None = None
-    if "@" in authority:
-        userinfo, _, authority = authority.rpartition("@")
-        if ":" in userinfo:
-            raise MqttUrlError(f"{where}: do not put the password in the URL; use "
-                               "LINK_MQTT_PASSWORD or --mqtt-password-file")
-        if not userinfo:
-            raise MqttUrlError(f"{where}: empty user name before '@'")
-        username = userinfo
-    host, port = _host_port(authority, scheme, where)
-    return BrokerUrl(scheme, host, port, username, prefix)
-
-
-def _host_port(authority: str, scheme: Scheme, where: str) -> tuple[str, int]:
-    port_text = ""
-    if authority.startswith("["):  # [IPv6]:port
-        host, bracket, after = authority[1:].partition("]")
-        if not bracket or (after and not after.startswith(":")):
-            raise MqttUrlError(f"{where}: malformed [IPv6] host")
-        port_text = after[1:]
-    else:
-        host, _, port_text = authority.partition(":")
+    try:
+        parts = split_url(f"{scheme.value}://{authority}")
+        host, port = split_host_port(parts)
+    except AddressError as exc:
+        raise MqttUrlError(f"{where}: {exc}") from None
+    if parts.password is not None:
+        raise MqttUrlError(f"{where}: do not put the password in the URL; use "
+                           "LINK_MQTT_PASSWORD or --mqtt-password-file")
+    if parts.username == "":
+        raise MqttUrlError(f"{where}: empty user name before '@'")
     if not host:
         raise MqttUrlError(f"{where} lacks a host")
-    port = scheme.default_port
-    if port_text:
-        try:
-            port = int(port_text)
-        except ValueError:
-            raise MqttUrlError(f"{where}: port {port_text!r} is not a number") from None
-        if not 1 <= port <= 65535:
-            raise MqttUrlError(f"{where}: port {port} is outside 1-65535")
     try:
         ipaddress.ip_address(host)
     except ValueError:
         if not _HOSTNAME.match(host):
             raise MqttUrlError(f"{where}: {host!r} is not a host name or IP address") from None
-    return host, port
+    return BrokerUrl(scheme, host, scheme.default_port if port is None else port,
+                     parts.username, prefix)

@@ -52,7 +52,6 @@ class PeerCodec:
         self.mav: Any = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
         self.stats = CodecStats()
-        self.signed = signing_key is not None
         if signing_key is not None:
             sig = self.mav.signing
             sig.secret_key = signing_key

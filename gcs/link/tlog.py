@@ -17,13 +17,11 @@ class TlogWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: BinaryIO | None = self.path.open("wb")
-        self.records = 0
 
     def write(self, data: bytes) -> None:
         if self._file is None or not data:
             return
         self._file.write(_STAMP.pack(int(time.time() * 1e6)) + data)
-        self.records += 1
 
     def close(self) -> None:
         if self._file is not None:

@@ -120,7 +120,6 @@ class MavlinkLinks:
         self.on_conflict: Callable[[VehicleKey, Address, Address], None] | None = None
         self.on_route_change: Callable[[VehicleKey, Address, Address], None] | None = None
         self.send_errors = 0
-        self.ignored_gcs_messages = 0
         self.peers_forgotten = 0
         #: Drops decided here, above the codecs (duplicate_sysid, no_heartbeat_yet).
         self.route_drops: dict[str, int] = {}
@@ -211,7 +210,6 @@ class MavlinkLinks:
                 msg.get_type() == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_GCS
             )
             if is_gcs or sysid == 0:
-                self.ignored_gcs_messages += 1
                 continue
             key = (network, sysid)
             if not self._admit(key, address, msg):

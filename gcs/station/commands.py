@@ -2,11 +2,14 @@
 vehicle, the command and the reason (its latest STATUSTEXT when it sent one).
 
 A retry repeats the command with `confirmation` incremented, as the MAVLink command protocol
-asks, after a timeout that grows by `backoff` per try up to `max_attempt_timeout_s` (the
-station sets them from simulated seconds: 1 s, 1.5 s, 2 s, 2 s ... of the fleet's time, at
-least 0.1 s of wall time). 15 tries ride out 30 % loss each way (a try gets through with
-p = 0.49; 15 all fail with p = 4e-5); a command that never gets its ACK raises CommandError,
-which the mission turns into a one-line failure naming the vehicle.
+asks, after a timeout that grows by `backoff` per try up to `max_attempt_timeout_s`. This
+client waits in wall seconds (asyncio.wait_for); the station (gcs.station.station) gives it
+timeouts scaled to the fleet's simulated time: 1 s, 1.5 s, 2 s, 2 s ... of simulated time
+divided by --speed, never under 0.1 s of wall time, so that a fast fleet's autopilot timers
+and the retries keep step. 15 tries ride out 30 % loss each way (a try gets through with
+p = 0.49; 15 all fail with p = 4e-5); a command that never gets its ACK raises CommandError
+(its message counts the wall seconds waited), which the mission turns into a one-line
+failure naming the vehicle.
 """
 
 from __future__ import annotations
@@ -64,11 +67,9 @@ class CommandClient:
         self.backoff = backoff
         self.max_attempt_timeout_s = max(max_attempt_timeout_s, attempt_timeout_s)
         self._pending: dict[tuple[VehicleKey, int], asyncio.Future[int]] = {}
-        self.acks = 0
 
     def on_ack(self, key: VehicleKey, msg: Any) -> None:
         fut = self._pending.get((key, int(msg.command)))
-        self.acks += 1
         if fut is None or fut.done():
             return
         if msg.result == mavlink.MAV_RESULT_IN_PROGRESS:

@@ -50,10 +50,6 @@ class CommonFrame:
         offset = (n - local_fix.north_m, e - local_fix.east_m, d - local_fix.down_m)
         self.origins.setdefault(vehicle_id, OriginEstimate()).add(offset)
 
-    def samples(self, vehicle_id: int) -> int:
-        est = self.origins.get(vehicle_id)
-        return len(est.samples) if est else 0
-
     def to_common(self, vehicle_id: int, local_fix: LocalFix) -> NDArray[np.float64]:
         """(north, east, down) of the vehicle in the common frame."""
         off = self.origins[vehicle_id].offset_ned_m

@@ -60,7 +60,6 @@ class VehicleTrack:
     global_fix: GlobalFix | None = None
     local_fix: LocalFix | None = None
     prearm_ok: bool = False
-    sensors_present: int = 0
     latch_group_sysid: int | None = None
     landed_state: int = mavlink.MAV_LANDED_STATE_UNDEFINED
     statustexts: deque[str] = field(default_factory=lambda: deque(maxlen=20))
@@ -157,7 +156,6 @@ class VehicleTable:
         t.heartbeat_s = now
 
     def _sys_status(self, t: VehicleTrack, msg: Any, now: float) -> None:
-        t.sensors_present = int(msg.onboard_control_sensors_present)
         t.prearm_ok = bool(msg.onboard_control_sensors_health & PREARM_BIT)
 
     def _gps_raw(self, t: VehicleTrack, msg: Any, now: float) -> None:

@@ -35,8 +35,11 @@ def _check(positions: FloatArray, mates: NDArray[np.intp]) -> tuple[FloatArray, 
     return r, m
 
 
-#: Pairwise terms are computed in row blocks of about this many (i, k) entries (512 KiB of
-#: float64... see below), so that each pass over a block stays in the CPU cache.
+#: Pairwise terms are computed in row blocks of about this many (i, k) entries: one float64
+#: (rows, n) array of 2^17 x 8 bytes = 1 MiB per block, on which d^2, 1/d^2 and (for the
+#: gradient) 1/d^4 are computed in place, so that the passes over a block run in a core's L2
+#: cache (2 MiB on the benchmark machine) instead of streaming an (n, n) array through memory
+#: (docs/performance.md, "One guidance step").
 _BLOCK_ENTRIES = 1 << 17
 
 

@@ -1,4 +1,4 @@
-"""MQTT edge of the ground station (issue 5, docs/mqtt.md).
+"""MQTT edge of the ground station (docs/mqtt.md).
 
 Fleet snapshots, mission events and a retained status go out through a broker; operator
 commands come in. The pure parts (URLs, topics, payloads, commands, the outbox and its drop

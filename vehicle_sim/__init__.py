@@ -1,1 +1,3 @@
-"""Simulated multirotor autopilots: the paper's vehicle model and (later) a PX4-SITL-style fleet."""
+"""`link-sim`: simulated multirotors (the paper's vehicle model, `dynamics/`) flown by
+PX4-SITL-style or ArduCopter-style autopilots (`autopilot/`), a fleet of them in one world
+(`world.py`) served over MAVLink 2 on UDP (`udp.py`)."""

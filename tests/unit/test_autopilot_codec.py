@@ -89,16 +89,30 @@ def test_parser_counts_each_kind_of_bad_input() -> None:
     assert rx.messages == 2
 
 
-def test_random_bytes_never_raise() -> None:
+def test_random_bytes_yield_nothing_every_drop_has_a_reason_and_the_link_recovers() -> None:
     rng = random.Random(3)
     codec = LinkCodec(1, 1)
+    good = client_frame(hb())
+    rx = codec.rx
     for _ in range(3000):
         n = rng.randrange(0, 300)
         data = bytes(rng.getrandbits(8) for _ in range(n))
         if rng.random() < 0.5 and n > 2:
             data = b"\xfd" + data[1:]
-        codec.parse_datagram(data)
-    assert codec.rx.datagrams == 3000
+        dropped = rx.dropped
+        assert codec.parse_datagram(data) == []
+        assert rx.dropped > dropped or not data  # every non-empty datagram counts as a drop
+        assert len(codec.parse_datagram(good)) == 1  # ... and the next datagram still decodes
+    assert rx.datagrams == 6000 and rx.messages == 3000
+    assert sum(rx.by_reason.values()) == rx.dropped  # every drop has a reason
+    assert {"Bad prefix", "truncated"} <= set(rx.by_reason)
+    # Garbage without a frame marker in front of a frame, in one datagram: skipped, resynced.
+    noise = bytes(b for b in (rng.getrandbits(8) for _ in range(200))
+                  if b not in (mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2))
+    bad_prefix = rx.by_reason["Bad prefix"]
+    msgs = codec.parse_datagram(noise + good)
+    assert [m.get_type() for m in msgs] == ["HEARTBEAT"]
+    assert rx.by_reason["Bad prefix"] == bad_prefix + 1
 
 
 def test_signing_drops_unsigned_and_wrongly_signed_frames() -> None:
@@ -112,7 +126,15 @@ def test_signing_drops_unsigned_and_wrongly_signed_frames() -> None:
     assert frame[2] & mavlink.MAVLINK_IFLAG_SIGNED
 
 
-def test_nan_fields_encode() -> None:
+def test_nan_fields_encode_and_decode_back() -> None:
     codec = LinkCodec(1, 1)
-    m = OutMsg(mavlink.MAVLink_attitude_message, 0, math.nan, 0.0, 0.0, 0.0, 0.0, 0.0)
-    assert len(codec.encode(m)) > 12
+    m = OutMsg(mavlink.MAVLink_attitude_message, 1234, math.nan, 0.5, math.nan, -1.25, 0.0, 2.0)
+    frame = codec.encode(m)
+    assert frame == m.to_message().pack(mavlink.MAVLink(None, 1, 1))
+    decoded = mavlink.MAVLink(None, 255, 190).parse_buffer(frame)
+    assert decoded is not None and len(decoded) == 1
+    att = decoded[0]
+    assert att.get_type() == "ATTITUDE"
+    assert math.isnan(att.roll) and math.isnan(att.yaw)
+    assert (att.time_boot_ms, att.pitch, att.rollspeed, att.pitchspeed, att.yawspeed) == (
+        1234, 0.5, -1.25, 0.0, 2.0)

@@ -30,7 +30,7 @@ from linkwire.signing import load_signing_key
 from vehicle_sim.dynamics import VehicleParams
 from vehicle_sim.faults import FaultConfig
 from vehicle_sim.positions import fleet_positions
-from vehicle_sim.udp import FleetServer, LinkPlan
+from vehicle_sim.udp import ChannelPlan, FleetServer
 from vehicle_sim.world import MAX_SYSID, PX4_SITL_HOME, CollisionAction, World, WorldConfig
 
 PROG = "link-sim"
@@ -210,7 +210,7 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
             ) from None
         except ValueError as exc:
             raise UsageError(str(exc)) from None
-    plan = LinkPlan(
+    plan = ChannelPlan(
         bind_host=args.bind,
         gcs_host=args.gcs_host,
         gcs_port=args.gcs_port,
@@ -218,7 +218,7 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
         api_host=args.api_host,
         api_base_port=args.api_base_port,
         api_local_base_port=args.api_local_base_port,
-        api_links=not args.no_api_links,
+        api_channels=not args.no_api_links,
     )
     problems = plan.check(first, count)
     if problems:
@@ -229,13 +229,13 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
     first_sysid, last_sysid = first + 1, first + count
     sysids = f"sysid {first_sysid}" if count == 1 else f"sysids {first_sysid}-{last_sysid}"
     api = [plan.api_remote_port(i) for i in range(first, first + count)
-           if plan.api_link_enabled(i)]
+           if plan.api_channel_enabled(i)]
     api_text = "no API links"
     if api:
         span = f"{api[0]}" if len(api) == 1 else f"{api[0]}..{api[-1]}"
         api_text = f"API links -> {span}"
     skipped = [i for i in range(first, first + count)
-               if plan.api_links and not plan.api_link_enabled(i)]
+               if plan.api_channels and not plan.api_channel_enabled(i)]
     if skipped:
         world.log(
             f"instance {skipped[0]}'s API port {plan.api_remote_port(skipped[0])} is the GCS "

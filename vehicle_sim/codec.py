@@ -1,14 +1,14 @@
 """MAVLink 2 framing for the simulated vehicles: outgoing message specs, a lean encoder, a
-hardened per-link parser.
+hardened per-channel parser.
 
 Outgoing messages stay as `OutMsg` specs (a pymavlink message class and its field values in
-declaration order) until a link encodes them, so one telemetry message sent on two links is
-built once and its payload packed once. The lean encoder writes the MAVLink 2 frame itself
+declaration order) until a channel encodes them, so one telemetry message sent on two channels
+is built once and its payload packed once. The lean encoder writes the MAVLink 2 frame itself
 (header, zero-truncated payload, CRC with the message's CRC extra), about four times cheaper
 than pymavlink's `pack`; when signing is on it defers to pymavlink, which signs. Unit tests
 check the lean frames byte for byte against pymavlink's.
 
-Incoming datagrams are parsed by one pymavlink `MAVLink(None, ...)` per link with robust
+Incoming datagrams are parsed by one pymavlink `MAVLink(None, ...)` per channel with robust
 parsing on. Each datagram is parsed on its own: a truncated frame at the end of a datagram is
 dropped, never joined to the next datagram. Every drop is counted by reason in `RxCounters`.
 """
@@ -35,9 +35,9 @@ MAVLINK2_MAGIC = mavlink.PROTOCOL_MARKER_V2
 MAVLINK1_MAGIC = mavlink.PROTOCOL_MARKER_V1
 _HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
-#: Largest UDP datagram the links send; several frames share one datagram, as PX4 does.
+#: Largest UDP datagram the channels send; several frames share one datagram, as PX4 does.
 MAX_DATAGRAM_BYTES = 1400
-#: Messages a signed link still accepts unsigned (PX4's accept_unsigned list).
+#: Messages a signed channel still accepts unsigned (PX4's accept_unsigned list).
 UNSIGNED_ALLOWED_IDS = frozenset(
     {
         mavlink.MAVLINK_MSG_ID_RADIO_STATUS,
@@ -109,7 +109,8 @@ class OutMsg:
 
 @dataclass
 class SigningConfig:
-    """MAVLink 2 signing for one link: the 32-byte secret key and the link id to sign with."""
+    """MAVLink 2 signing for one channel: the 32-byte secret key and the signature's link id
+    (MAVLink's name for it) to sign with."""
 
     secret_key: bytes
     link_id: int = 0
@@ -121,7 +122,7 @@ class SigningConfig:
 
 @dataclass
 class RxCounters:
-    """What arrived on a link and what was dropped, by reason."""
+    """What arrived on a channel and what was dropped, by reason."""
 
     datagrams: int = 0
     messages: int = 0
@@ -129,7 +130,7 @@ class RxCounters:
     truncated: int = 0  # a datagram ending inside a frame
     mavlink1: int = 0  # MAVLink 1 frames (this vehicle speaks MAVLink 2 only)
     unknown_id: int = 0
-    unsigned: int = 0  # unsigned frame on a signed link
+    unsigned: int = 0  # unsigned frame on a signed channel
     bad_signature: int = 0
     by_reason: dict[str, int] = field(default_factory=dict)
 
@@ -158,8 +159,8 @@ class RxCounters:
             setattr(self, name, getattr(self, name) + getattr(other, name))
 
 
-class LinkCodec:
-    """Encoder and parser of one vehicle link (one peer at a time)."""
+class ChannelCodec:
+    """Encoder and parser of one vehicle channel (one peer at a time)."""
 
     def __init__(self, sysid: int, compid: int, signing: SigningConfig | None = None) -> None:
         self.sysid = sysid
@@ -179,7 +180,7 @@ class LinkCodec:
 
     # --- encoding ------------------------------------------------------------------------------
     def encode(self, msg: OutMsg) -> bytes:
-        """One MAVLink 2 frame with this link's sequence number."""
+        """One MAVLink 2 frame with this channel's sequence number."""
         if self.signing is not None:
             self._mav.seq = self.seq
             frame: bytes = msg.to_message().pack(self._mav)

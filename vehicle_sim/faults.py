@@ -1,9 +1,9 @@
-"""Seeded link faults that wrap a vehicle's channel: packet loss, latency, duplication.
+"""Seeded network faults that wrap a vehicle's channel: packet loss, latency, duplication.
 
-Each link of each affected vehicle gets its own random generator, seeded from the fleet seed,
-the sysid and the link, so a run with the same seed drops the same datagrams. Faults apply in
-both directions (what the vehicle sends and what it receives). Latency is simulated time: the
-adapter delays a datagram by latency / speed on the wall clock.
+Each channel of each affected vehicle gets its own random generator, seeded from the fleet
+seed, the sysid and the channel, so a run with the same seed drops the same datagrams. Faults
+apply in both directions (what the vehicle sends and what it receives). Latency is simulated
+time: the adapter delays a datagram by latency / speed on the wall clock.
 """
 
 from __future__ import annotations
@@ -37,12 +37,12 @@ class FaultConfig:
         return self.active and (self.sysids is None or sysid in self.sysids)
 
 
-class LinkFaults:
-    """The fault decisions of one link."""
+class ChannelFaults:
+    """The fault decisions of one channel."""
 
-    def __init__(self, config: FaultConfig, sysid: int, link: int) -> None:
+    def __init__(self, config: FaultConfig, sysid: int, channel: int) -> None:
         self.cfg = config
-        self.rng = random.Random(config.seed * 1_000_003 + sysid * 7 + link)
+        self.rng = random.Random(config.seed * 1_000_003 + sysid * 7 + channel)
         self.dropped = 0
         self.duplicated = 0
 

@@ -13,15 +13,15 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.core import ALL_LINKS
-from vehicle_sim.codec import LinkCodec
+from vehicle_sim.channels import ALL_CHANNELS, Channel
+from vehicle_sim.codec import ChannelCodec
 from vehicle_sim.world import World
 
 
 @dataclass
 class Received:
     t_s: float
-    link: int
+    channel: int
     sysid: int
     msg: Any
 
@@ -35,9 +35,9 @@ class LoopbackGcs:
         self.client.robust_parsing = True
         self._parser = mavlink.MAVLink(None, sysid, compid)
         self._parser.robust_parsing = True
-        n_links = world.cfg.link_count
+        n_channels = world.cfg.channel_count
         self.vehicle_codecs = [
-            [LinkCodec(ap.sysid, 1) for _ in range(n_links)] for ap in world.autopilots
+            [ChannelCodec(ap.sysid, 1) for _ in range(n_channels)] for ap in world.autopilots
         ]
         self.received: list[Received] = []
         self.latest: dict[tuple[int, str], Any] = {}
@@ -49,22 +49,24 @@ class LoopbackGcs:
         return self.world.autopilots[row]
 
     # --- sending -------------------------------------------------------------------------------
-    def send_bytes(self, sysid: int, data: bytes, link: int = 0) -> None:
+    def send_bytes(self, sysid: int, data: bytes, channel: Channel = Channel.GCS) -> None:
         row = self.world.row_of(sysid)
         assert row is not None
         ap = self.world.autopilots[row]
-        for m in self.vehicle_codecs[row][link].parse_datagram(data):
-            ap.handle(m, link, self.world.time_s)
+        for m in self.vehicle_codecs[row][channel].parse_datagram(data):
+            ap.handle(m, channel, self.world.time_s)
         self._collect()
 
-    def send(self, sysid: int, msg: Any, link: int = 0) -> None:
-        self.send_bytes(sysid, msg.pack(self.client), link)
+    def send(self, sysid: int, msg: Any, channel: Channel = Channel.GCS) -> None:
+        self.send_bytes(sysid, msg.pack(self.client), channel)
 
-    def command(self, sysid: int, command: int, *params: float, link: int = 0) -> int:
+    def command(self, sysid: int, command: int, *params: float,
+                channel: Channel = Channel.GCS) -> int:
         """COMMAND_LONG to a vehicle; returns the MAV_RESULT of its COMMAND_ACK."""
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         start = len(self.received)
-        self.send(sysid, mavlink.MAVLink_command_long_message(sysid, 1, command, 0, *p), link)
+        self.send(sysid, mavlink.MAVLink_command_long_message(sysid, 1, command, 0, *p),
+                  channel)
         for r in self.received[start:]:
             if r.msg.get_type() == "COMMAND_ACK" and r.msg.command == command:
                 return int(r.msg.result)
@@ -111,12 +113,12 @@ class LoopbackGcs:
             if not ap.outbox:
                 continue
             out, ap.outbox = ap.outbox, []
-            for link, om in out:
-                links = range(len(self.vehicle_codecs[row])) if link == ALL_LINKS else [link]
-                for li in links:
-                    frame = self.vehicle_codecs[row][li].encode(om)
+            for ch, om in out:
+                chans = range(len(self.vehicle_codecs[row])) if ch == ALL_CHANNELS else [ch]
+                for c in chans:
+                    frame = self.vehicle_codecs[row][c].encode(om)
                     for m in self._parser.parse_buffer(frame) or []:
-                        self.received.append(Received(t, li, ap.sysid, m))
+                        self.received.append(Received(t, c, ap.sysid, m))
                         self.latest[(ap.sysid, m.get_type())] = m
 
     # --- queries -------------------------------------------------------------------------------
@@ -127,13 +129,14 @@ class LoopbackGcs:
             if r.msg.get_type() == "STATUSTEXT" and (sysid is None or r.sysid == sysid)
         ]
 
-    def of_type(self, kind: str, sysid: int | None = None, link: int | None = None) -> list[Any]:
+    def of_type(self, kind: str, sysid: int | None = None,
+                channel: int | None = None) -> list[Any]:
         return [
             r.msg
             for r in self.received
             if r.msg.get_type() == kind
             and (sysid is None or r.sysid == sysid)
-            and (link is None or r.link == link)
+            and (channel is None or r.channel == channel)
         ]
 
 

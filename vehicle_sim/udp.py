@@ -1,9 +1,11 @@
 """The asyncio adapter: UDP endpoints of every vehicle, and the loop that paces the world.
 
-Each vehicle has a GCS link (sends to the GCS port, 14550 by default) and an offboard-API link
-(sends to api_base_port + instance, 14540 + i by default), as PX4 SITL. A link answers whoever
-last sent it a valid MAVLink message. Datagrams are parsed by the link's `LinkCodec`; the
-autopilot's replies and telemetry are encoded per link and sent as few datagrams as fit.
+Each vehicle has two MAVLink channels, as PX4 SITL: the GCS channel (sends to the GCS port,
+14550 by default) and the offboard-API channel (sends to api_base_port + instance, 14540 + i by
+default). A channel answers whoever last sent it a valid MAVLink message. Datagrams are parsed
+by the channel's `ChannelCodec`; the autopilot's replies and telemetry are encoded per channel
+and sent as few datagrams as fit. (The command line and its messages still say "link" for a
+channel, `--no-api-links`, "GCS link -> host:port": that is what its users type and read.)
 
 Pacing: `run()` keeps simulated time at speed x wall time. When the world falls behind it
 steps as fast as it can, yielding to the event loop between ticks so that input is never
@@ -19,13 +21,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, cast
 
-from vehicle_sim.autopilot.core import ALL_LINKS, Autopilot
-from vehicle_sim.codec import LinkCodec, OutMsg, RxCounters, SigningConfig
-from vehicle_sim.faults import FaultConfig, LinkFaults
+from vehicle_sim.autopilot.core import Autopilot
+from vehicle_sim.channels import ALL_CHANNELS, Channel
+from vehicle_sim.codec import ChannelCodec, OutMsg, RxCounters, SigningConfig
+from vehicle_sim.faults import ChannelFaults, FaultConfig
 from vehicle_sim.world import World
 
-GCS_LINK_NAME = "GCS"
-API_LINK_NAME = "API"
 #: Ticks stepped back to back before yielding to the event loop when behind.
 MAX_TICKS_PER_SLICE = 8
 #: A process stopped this long (wall s) did not run its world meanwhile: it resumes where it
@@ -34,8 +35,8 @@ STALL_WALL_S = 0.25
 
 
 @dataclass(frozen=True)
-class LinkPlan:
-    """Where the links of a fleet bind and send."""
+class ChannelPlan:
+    """Where the channels of a fleet bind and send."""
 
     bind_host: str = "127.0.0.1"
     gcs_host: str = "127.0.0.1"
@@ -44,7 +45,7 @@ class LinkPlan:
     api_host: str = "127.0.0.1"
     api_base_port: int = 14540
     api_local_base_port: int = 14580  # 0 = ephemeral
-    api_links: bool = True
+    api_channels: bool = True
 
     def gcs_local_port(self, instance: int) -> int:
         return 0 if self.gcs_local_base_port == 0 else self.gcs_local_base_port + instance
@@ -55,9 +56,9 @@ class LinkPlan:
     def api_remote_port(self, instance: int) -> int:
         return self.api_base_port + instance
 
-    def api_link_enabled(self, instance: int) -> bool:
+    def api_channel_enabled(self, instance: int) -> bool:
         """False when instance's API port would be the GCS port (a second GCS feed)."""
-        return self.api_links and not (
+        return self.api_channels and not (
             self.api_host == self.gcs_host and self.api_remote_port(instance) == self.gcs_port
         )
 
@@ -69,7 +70,7 @@ class LinkPlan:
         for i in instances:
             for port, what in (
                 (self.gcs_local_port(i), f"instance {i}'s GCS link"),
-                (self.api_local_port(i) if self.api_link_enabled(i) else 0,
+                (self.api_local_port(i) if self.api_channel_enabled(i) else 0,
                  f"instance {i}'s API link"),
             ):
                 if port == 0:
@@ -82,7 +83,7 @@ class LinkPlan:
                     local[port] = what
         targets = {self.gcs_port: "the GCS port"}
         for i in instances:
-            if self.api_link_enabled(i):
+            if self.api_channel_enabled(i):
                 targets.setdefault(self.api_remote_port(i), f"instance {i}'s API port")
         for port, what in targets.items():
             if not 0 < port < 65536:
@@ -93,6 +94,10 @@ class LinkPlan:
                     "--api-local-base-port 0 / --gcs-local-base-port 0 for ephemeral ports)"
                 )
         return problems[:3]
+
+
+#: The former name, still imported by benchmarks/bench_fleet.py.
+LinkPlan = ChannelPlan
 
 
 @dataclass
@@ -108,24 +113,24 @@ class FleetStats:
     rx: RxCounters = field(default_factory=RxCounters)
 
 
-class VehicleLink(asyncio.DatagramProtocol):
-    """One MAVLink endpoint of one vehicle."""
+class VehicleChannel(asyncio.DatagramProtocol):
+    """One MAVLink channel (a UDP endpoint) of one vehicle."""
 
     def __init__(
         self,
         server: FleetServer,
         autopilot: Autopilot,
         *,
-        link_index: int,
+        channel: Channel,
         default_remote: tuple[str, int],
         signing: SigningConfig | None,
-        faults: LinkFaults | None,
+        faults: ChannelFaults | None,
     ) -> None:
         self.server = server
         self.autopilot = autopilot
-        self.link_index = link_index
+        self.channel = channel
         self.remote = default_remote
-        self.codec = LinkCodec(autopilot.sysid, 1, signing)
+        self.codec = ChannelCodec(autopilot.sysid, 1, signing)
         self.faults = faults
         self.transport: asyncio.DatagramTransport | None = None
 
@@ -148,7 +153,7 @@ class VehicleLink(asyncio.DatagramProtocol):
     def error_received(self, exc: Exception) -> None:
         self.server.stats.send_errors += 1
 
-    # the link ----------------------------------------------------------------------------------
+    # the channel -------------------------------------------------------------------------------
     def _receive(self, data: bytes, addr: Any) -> None:
         try:
             msgs = self.codec.parse_datagram(data)
@@ -164,7 +169,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         t = self.server.world.time_s
         for m in msgs:
             try:
-                ap.handle(m, self.link_index, t)
+                ap.handle(m, self.channel, t)
             except Exception as exc:  # a bug must not take the fleet down; count and log once
                 self.server.handler_error(ap, m, exc)
         self.server.flush(ap)
@@ -194,17 +199,17 @@ class VehicleLink(asyncio.DatagramProtocol):
             self.server.stats.send_errors += 1
 
 
-def _factory(link: VehicleLink) -> Callable[[], VehicleLink]:
-    return lambda: link
+def _factory(endpoint: VehicleChannel) -> Callable[[], VehicleChannel]:
+    return lambda: endpoint
 
 
 class FleetServer:
-    """All vehicle links of one world, and the clock that paces it."""
+    """All vehicle channels of one world, and the clock that paces it."""
 
     def __init__(
         self,
         world: World,
-        plan: LinkPlan,
+        plan: ChannelPlan,
         *,
         speed: float = 1.0,
         signing_key: bytes | None = None,
@@ -219,45 +224,45 @@ class FleetServer:
         self.signing_key = signing_key
         self.faults = faults or FaultConfig()
         self.log = log or world.log
-        self.links: list[list[VehicleLink]] = []
+        self.channels: list[list[VehicleChannel]] = []
         self.stats = FleetStats()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._handler_errors = 0
 
     # --- setup ---------------------------------------------------------------------------------
     async def open(self) -> None:
-        """Bind every link (raises OSError with the port when one cannot bind)."""
+        """Bind every channel (raises OSError with the port when one cannot bind)."""
         loop = asyncio.get_running_loop()
         self._loop = loop
         plan = self.plan
         first = self.world.cfg.first_instance
         for row, ap in enumerate(self.world.autopilots):
             instance = first + row
-            vehicle_links: list[VehicleLink] = []
-            endpoints: list[tuple[int, tuple[str, int], int]] = [
-                (0, (plan.gcs_host, plan.gcs_port), plan.gcs_local_port(instance))
+            vehicle_channels: list[VehicleChannel] = []
+            endpoints: list[tuple[Channel, tuple[str, int], int]] = [
+                (Channel.GCS, (plan.gcs_host, plan.gcs_port), plan.gcs_local_port(instance))
             ]
-            if plan.api_link_enabled(instance):
+            if plan.api_channel_enabled(instance):
                 endpoints.append(
-                    (1, (plan.api_host, plan.api_remote_port(instance)),
+                    (Channel.API, (plan.api_host, plan.api_remote_port(instance)),
                      plan.api_local_port(instance))
                 )
-            for link_index, remote, local_port in endpoints:
+            for channel, remote, local_port in endpoints:
                 signing = (
-                    SigningConfig(self.signing_key, link_id=link_index)
+                    SigningConfig(self.signing_key, link_id=int(channel))
                     if self.signing_key is not None
                     else None
                 )
                 faults = (
-                    LinkFaults(self.faults, ap.sysid, link_index)
+                    ChannelFaults(self.faults, ap.sysid, channel)
                     if self.faults.applies_to(ap.sysid)
                     else None
                 )
-                link = VehicleLink(self, ap, link_index=link_index, default_remote=remote,
-                                   signing=signing, faults=faults)
+                endpoint = VehicleChannel(self, ap, channel=channel, default_remote=remote,
+                                          signing=signing, faults=faults)
                 try:
                     await loop.create_datagram_endpoint(
-                        _factory(link), local_addr=(plan.bind_host, local_port)
+                        _factory(endpoint), local_addr=(plan.bind_host, local_port)
                     )
                 except OSError as exc:
                     self.close()
@@ -265,14 +270,14 @@ class FleetServer:
                         f"cannot bind {plan.bind_host}:{local_port} for sysid {ap.sysid}: "
                         f"{exc.strerror or exc}"
                     ) from None
-                vehicle_links.append(link)
-            self.links.append(vehicle_links)
+                vehicle_channels.append(endpoint)
+            self.channels.append(vehicle_channels)
 
     def close(self) -> None:
-        for vehicle_links in self.links:
-            for link in vehicle_links:
-                if link.transport is not None:
-                    link.transport.close()
+        for vehicle_channels in self.channels:
+            for endpoint in vehicle_channels:
+                if endpoint.transport is not None:
+                    endpoint.transport.close()
 
     def later(self, delay_wall_s_sim: float, fn: Callable[..., None], *args: Any) -> None:
         """Run fn after a simulated delay (converted to wall time by the speed)."""
@@ -284,25 +289,25 @@ class FleetServer:
 
     # --- output --------------------------------------------------------------------------------
     def flush(self, ap: Autopilot) -> None:
-        """Send what an autopilot queued, per link."""
+        """Send what an autopilot queued, per channel."""
         out = ap.outbox
         if not out:
             return
         ap.outbox = []
-        links = self.links[ap.row]
-        if len(links) == 1:
-            links[0].send_msgs([m for link, m in out if link in (ALL_LINKS, 0)])
+        channels = self.channels[ap.row]
+        if len(channels) == 1:
+            channels[0].send_msgs([m for ch, m in out if ch in (ALL_CHANNELS, Channel.GCS)])
             return
-        per_link: list[list[OutMsg]] = [[] for _ in links]
-        for link, m in out:
-            if link == ALL_LINKS:
-                for lst in per_link:
+        per_channel: list[list[OutMsg]] = [[] for _ in channels]
+        for ch, m in out:
+            if ch == ALL_CHANNELS:
+                for lst in per_channel:
                     lst.append(m)
-            elif 0 <= link < len(per_link):
-                per_link[link].append(m)
-        for vl, lst in zip(links, per_link, strict=True):
+            elif 0 <= ch < len(per_channel):
+                per_channel[ch].append(m)
+        for endpoint, lst in zip(channels, per_channel, strict=True):
             if lst:
-                vl.send_msgs(lst)
+                endpoint.send_msgs(lst)
 
     def flush_all(self) -> None:
         for ap in self.world.autopilots:
@@ -311,18 +316,18 @@ class FleetServer:
 
     # --- accounting ----------------------------------------------------------------------------
     def vehicle_rx_dropped(self, ap: Autopilot) -> int:
-        return sum(link.codec.rx.dropped for link in self.links[ap.row])
+        return sum(endpoint.codec.rx.dropped for endpoint in self.channels[ap.row])
 
     def rx_totals(self) -> RxCounters:
         total = RxCounters()
-        for vehicle_links in self.links:
-            for link in vehicle_links:
-                total.add(link.codec.rx)
+        for vehicle_channels in self.channels:
+            for endpoint in vehicle_channels:
+                total.add(endpoint.codec.rx)
         return total
 
     def fault_totals(self) -> tuple[int, int]:
         """Datagrams the injected faults (--loss, --duplicate) dropped and duplicated."""
-        faults = [link.faults for vl in self.links for link in vl if link.faults is not None]
+        faults = [e.faults for vc in self.channels for e in vc if e.faults is not None]
         return sum(f.dropped for f in faults), sum(f.duplicated for f in faults)
 
     def handler_error(self, ap: Autopilot, msg: Any, exc: Exception) -> None:

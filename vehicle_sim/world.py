@@ -64,7 +64,7 @@ class WorldConfig:
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     control_rate_hz: float = 50.0
     unix_epoch_at_start_s: float = 1.7e9
-    link_count: int = 2
+    channel_count: int = 2
 
     def __post_init__(self) -> None:
         if self.first_instance < 0:
@@ -142,7 +142,7 @@ class World:
                     boot_pos_ned_m=(float(pos0[k, 0]), float(pos0[k, 1]), 0.0),
                     home_geodetic=(float(geo0[k, 0]), float(geo0[k, 1]), float(geo0[k, 2])),
                     unix_epoch_at_start_s=cfg.unix_epoch_at_start_s,
-                    link_count=cfg.link_count,
+                    channel_count=cfg.channel_count,
                     control_rate_hz=cfg.control_rate_hz,
                     latch=cfg.latches,
                 ),

@@ -19,7 +19,7 @@ VEL_XY_POS_Z = 3555  # PX4 accepts it; ArduCopter drops every group
 
 
 def make() -> LoopbackGcs:
-    cfg = WorldConfig(personality=AutopilotKind.ARDUPILOT, link_count=1)
+    cfg = WorldConfig(personality=AutopilotKind.ARDUPILOT, channel_count=1)
     return LoopbackGcs(World(np.array([[0.0, 0.0]]), cfg, log=lambda _t: None))
 
 

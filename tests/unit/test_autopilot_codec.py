@@ -11,26 +11,26 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.streams import STREAMABLE
-from vehicle_sim.codec import LinkCodec, OutMsg, SigningConfig
+from vehicle_sim.codec import ChannelCodec, OutMsg, SigningConfig
 from vehicle_sim.world import World, WorldConfig
 
 KEY = bytes(range(32))
 
 
 def telemetry_messages() -> list[OutMsg]:
-    w = World(np.array([[3.0, 4.0]]), WorldConfig(link_count=1), log=lambda _t: None)
+    w = World(np.array([[3.0, 4.0]]), WorldConfig(channel_count=1), log=lambda _t: None)
     ap = w.autopilots[0]
     w.tick()
     msgs = [ap._build(m) for m in sorted(STREAMABLE)] + [ap._autopilot_version()]
     ap.statustext(mavlink.MAV_SEVERITY_INFO, "hello")
     ap.outbox.append((0, OutMsg(mavlink.MAVLink_command_ack_message, 400, 0, 0, 0, 255, 190)))
     ap.outbox.append((0, ap._param_value(0)))
-    return msgs + [m for _link, m in ap.outbox]
+    return msgs + [m for _channel, m in ap.outbox]
 
 
 @pytest.mark.parametrize("msg", telemetry_messages(), ids=lambda m: m.cls.msgname)
 def test_lean_frame_equals_pymavlink(msg: OutMsg) -> None:
-    codec = LinkCodec(7, 1)
+    codec = ChannelCodec(7, 1)
     mav = mavlink.MAVLink(None, 7, 1)
     for seq in (0, 1, 255):
         codec.seq = seq
@@ -39,11 +39,11 @@ def test_lean_frame_equals_pymavlink(msg: OutMsg) -> None:
 
 
 def test_frames_share_datagrams_up_to_the_limit() -> None:
-    codec = LinkCodec(1, 1)
+    codec = ChannelCodec(1, 1)
     msgs = [OutMsg(mavlink.MAVLink_heartbeat_message, 2, 12, 1, 0, 3, 3)] * 200
     grams = codec.encode_datagrams(msgs)
     assert len(grams) > 1 and all(len(g) <= 1400 for g in grams)
-    parser = LinkCodec(255, 190)
+    parser = ChannelCodec(255, 190)
     assert sum(len(parser.parse_datagram(g)) for g in grams) == 200
 
 
@@ -53,7 +53,8 @@ def client_frame(msg: object, signing_key: bytes | None = None) -> bytes:
         mav.signing.secret_key = signing_key
         mav.signing.sign_outgoing = True
         mav.signing.link_id = 1
-        mav.signing.timestamp = LinkCodec(1, 1, SigningConfig(signing_key))._mav.signing.timestamp
+        vehicle = ChannelCodec(1, 1, SigningConfig(signing_key))
+        mav.signing.timestamp = vehicle._mav.signing.timestamp
     return bytes(msg.pack(mav))  # type: ignore[attr-defined]
 
 
@@ -62,7 +63,7 @@ def hb() -> object:
 
 
 def test_parser_counts_each_kind_of_bad_input() -> None:
-    codec = LinkCodec(1, 1)
+    codec = ChannelCodec(1, 1)
     good = client_frame(hb())
     assert len(codec.parse_datagram(good)) == 1
     bad_crc = bytearray(good)
@@ -89,9 +90,9 @@ def test_parser_counts_each_kind_of_bad_input() -> None:
     assert rx.messages == 2
 
 
-def test_random_bytes_yield_nothing_every_drop_has_a_reason_and_the_link_recovers() -> None:
+def test_random_bytes_yield_nothing_every_drop_has_a_reason_and_the_channel_recovers() -> None:
     rng = random.Random(3)
-    codec = LinkCodec(1, 1)
+    codec = ChannelCodec(1, 1)
     good = client_frame(hb())
     rx = codec.rx
     for _ in range(3000):
@@ -116,7 +117,7 @@ def test_random_bytes_yield_nothing_every_drop_has_a_reason_and_the_link_recover
 
 
 def test_signing_drops_unsigned_and_wrongly_signed_frames() -> None:
-    codec = LinkCodec(1, 1, SigningConfig(KEY))
+    codec = ChannelCodec(1, 1, SigningConfig(KEY))
     assert codec.parse_datagram(client_frame(hb())) == []
     assert codec.parse_datagram(client_frame(hb(), bytes(32))) == []
     assert len(codec.parse_datagram(client_frame(hb(), KEY))) == 1
@@ -127,7 +128,7 @@ def test_signing_drops_unsigned_and_wrongly_signed_frames() -> None:
 
 
 def test_nan_fields_encode_and_decode_back() -> None:
-    codec = LinkCodec(1, 1)
+    codec = ChannelCodec(1, 1)
     m = OutMsg(mavlink.MAVLink_attitude_message, 1234, math.nan, 0.5, math.nan, -1.25, 0.0, 2.0)
     frame = codec.encode(m)
     assert frame == m.to_message().pack(mavlink.MAVLink(None, 1, 1))

@@ -28,7 +28,7 @@ AUTO = mavutil.PX4_CUSTOM_MAIN_MODE_AUTO
 
 def make(n: int = 1, **cfg: object) -> LoopbackGcs:
     start = np.array([[10.0 * k, 0.0] for k in range(n)])
-    return LoopbackGcs(World(start, WorldConfig(link_count=1, **cfg), log=lambda _t: None))
+    return LoopbackGcs(World(start, WorldConfig(channel_count=1, **cfg), log=lambda _t: None))
 
 
 def airborne(g: LoopbackGcs, sysid: int = 1, alt: float = 2.5) -> None:

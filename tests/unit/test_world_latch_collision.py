@@ -21,7 +21,7 @@ OFFBOARD = 6
 
 def make(start: list[list[float]], **cfg: object) -> tuple[LoopbackGcs, list[str]]:
     log: list[str] = []
-    world = World(np.array(start), WorldConfig(link_count=1, **cfg), log=log.append)
+    world = World(np.array(start), WorldConfig(channel_count=1, **cfg), log=log.append)
     return LoopbackGcs(world), log
 
 

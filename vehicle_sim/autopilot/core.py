@@ -1,9 +1,9 @@
 """One simulated autopilot: a sans-I/O state machine (MAVLink messages in, messages out).
 
-`handle(msg, link, t_s)` takes one decoded pymavlink message that arrived on a link (0 = GCS
-link, 1 = offboard-API link); `step(t_s, state)` runs the flight logic and the telemetry
+`handle(msg, channel, t_s)` takes one decoded pymavlink message that arrived on a channel
+(`Channel.GCS` or `Channel.API`); `step(t_s, state)` runs the flight logic and the telemetry
 streams at the world's simulated time. Outgoing messages are queued in `outbox` as
-(link, OutMsg) pairs, link ALL_LINKS for every link; the I/O adapter drains it. What the
+(channel, OutMsg) pairs, channel ALL_CHANNELS for every channel; the I/O adapter drains it. What the
 vehicle asks its motors and loops to do is left in `control`, which the world feeds to the
 vehicle model. Nothing here touches a socket or a clock.
 
@@ -27,12 +27,10 @@ from linkwire.modes import AutopilotKind, CopterMode, PX4Mode
 from vehicle_sim.autopilot.modes import COPTER_ARMABLE, COPTER_NAV, PX4_MANUAL_MODES, PX4_NAV, Nav
 from vehicle_sim.autopilot.params import ParamStore
 from vehicle_sim.autopilot.setpoint import Setpoint, SetpointError, parse_local_ned
-from vehicle_sim.autopilot.streams import DATA_STREAM_GROUPS, STREAMABLE, LinkStreams
+from vehicle_sim.autopilot.streams import DATA_STREAM_GROUPS, STREAMABLE, ChannelStreams
+from vehicle_sim.channels import ALL_CHANNELS
 from vehicle_sim.codec import OutMsg
 
-ALL_LINKS = -1
-GCS_LINK = 0
-API_LINK = 1
 #: Control rate of the autopilot's outer loops (and the finest telemetry interval).
 CONTROL_RATE_HZ = 50.0
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces arming/disarming (MAVLink convention).
@@ -124,7 +122,7 @@ class Command:
     params: tuple[float, float, float, float, float, float, float]
     src_system: int
     src_component: int
-    link: int
+    channel: int
     is_int: bool = False
 
 
@@ -136,7 +134,7 @@ class AutopilotConfig:
     boot_pos_ned_m: tuple[float, float, float]
     home_geodetic: tuple[float, float, float]  # lat deg, lon deg, alt m AMSL (boot position)
     unix_epoch_at_start_s: float = 1.7e9
-    link_count: int = 2
+    channel_count: int = 2
     control_rate_hz: float = CONTROL_RATE_HZ
     latch: bool = True  # False: no latch, its command UNSUPPORTED (as on a stock PX4)
 
@@ -157,10 +155,10 @@ class Autopilot:
             config.personality, config.sysid, world.model_param, world.set_model_param
         )
         dt = 1.0 / config.control_rate_hz
-        self.streams = [LinkStreams(dt) for _ in range(config.link_count)]
+        self.streams = [ChannelStreams(dt) for _ in range(config.channel_count)]
         if not config.latch:  # no latch, no LATCH report
-            for link in self.streams:
-                link.set_interval(mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT, 0.0, 0.0)
+            for streams in self.streams:
+                streams.set_interval(mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT, 0.0, 0.0)
         self.boot = config.boot_pos_ned_m
         self.home_geodetic = config.home_geodetic
         self.home_ned_m = config.boot_pos_ned_m
@@ -246,14 +244,14 @@ class Autopilot:
     # ==========================================================================================
     # Inputs
     # ==========================================================================================
-    def handle(self, msg: Any, link: int, t_s: float) -> None:
-        """Process one message received on a link."""
+    def handle(self, msg: Any, channel: int, t_s: float) -> None:
+        """Process one message received on a channel."""
         self.t_s = t_s
         handler = self._handlers.get(msg.get_type())
         if handler is None:
             self.ignored_messages += 1
             return
-        handler(msg, link)
+        handler(msg, channel)
 
     def _for_me(self, target_system: int, target_component: int) -> bool:
         return target_system in (0, self.sysid) and target_component in (
@@ -261,26 +259,26 @@ class Autopilot:
             mavlink.MAV_COMP_ID_AUTOPILOT1,
         )
 
-    def _on_heartbeat(self, msg: Any, link: int) -> None:
+    def _on_heartbeat(self, msg: Any, channel: int) -> None:
         pass  # a ground station's presence; no data-link-loss failsafe is simulated
 
     # --- commands ------------------------------------------------------------------------------
-    def _on_command_long(self, msg: Any, link: int) -> None:
+    def _on_command_long(self, msg: Any, channel: int) -> None:
         if not self._for_me(msg.target_system, msg.target_component):
             return
         params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
                   msg.param7)
         self._run_command(
-            Command(msg.command, params, msg.get_srcSystem(), msg.get_srcComponent(), link)
+            Command(msg.command, params, msg.get_srcSystem(), msg.get_srcComponent(), channel)
         )
 
-    def _on_command_int(self, msg: Any, link: int) -> None:
+    def _on_command_int(self, msg: Any, channel: int) -> None:
         if not self._for_me(msg.target_system, msg.target_component):
             return
         params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7,
                   msg.z)
         self._run_command(
-            Command(msg.command, params, msg.get_srcSystem(), msg.get_srcComponent(), link,
+            Command(msg.command, params, msg.get_srcSystem(), msg.get_srcComponent(), channel,
                     is_int=True)
         )
 
@@ -292,11 +290,11 @@ class Autopilot:
         else:
             result = handler(cmd)
         self._send(
-            cmd.link,
+            cmd.channel,
             OutMsg(mavlink.MAVLink_command_ack_message, cmd.command, int(result), 0, 0,
                    cmd.src_system, cmd.src_component),
         )
-        self._flush_requested(cmd.link)
+        self._flush_requested(cmd.channel)
 
     def _cmd_arm_disarm(self, cmd: Command) -> Result:
         p1, p2 = cmd.params[0], cmd.params[1]
@@ -403,7 +401,7 @@ class Autopilot:
             return Result.DENIED if self.px4 else Result.FAILED
         return self._request_mode(mode)
 
-    def _on_set_mode(self, msg: Any, link: int) -> None:
+    def _on_set_mode(self, msg: Any, channel: int) -> None:
         if msg.target_system != self.sysid:
             return
         if not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -512,7 +510,7 @@ class Autopilot:
             interval = -1.0
         else:
             interval = interval_us * 1e-6
-        self._streams(cmd.link).set_interval(mid, interval, self.t_s)
+        self._streams(cmd.channel).set_interval(mid, interval, self.t_s)
         return Result.ACCEPTED
 
     def _cmd_get_message_interval(self, cmd: Command) -> Result:
@@ -522,8 +520,8 @@ class Autopilot:
         mid = int(msg_id)
         if mid not in STREAMABLE:
             return Result.UNSUPPORTED
-        self._send(cmd.link, OutMsg(mavlink.MAVLink_message_interval_message, mid,
-                                    self._streams(cmd.link).interval_us(mid)))
+        self._send(cmd.channel, OutMsg(mavlink.MAVLink_message_interval_message, mid,
+                                    self._streams(cmd.channel).interval_us(mid)))
         return Result.ACCEPTED
 
     def _cmd_request_message(self, cmd: Command) -> Result:
@@ -532,30 +530,30 @@ class Autopilot:
             return Result.DENIED
         mid = int(msg_id)
         if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            self._requested.append((cmd.link, self._autopilot_version()))
+            self._requested.append((cmd.channel, self._autopilot_version()))
             return Result.ACCEPTED
         if mid in STREAMABLE:
-            self._requested.append((cmd.link, self._build(mid)))
+            self._requested.append((cmd.channel, self._build(mid)))
             return Result.ACCEPTED
         return Result.UNSUPPORTED
 
     def _cmd_get_home_position(self, cmd: Command) -> Result:
         self._requested.append(
-            (cmd.link, self._build(mavlink.MAVLINK_MSG_ID_HOME_POSITION))
+            (cmd.channel, self._build(mavlink.MAVLINK_MSG_ID_HOME_POSITION))
         )
         return Result.ACCEPTED
 
     def _cmd_request_capabilities(self, cmd: Command) -> Result:
-        self._requested.append((cmd.link, self._autopilot_version()))
+        self._requested.append((cmd.channel, self._autopilot_version()))
         return Result.ACCEPTED
 
-    def _flush_requested(self, link: int) -> None:
+    def _flush_requested(self, channel: int) -> None:
         """Messages a command asked for go out after its COMMAND_ACK (as PX4 does)."""
         if self._requested:
             self.outbox.extend(self._requested)
             self._requested = []
 
-    def _on_request_data_stream(self, msg: Any, link: int) -> None:
+    def _on_request_data_stream(self, msg: Any, channel: int) -> None:
         if msg.target_system not in (0, self.sysid):
             return
         rate = msg.req_message_rate
@@ -564,7 +562,7 @@ class Autopilot:
             if msg.req_stream_id == mavlink.MAV_DATA_STREAM_ALL
             else [msg.req_stream_id]
         )
-        streams = self._streams(link)
+        streams = self._streams(channel)
         for g in groups:
             for mid in DATA_STREAM_GROUPS.get(g, ()):
                 if not msg.start_stop or rate <= 0:
@@ -572,19 +570,19 @@ class Autopilot:
                 else:
                     streams.set_interval(mid, 1.0 / rate, self.t_s)
 
-    def _streams(self, link: int) -> LinkStreams:
-        return self.streams[link if 0 <= link < len(self.streams) else 0]
+    def _streams(self, channel: int) -> ChannelStreams:
+        return self.streams[channel if 0 <= channel < len(self.streams) else 0]
 
     # --- time sync, ping -----------------------------------------------------------------------
-    def _on_timesync(self, msg: Any, link: int) -> None:
+    def _on_timesync(self, msg: Any, channel: int) -> None:
         if msg.tc1 != 0:
             return
-        self._send(link, OutMsg(mavlink.MAVLink_timesync_message, self._time_ns(), msg.ts1))
+        self._send(channel, OutMsg(mavlink.MAVLink_timesync_message, self._time_ns(), msg.ts1))
 
-    def _on_ping(self, msg: Any, link: int) -> None:
+    def _on_ping(self, msg: Any, channel: int) -> None:
         if msg.target_system != 0:
             return
-        self._send(link, OutMsg(mavlink.MAVLink_ping_message, msg.time_usec, msg.seq,
+        self._send(channel, OutMsg(mavlink.MAVLink_ping_message, msg.time_usec, msg.seq,
                                 msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _time_ns(self) -> int:
@@ -597,13 +595,13 @@ class Autopilot:
         return OutMsg(mavlink.MAVLink_param_value_message, spec.name.encode("ascii"), value,
                       spec.param_type, len(self.params), index)
 
-    def _on_param_request_list(self, msg: Any, link: int) -> None:
+    def _on_param_request_list(self, msg: Any, channel: int) -> None:
         if not self._for_me(msg.target_system, msg.target_component):
             return
         for i in range(len(self.params)):
-            self._send(link, self._param_value(i))
+            self._send(channel, self._param_value(i))
 
-    def _on_param_request_read(self, msg: Any, link: int) -> None:
+    def _on_param_request_read(self, msg: Any, channel: int) -> None:
         if not self._for_me(msg.target_system, msg.target_component):
             return
         index = msg.param_index
@@ -616,9 +614,9 @@ class Autopilot:
         if not 0 <= index < len(self.params):
             self.ignored_messages += 1
             return
-        self._send(link, self._param_value(index))
+        self._send(channel, self._param_value(index))
 
-    def _on_param_set(self, msg: Any, link: int) -> None:
+    def _on_param_set(self, msg: Any, channel: int) -> None:
         if not self._for_me(msg.target_system, msg.target_component):
             return
         name = _param_name(msg.param_id)
@@ -631,12 +629,12 @@ class Autopilot:
         index = self.params.index(name)
         if error is not None:
             self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Param set refused: {error}")
-            self._send(link, self._param_value(index))
+            self._send(channel, self._param_value(index))
             return
-        self._send(ALL_LINKS, self._param_value(index))
+        self._send(ALL_CHANNELS, self._param_value(index))
 
     # --- setpoints -----------------------------------------------------------------------------
-    def _on_set_position_target_local_ned(self, msg: Any, link: int) -> None:
+    def _on_set_position_target_local_ned(self, msg: Any, channel: int) -> None:
         if not self._for_me(msg.target_system, msg.target_component):
             return
         if not self.px4 and self.mode is not CopterMode.GUIDED:
@@ -1023,28 +1021,28 @@ class Autopilot:
     # ==========================================================================================
     # Outputs
     # ==========================================================================================
-    def _send(self, link: int, msg: OutMsg) -> None:
-        self.outbox.append((link, msg))
+    def _send(self, channel: int, msg: OutMsg) -> None:
+        self.outbox.append((channel, msg))
 
     def statustext(self, severity: int, text: str) -> None:
-        """A STATUSTEXT on every link (at most 50 characters, as MAVLink allows)."""
+        """A STATUSTEXT on every channel (at most 50 characters, as MAVLink allows)."""
         raw = text.encode("ascii", "replace")[:50]
-        self._send(ALL_LINKS, OutMsg(mavlink.MAVLink_statustext_message, severity, raw, 0, 0))
+        self._send(ALL_CHANNELS, OutMsg(mavlink.MAVLink_statustext_message, severity, raw, 0, 0))
 
     def _emit_now(self, msg_id: int) -> None:
-        self._send(ALL_LINKS, self._build(msg_id))
+        self._send(ALL_CHANNELS, self._build(msg_id))
 
     def _telemetry(self, t_s: float) -> None:
         cache = self._tick_cache
         cache.clear()
-        for link, streams in enumerate(self.streams):
+        for channel, streams in enumerate(self.streams):
             if t_s + 1e-9 < streams.earliest_s:
                 continue
             for mid in streams.due(t_s):
                 m = cache.get(mid)
                 if m is None:
                     m = cache[mid] = self._build(mid)
-                self.outbox.append((link, m))
+                self.outbox.append((channel, m))
 
     def base_mode(self) -> int:
         flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED

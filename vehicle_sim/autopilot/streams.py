@@ -1,7 +1,7 @@
-"""Telemetry stream scheduling per link: which message is due when, in simulated time.
+"""Telemetry stream scheduling per channel: which message is due when, in simulated time.
 
-Each link has its own interval per message id (MAV_CMD_SET_MESSAGE_INTERVAL applies to the
-link it came on, as on PX4). Streams are phase-aligned to multiples of their interval, so all
+Each channel has its own interval per message id (MAV_CMD_SET_MESSAGE_INTERVAL applies to the
+channel it came on, as on PX4). Streams are phase-aligned to multiples of their interval, so all
 10 Hz messages of a vehicle fall due in the same tick and leave in one datagram.
 """
 
@@ -11,7 +11,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-#: Default stream intervals (s) of a link, per message id.
+#: Default stream intervals (s) of a channel, per message id.
 DEFAULT_INTERVALS_S: dict[int, float] = {
     mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
@@ -57,8 +57,8 @@ DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
 }
 
 
-class LinkStreams:
-    """The stream intervals and due times of one link."""
+class ChannelStreams:
+    """The stream intervals and due times of one channel."""
 
     def __init__(self, min_interval_s: float) -> None:
         self.min_interval_s = min_interval_s

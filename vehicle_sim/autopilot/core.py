@@ -83,8 +83,6 @@ class WorldAccess(Protocol):
     def latch_command(self, row: int, mate_sysid: int,
                       action: LatchAction) -> tuple[bool, str]: ...
 
-    def latch_leader_sysid(self, row: int) -> int: ...
-
     def geodetic(self, row: int) -> tuple[float, float, float]: ...
 
     def model_param(self, field_name: str) -> float: ...
@@ -166,7 +164,6 @@ class Autopilot:
         self.mode: PX4Mode | CopterMode = PX4Mode.HOLD if self.px4 else CopterMode.STABILIZE
         self.nav = self._nav_of(self.mode)
         self.armed = False
-        self.armed_at_s = 0.0
         self.landed = True
         self.took_off_since_arming = False
         self.ground_since_s: float | None = None
@@ -178,15 +175,10 @@ class Autopilot:
         self.takeoff_down_m = 0.0
         self.rtl_phase = 0
         self.setpoint: Setpoint | None = None
-        self.setpoint_count = 0
         self.setpoint_rejects = 0
-        self.setpoint_clamps = 0
         self.last_setpoint_s = -math.inf
-        self.stream_start_s = -math.inf
-        self.guided_stopped = False
         self.battery_pct = 100.0
         self.latch_leader = self.sysid
-        self.collisions = 0
         self.comm_errors = 0  # set by the I/O adapter: datagrams/frames dropped on receive
         self.t_s = 0.0
         self.state = VehicleState(list(self.boot), [0.0, 0.0, 0.0], [0.0] * 3, [0.0] * 3, True)
@@ -221,8 +213,6 @@ class Autopilot:
         }
         if not config.latch:
             del self._commands[MAV_CMD_LATCH]
-        self.ignored_messages = 0
-        self.commands_unsupported = 0
         self._requested: list[tuple[int, OutMsg]] = []
         M = mavlink
         self._builders: dict[int, Callable[[], OutMsg]] = {
@@ -248,10 +238,8 @@ class Autopilot:
         """Process one message received on a channel."""
         self.t_s = t_s
         handler = self._handlers.get(msg.get_type())
-        if handler is None:
-            self.ignored_messages += 1
-            return
-        handler(msg, channel)
+        if handler is not None:
+            handler(msg, channel)
 
     def _for_me(self, target_system: int, target_component: int) -> bool:
         return target_system in (0, self.sysid) and target_component in (
@@ -284,17 +272,13 @@ class Autopilot:
 
     def _run_command(self, cmd: Command) -> None:
         handler = self._commands.get(cmd.command)
-        if handler is None:
-            self.commands_unsupported += 1
-            result = Result.UNSUPPORTED
-        else:
-            result = handler(cmd)
+        result = Result.UNSUPPORTED if handler is None else handler(cmd)
         self._send(
             cmd.channel,
             OutMsg(mavlink.MAVLink_command_ack_message, cmd.command, int(result), 0, 0,
                    cmd.src_system, cmd.src_component),
         )
-        self._flush_requested(cmd.channel)
+        self._flush_requested()
 
     def _cmd_arm_disarm(self, cmd: Command) -> Result:
         p1, p2 = cmd.params[0], cmd.params[1]
@@ -313,7 +297,6 @@ class Autopilot:
             self.statustext(mavlink.MAV_SEVERITY_CRITICAL, reason)
             return Result.DENIED if self.px4 else Result.FAILED
         self.armed = True
-        self.armed_at_s = self.t_s
         self.took_off_since_arming = False
         self.ground_since_s = self.t_s
         self.terminated = False
@@ -441,7 +424,6 @@ class Autopilot:
         nav = self._nav_of(mode)
         if nav is Nav.GUIDED:
             self.setpoint = None
-            self.guided_stopped = True
         self.nav = nav
         self._enter_nav(nav)
         if changed:
@@ -547,7 +529,7 @@ class Autopilot:
         self._requested.append((cmd.channel, self._autopilot_version()))
         return Result.ACCEPTED
 
-    def _flush_requested(self, channel: int) -> None:
+    def _flush_requested(self) -> None:
         """Messages a command asked for go out after its COMMAND_ACK (as PX4 does)."""
         if self._requested:
             self.outbox.extend(self._requested)
@@ -608,11 +590,9 @@ class Autopilot:
         if index < 0:
             name = _param_name(msg.param_id)
             if self.params.spec(name) is None:
-                self.ignored_messages += 1
                 return
             index = self.params.index(name)
         if not 0 <= index < len(self.params):
-            self.ignored_messages += 1
             return
         self._send(channel, self._param_value(index))
 
@@ -622,7 +602,6 @@ class Autopilot:
         name = _param_name(msg.param_id)
         spec = self.params.spec(name)
         if spec is None:
-            self.ignored_messages += 1
             return
         value = self.params.decode_value(spec, msg.param_value, msg.param_type)
         error = self.params.set(name, value)
@@ -638,7 +617,6 @@ class Autopilot:
         if not self._for_me(msg.target_system, msg.target_component):
             return
         if not self.px4 and self.mode is not CopterMode.GUIDED:
-            self.ignored_messages += 1
             return  # ArduCopter takes setpoints in GUIDED only
         s = self.state
         local = (s.pos_ned_m[0] - self.boot[0], s.pos_ned_m[1] - self.boot[1],
@@ -654,18 +632,10 @@ class Autopilot:
             self.setpoint_rejects += 1
             if not self.px4:  # ArduCopter: an unusable target stops the vehicle
                 self.setpoint = None
-                self.guided_stopped = True
                 self._enter_nav(Nav.GUIDED)
             return
-        if sp.clamped:
-            self.setpoint_clamps += 1
-        if self.t_s - self.last_setpoint_s > OFFBOARD_MIN_RATE_GAP_S:
-            self.stream_start_s = self.t_s
         self.last_setpoint_s = self.t_s
         self.setpoint = sp
-        self.setpoint_count += 1
-        if not self.px4:
-            self.guided_stopped = False
 
     def _offboard_signal_ok(self) -> bool:
         """PX4's offboard signal check: a setpoint within COM_OF_LOSS_T (and, here, within the
@@ -683,7 +653,6 @@ class Autopilot:
         self._emit_now(mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT)
 
     def on_collision(self, other_sysid: int, distance_m: float, stop: bool) -> None:
-        self.collisions += 1
         self.statustext(mavlink.MAV_SEVERITY_CRITICAL,
                         f"Collision with vehicle {other_sysid} at {distance_m:.2f} m")
         if stop:
@@ -706,9 +675,6 @@ class Autopilot:
         self._telemetry(t_s)
 
     # --- landed state --------------------------------------------------------------------------
-    def altitude_above_ground_m(self) -> float:
-        return -self.state.pos_ned_m[2]
-
     def _update_landed(self, t_s: float, s: VehicleState) -> None:
         if not self.armed:
             self.landed = s.on_ground or (self.landed and -s.pos_ned_m[2] < AIRBORNE_ALT_M)
@@ -775,9 +741,7 @@ class Autopilot:
                 sp.has_velocity_or_accel
                 and sp.pos_ne_m is None
                 and t_s - self.last_setpoint_s > self.params.get("GUID_TIMEOUT")
-                and not self.guided_stopped
             ):
-                self.guided_stopped = True
                 self.setpoint = None
                 self._enter_nav(Nav.GUIDED)
 
@@ -922,7 +886,6 @@ class Autopilot:
             else:
                 self.nav = Nav.GUIDED
                 self.setpoint = None
-                self.guided_stopped = True
 
     def _fly_land(self, s: VehicleState) -> None:
         if self.hold_ne_m is None:

@@ -44,46 +44,32 @@ from gcs.link.tlog import TlogWriter
 from gcs.link.transport import Address, VehicleKey
 from gcs.link.urls import Endpoint, LinkMode
 from gcs.mission import EventKind, LinkingController, MissionEvent
-from gcs.mission.controller import TickSample
+from gcs.mission.controller import TickOutput, TickSample
 from gcs.mission.verdict import judge, judge_run
 from gcs.station.autopilots import offboard_mode
 from gcs.station.commands import CommandError
 from gcs.station.frame import CommonFrame
 from gcs.station.latches import LatchCoordinator
+from gcs.station.setpoints import Setpoints
 from gcs.station.station import Station
 from gcs.station.vehicles import GPS_3D_FIX, VehicleTable, VehicleTrack
+from gcs.station.watchdogs import FailsafePolicy, StationWatch, VehicleWatch
 from linkwire.latch import LatchAction
 from linkwire.modes import AutopilotKind
 
-#: ArduCopter's climb-rate loop from the altitude error (it rejects "velocity xy + position z").
-ARDUPILOT_ALT_GAIN_1_S = 1.0
-ARDUPILOT_MAX_VD_M_S = 1.5
+__all__ = ["Edge", "FailsafePolicy", "MissionError", "MissionRunner", "RunConfig", "RunResult",
+           "StationState", "install_signal_handlers", "run_mission"]
+
 ORIGIN_SAMPLES = 10
 HOME_POSITION_ID = mavlink.MAVLINK_MSG_ID_HOME_POSITION
 #: After the last link, how long (simulated s) to wait for the vehicles' LATCH reports.
 LATCH_REPORT_WAIT_S = 0.5
-#: A guidance tick later than this (wall s, or 5 periods if longer) means the station's own
-#: loop stalled (a paused process, a swapped machine): silence before it is not the vehicles'.
-STATION_STALL_WALL_S = 0.25
-#: How long (simulated s) a re-engage try waits for the heartbeat to show OFFBOARD/GUIDED.
-REENGAGE_WAIT_S = 2.0
-#: A lost vehicle heard again gets this long (simulated s) to look healthy before the
-#: station says why it does not rejoin.
-REJOIN_SETTLE_S = 2.0
 #: How long (simulated s) the end waits for every heartbeat to show HOLD.
 END_CONFIRM_S = 3.0
 #: A vehicle's own collision report (link-sim's STATUSTEXT).
 COLLISION_TEXT = re.compile(r"Collision with vehicle (\d+) at ([0-9.]+) m")
 #: Two reports of one pair within this many simulated seconds are one collision.
 COLLISION_DEDUP_S = 1.0
-
-
-class FailsafePolicy(enum.Enum):
-    """What the station does when a vehicle leaves offboard control mid-mission."""
-
-    REENGAGE = "reengage"  # stream setpoints, switch back; drop it after `failsafe_tries`
-    DROP = "drop"  # take it out of the mission at once (its mate pairs again)
-    ABORT = "abort"  # end the mission: HOLD for everyone, a failed verdict
 
 
 def _first_ten(items: Iterable[str]) -> str:
@@ -193,22 +179,16 @@ class MissionRunner:
         self.missed_ticks = 0
         #: The latch counts (gcs.station.latches): physical, virtual, refused, unengaged.
         self.latches = {"physical": 0, "virtual": 0, "refused": 0, "unengaged": 0}
-        self._held: set[int] = set()
         self._warned_behind = False
-        self._back_reported: set[int] = set()
-        #: Vehicles out of the mission, and why (lost, failsafe, rebooted ...).
-        self.left_mission: dict[int, str] = {}
         self._stream_problems: dict[int, str] = {}
-        self._reboots_at_start: dict[int, int] = {}
-        self._reengaging: dict[int, asyncio.Task[None]] = {}
-        self._rejoin_pending: set[int] = set()
-        self._back_since: dict[int, float] = {}
-        self.failsafes = 0
-        self._grace_from_s = -math.inf  # silence before this (a stall) does not count
-        self._last_tick_wall: float | None = None
-        self._stall_resumed_wall = -math.inf
-        self._fleet_silent = False  # no mission vehicle heard (see _watch_fleet_silence)
-        self.stalls: list[dict[str, float]] = []
+        #: The watchdogs (gcs.station.watchdogs): the station's loop and the fleet's silence,
+        #: each vehicle's link, failsafe and way back.
+        self.station_watch = StationWatch(cfg, station, self, self.say)
+        self.fleet_watch = VehicleWatch(cfg, station, self.station_watch, self)
+        self.setpoints: Setpoints | None = None  # from preflight on (the common frame)
+        self._next_tick_s = 0.0
+        self._next_progress_s = 0.0
+        self._last_pos: NDArray[np.float64] = np.empty((0, 2))
         self.end_unconfirmed: list[int] = []
         self.collisions_reported = 0
         self.docking_contacts = 0  # reported contacts between vehicles meant to meet
@@ -220,9 +200,9 @@ class MissionRunner:
 
     # --- events ---------------------------------------------------------------------------
     def emit(self, kind: EventKind, **details: Any) -> None:
-        self._record(MissionEvent(self.station.clock.now_s(), kind, details))
+        self.record(MissionEvent(self.station.clock.now_s(), kind, details))
 
-    def _record(self, event: MissionEvent) -> None:
+    def record(self, event: MissionEvent) -> None:
         self.events.append(event)
         for listener in self.listeners:
             listener(event)
@@ -291,7 +271,8 @@ class MissionRunner:
                 pos = [round(float(x), 3) for x in self._common_ned(t)]
                 f = t.local_fix
                 vel = [round(f.vn_m_s, 3), round(f.ve_m_s, 3), round(f.vd_m_s, 3)]
-            link = "lost" if t.lost else ("held" if t.vehicle_id in self._held else "ok")
+            link = "lost" if t.lost else ("held" if t.vehicle_id in self.fleet_watch.held
+                                          else "ok")
             vehicles.append({
                 "id": t.vehicle_id, "sysid": t.sysid, "network": t.key[0],
                 "autopilot": t.autopilot.value if t.autopilot else None,
@@ -436,6 +417,7 @@ class MissionRunner:
         reference = self.fleet[0].home
         assert reference is not None
         self.frame = CommonFrame(reference)
+        self.setpoints = Setpoints(self.station, self.frame, cfg.altitude_m)
         for _ in range(ORIGIN_SAMPLES):
             for t in self.fleet:
                 assert t.global_fix is not None and t.local_fix is not None
@@ -477,9 +459,14 @@ class MissionRunner:
         return f"{t.name}: {', '.join(why)}" if why else None
 
     # --- take-off and offboard --------------------------------------------------------------
+    @property
+    def steer(self) -> Setpoints:
+        """The setpoints to the vehicles (there are none before preflight fixed the frame)."""
+        assert self.setpoints is not None, "no setpoints before preflight"
+        return self.setpoints
+
     def _common_ned(self, t: VehicleTrack) -> NDArray[np.float64]:
-        assert self.frame is not None and t.local_fix is not None
-        return self.frame.to_common(t.vehicle_id, t.local_fix)
+        return self.steer.common_ned(t)
 
     async def take_off(self) -> None:
         cfg, st, clock = self.cfg, self.station, self.station.clock
@@ -554,20 +541,8 @@ class MissionRunner:
                 self._send_hold_setpoint(t)
             await self.station.clock.sleep(1.0 / self.cfg.rate_hz)
 
-    def _target_local_down(self, t: VehicleTrack) -> float:
-        assert self.frame is not None
-        return self.frame.local_down_for(t.vehicle_id, -self.cfg.altitude_m)
-
-    def _send_velocity(self, t: VehicleTrack, vel_ne: tuple[float, float]) -> None:
-        z_target = self._target_local_down(t)
-        vd = 0.0
-        if t.autopilot is AutopilotKind.ARDUPILOT and t.local_fix is not None:
-            vd = float(np.clip(ARDUPILOT_ALT_GAIN_1_S * (z_target - t.local_fix.down_m),
-                               -ARDUPILOT_MAX_VD_M_S, ARDUPILOT_MAX_VD_M_S))
-        self.station.send_velocity(t, vel_ne, z_target, vd)
-
     def _send_hold_setpoint(self, t: VehicleTrack) -> None:
-        self._send_velocity(t, (0.0, 0.0))
+        self.steer.hold(t)
 
     async def _all(self, action: Callable[[VehicleTrack], Any]) -> None:
         """Run an action on every vehicle at once; the first failure names its vehicle."""
@@ -585,101 +560,152 @@ class MissionRunner:
 
     # --- the phases -------------------------------------------------------------------------
     async def fly_phases(self) -> None:
-        cfg, clock = self.cfg, self.station.clock
+        """Guidance ticks at rate_hz until the linking completes or ends, then the last
+        latches' answers."""
+        ctrl = self._begin_linking()
+        try:
+            while not ctrl.finished:
+                await self._tick()
+        finally:
+            self.fleet_watch.cancel()
+        await self._settle_latches()
+
+    def _begin_linking(self) -> LinkingController:
+        cfg = self.cfg
         ids = [t.vehicle_id for t in self.fleet]
         self.controller = ctrl = LinkingController(ids, cfg.guidance, cfg.phase_timeout_s)
         ctrl.await_latches = True  # a pair's phase closes once its latch engaged (or not)
-        self.latching = latching = LatchCoordinator(self.station, self.fleet, ctrl, self.emit,
-                                                    self.latches)
-        self._reboots_at_start = {t.vehicle_id: t.reboots for t in self.fleet}
-        period = 1.0 / cfg.rate_hz
-        stall_wall_s = max(STATION_STALL_WALL_S, 5 * period / cfg.speed)
-        self.mission_t0_s = clock.now_s()
-        next_tick = self.mission_t0_s
-        next_progress = self.mission_t0_s
-        last_pos = np.full((len(ids), 2), np.nan)
-        try:
-            while not ctrl.finished:
-                # At most half the stall bound: a stopped fleet's clock is no station stall.
-                reached = await clock.sleep_until(next_tick, max_wall_s=stall_wall_s / 2)
-                now = clock.now_s()
-                self._watch_station_stall(now, stall_wall_s)
-                if self.abort_requested is not None:
-                    self._record(ctrl.abort(now, self.abort_requested))
-                    break
-                if not self._watch_fleet_silence(now):
-                    break
-                if not reached:  # the fleet's clock stands still: nothing to steer yet
-                    continue
-                if now - next_tick > period:  # fell behind: skip the missed ticks, never burst
-                    self.missed_ticks += int((now - next_tick) / period)
-                    next_tick = now
-                    if self.missed_ticks >= 20 and not self._warned_behind:
-                        self._warned_behind = True
-                        self.say(f"warning: the station is falling behind ({self.missed_ticks} "
-                                 f"guidance ticks missed); a lower --speed keeps it in step")
-                next_tick += period
-                self._watch_links(now)
-                self._watch_failsafes(now)
-                if self.abort_requested is not None:
-                    self._record(ctrl.abort(now, self.abort_requested))
-                    break
-                if self.state is StationState.PAUSED:  # hover where they are, no guidance
-                    for t in self._commanded():
-                        self._send_hold_setpoint(t)
-                    continue
-                fresh = np.zeros(len(ids), dtype=bool)
-                for k, t in enumerate(self.fleet):
-                    if t.lost or t.local_fix is None:
-                        continue
-                    last_pos[k] = self._common_ned(t)[:2]
-                    fresh[k] = now - t.local_fix.received_s <= cfg.stale_s
-                latching.confirm()
-                latching.expire(now)
-                for vid in sorted(self._rejoin_pending):
-                    ctrl.plan.rejoin_vehicle(vid)
-                self._rejoin_pending.clear()
-                out = ctrl.tick(now, last_pos)
-                for event in out.events:
-                    self._record(event)
-                if out.sample is not None:
-                    self.samples.append(out.sample)
-                    for sample_listener in self.sample_listeners:
-                        sample_listener(out.sample)
-                for event in out.events:  # mates announced: their meeting is no collision
-                    if event.kind is EventKind.PHASE_STARTED:
-                        for a, b in event.details["pairs"]:
-                            latching.start(tuple(a), tuple(b), last_pos, LatchAction.APPROACH)
-                for a, b in out.latch_requests:  # linked within delta: latch them physically
-                    latching.start(a, b, last_pos, LatchAction.ARM)
-                if ctrl.finished:
-                    break
-                for k, t in enumerate(self.fleet):
-                    if t.lost:
-                        if t.vehicle_id in self._reengaging:  # coming back: hold it there
-                            self._send_hold_setpoint(t)
-                        continue
-                    if not fresh[k]:
-                        if t.vehicle_id not in self._held:
-                            self._held.add(t.vehicle_id)
-                            self.emit(EventKind.VEHICLE_HELD, vehicle=t.vehicle_id,
-                                      reason=f"telemetry older than {cfg.stale_s:g} s")
-                        self._send_hold_setpoint(t)
-                        continue
-                    self._held.discard(t.vehicle_id)
-                    v = out.vel_cmd_ne_m_s[k]
-                    self._send_velocity(t, (float(v[0]), float(v[1])))
-                if now >= next_progress:
-                    next_progress = now + cfg.progress_every_s
-                    self.say(self._progress_line(now, out.sample))
-        finally:
-            for task in self._reengaging.values():
-                task.cancel()
-        # The last latches' answers and reports, with hold setpoints streaming meanwhile.
+        self.latching = LatchCoordinator(self.station, self.fleet, ctrl, self.emit,
+                                         self.latches)
+        self.mission_t0_s = self.station.clock.now_s()
+        self._next_tick_s = self._next_progress_s = self.mission_t0_s
+        self._last_pos = np.full((len(ids), 2), np.nan)
+        self.fleet_watch.begin(self.fleet, ctrl, self.steer, self.mission_t0_s)
+        return ctrl
+
+    async def _tick(self) -> None:
+        """One guidance tick: the watchdogs, then (unless paused) the guidance."""
+        clock = self.station.clock
+        # At most half the stall bound: a stopped fleet's clock is no station stall.
+        reached = await clock.sleep_until(self._next_tick_s,
+                                          max_wall_s=self.station_watch.stall_wall_s / 2)
+        now = clock.now_s()
+        self.station_watch.check_stall(now)
+        if self._aborted(now) or self._fleet_gone(now) or not reached:
+            return  # not reached: the fleet's clock stands still, nothing to steer yet
+        self._keep_pace(now)
+        self.fleet_watch.check_links(now)
+        self.fleet_watch.check_failsafes(now)
+        if self._aborted(now):
+            return
+        if self.state is StationState.PAUSED:  # hover where they are, no guidance
+            for t in self._commanded():
+                self._send_hold_setpoint(t)
+            return
+        self._guide(now)
+
+    def _aborted(self, now: float) -> bool:
+        """An abort was asked for (the operator, a signal, the failsafe policy): it ends the
+        linking."""
+        if self.abort_requested is None:
+            return False
+        assert self.controller is not None
+        self.record(self.controller.abort(now, self.abort_requested))
+        return True
+
+    def _fleet_gone(self, now: float) -> bool:
+        """The whole fleet silent for too long: it ends the linking."""
+        reason = self.station_watch.check_silence(now)
+        if reason is None:
+            return False
+        assert self.controller is not None
+        self.record(self.controller.abort(now, reason))
+        return True
+
+    def _keep_pace(self, now: float) -> None:
+        """The next tick one period on; fallen behind, skip the missed ticks, never burst."""
+        period = 1.0 / self.cfg.rate_hz
+        if now - self._next_tick_s > period:
+            self.missed_ticks += int((now - self._next_tick_s) / period)
+            self._next_tick_s = now
+            if self.missed_ticks >= 20 and not self._warned_behind:
+                self._warned_behind = True
+                self.say(f"warning: the station is falling behind ({self.missed_ticks} "
+                         f"guidance ticks missed); a lower --speed keeps it in step")
+        self._next_tick_s += period
+
+    def _guide(self, now: float) -> None:
+        """Positions in, the controller's tick, latches and velocity commands out."""
+        ctrl, latching = self.controller, self.latching
+        assert ctrl is not None and latching is not None
+        fresh = self._read_positions(now)
+        latching.confirm()
+        latching.expire(now)
+        for vid in self.fleet_watch.take_rejoined():
+            ctrl.plan.rejoin_vehicle(vid)
+        out = ctrl.tick(now, self._last_pos)
+        self._take(out)
+        if ctrl.finished:
+            return
+        self._command(out, fresh)
+        if now >= self._next_progress_s:
+            self._next_progress_s = now + self.cfg.progress_every_s
+            self.say(self._progress_line(now, out.sample))
+
+    def _read_positions(self, now: float) -> NDArray[np.bool_]:
+        """Every mission vehicle's latest position (common frame) into `_last_pos`; which are
+        fresh enough (`stale_s`) to steer by."""
+        fresh = np.zeros(len(self.fleet), dtype=bool)
+        for k, t in enumerate(self.fleet):
+            if t.lost or t.local_fix is None:
+                continue
+            self._last_pos[k] = self._common_ned(t)[:2]
+            fresh[k] = now - t.local_fix.received_s <= self.cfg.stale_s
+        return fresh
+
+    def _take(self, out: TickOutput) -> None:
+        """The tick's events and sample to the listeners; its pairs to the latches."""
+        for event in out.events:
+            self.record(event)
+        if out.sample is not None:
+            self.samples.append(out.sample)
+            for sample_listener in self.sample_listeners:
+                sample_listener(out.sample)
+        self._start_latches(out)
+
+    def _start_latches(self, out: TickOutput) -> None:
+        """APPROACH to the pairs a phase announced, ARM to those linked within delta."""
+        latching = self.latching
+        assert latching is not None
+        for event in out.events:  # mates announced: their meeting is no collision
+            if event.kind is EventKind.PHASE_STARTED:
+                for a, b in event.details["pairs"]:
+                    latching.start(tuple(a), tuple(b), self._last_pos, LatchAction.APPROACH)
+        for a, b in out.latch_requests:  # linked within delta: latch them physically
+            latching.start(a, b, self._last_pos, LatchAction.ARM)
+
+    def _command(self, out: TickOutput, fresh: NDArray[np.bool_]) -> None:
+        """The tick's velocity to each vehicle steered by fresh telemetry; the others hold."""
+        for k, t in enumerate(self.fleet):
+            if t.lost:
+                if self.fleet_watch.reengaging(t):  # coming back: hold it there
+                    self._send_hold_setpoint(t)
+                continue
+            if not fresh[k]:
+                self.fleet_watch.hold_stale(t)
+                continue
+            self.fleet_watch.fresh_again(t)
+            v = out.vel_cmd_ne_m_s[k]
+            self.steer.velocity(t, (float(v[0]), float(v[1])))
+
+    async def _settle_latches(self) -> None:
+        """The last latches' answers and reports, with hold setpoints streaming meanwhile."""
+        latching = self.latching
+        assert latching is not None
         stream = asyncio.create_task(self._stream_hold_until_cancelled())
         try:
-            await latching.drain(timeout_wall_s=2.0 / cfg.speed + 1.0)
-            await clock.sleep(LATCH_REPORT_WAIT_S)
+            await latching.drain(timeout_wall_s=2.0 / self.cfg.speed + 1.0)
+            await self.station.clock.sleep(LATCH_REPORT_WAIT_S)
             latching.confirm()
         finally:
             stream.cancel()
@@ -690,180 +716,6 @@ class MissionRunner:
     def _commanded(self) -> list[VehicleTrack]:
         """The vehicles the station flies now."""
         return [t for t in self.fleet if not t.lost]
-
-    # --- watching the links, the station and the vehicles -------------------------------------
-    def _watch_station_stall(self, now: float, stall_wall_s: float) -> None:
-        """A tick far later than its period on the wall clock: the station's loop stalled.
-        Silence before now is then the station's, not the vehicles'."""
-        wall = time.monotonic()
-        last, self._last_tick_wall = self._last_tick_wall, wall
-        if last is None or wall - last <= stall_wall_s:
-            return
-        self._grace_from_s = now
-        self._stall_resumed_wall = wall
-        stall = {"wall_s": round(wall - last, 3), "t_s": round(now, 3)}
-        self.stalls.append(stall)
-        self.emit(EventKind.STATION_STALLED, wall_s=stall["wall_s"],
-                  note="silence during the stall does not count against the vehicles")
-
-    def _watch_fleet_silence(self, now: float) -> bool:
-        """No mission vehicle heard at all is a stall of the link or of the fleet, not every
-        vehicle lost; False when it lasted too long (the mission is aborted)."""
-        assert self.controller is not None
-        cfg = self.cfg
-        wall = time.monotonic()
-        # A stall of the station's own loop is no silence of the fleet.
-        silent_wall = wall - max(self.station.last_fleet_message_wall, self._stall_resumed_wall)
-        threshold = max(0.3, min(1.0, cfg.lost_timeout_s / 2) / cfg.speed)
-        if silent_wall > threshold:
-            if not self._fleet_silent:
-                self._fleet_silent = True
-                self.emit(EventKind.FLEET_SILENT, silent_wall_s=round(silent_wall, 3))
-                self.say(f"[{now:7.1f} s] no vehicle heard for {silent_wall:.1f} s (wall): "
-                         "waiting for the link (nobody is dropped for it)")
-            if silent_wall > cfg.fleet_silence_abort_wall_s:
-                self._record(self.controller.abort(
-                    now, f"no vehicle heard for {silent_wall:.0f} s (wall): the link to the "
-                    "fleet is down"))
-                return False
-        elif self._fleet_silent:
-            self._fleet_silent = False
-            self._grace_from_s = now
-            self.emit(EventKind.FLEET_HEARD, silent_wall_s=round(silent_wall, 3))
-        return True
-
-    def _leave(self, t: VehicleTrack, now: float, reason: str) -> None:
-        """Take a vehicle out of the mission (its mate pairs again at the next phase)."""
-        assert self.controller is not None
-        if t.lost:
-            return
-        t.lost = True
-        self.left_mission[t.vehicle_id] = reason
-        self._back_since.pop(t.vehicle_id, None)
-        self._held.discard(t.vehicle_id)
-        self._record(self.controller.drop_vehicle(now, t.vehicle_id, reason))
-
-    def _watch_links(self, now: float) -> None:
-        assert self.controller is not None
-        if self._fleet_silent:
-            return  # everyone silent: a stall, see _watch_fleet_silence
-        for t in self.fleet:
-            silent = now - max(t.last_message_s, self._grace_from_s)
-            if not t.lost and silent > self.cfg.lost_timeout_s:
-                self._leave(t, now, f"silent for {now - t.last_message_s:.1f} s")
-            elif t.lost and now - t.last_message_s < 1.0:
-                self._maybe_rejoin(t, now)
-
-    def _maybe_rejoin(self, t: VehicleTrack, now: float) -> None:
-        """A vehicle lost for silence that is heard again: back at the next phase if it is
-        airborne at the mission's altitude, armed and has not rebooted; else reported once."""
-        vid = t.vehicle_id
-        why = self.left_mission.get(vid, "")
-        healthy = (
-            why.startswith("silent") and self.cfg.rejoin and t.armed
-            and t.reboots == self._reboots_at_start.get(vid, 0)
-            and t.local_fix is not None and now - t.local_fix.received_s <= self.cfg.stale_s
-            and abs(-self._common_ned(t)[2] - self.cfg.altitude_m) < 1.0
-        )
-        if not healthy:
-            since = self._back_since.setdefault(vid, now)
-            if why.startswith("silent") and not self.cfg.rejoin:
-                note = "not rejoined: --no-rejoin"
-            elif t.reboots > self._reboots_at_start.get(vid, 0):
-                note = "not rejoined: it rebooted"
-            elif not why.startswith("silent"):
-                note = f"not rejoined: it left the mission for good ({why})"
-            elif now - since > REJOIN_SETTLE_S:  # a moment to settle, then say why not
-                note = "not rejoined yet: not armed and airborne at the mission altitude"
-            else:
-                return
-            if vid not in self._back_reported:
-                self._back_reported.add(vid)
-                self.emit(EventKind.VEHICLE_BACK, vehicle=vid, note=note)
-            return
-        if vid in self._reengaging or vid in self._rejoin_pending:
-            return
-        if t.in_offboard:
-            self._rejoin(t, now)
-        else:
-            self._start_reengage(t, rejoin=True)
-
-    def _rejoin(self, t: VehicleTrack, now: float) -> None:
-        t.lost = False
-        reason = self.left_mission.pop(t.vehicle_id, "")
-        self._back_reported.discard(t.vehicle_id)
-        self._back_since.pop(t.vehicle_id, None)
-        self._rejoin_pending.add(t.vehicle_id)
-        self.emit(EventKind.VEHICLE_REJOINED, vehicle=t.vehicle_id, was=reason,
-                  note="back in the mission from the next phase")
-
-    def _watch_failsafes(self, now: float) -> None:
-        """A vehicle that left offboard control mid-mission, disarmed or rebooted: the
-        on_failsafe policy decides, at the first heartbeat that shows it."""
-        for t in self.fleet:
-            vid = t.vehicle_id
-            if t.lost or t.heartbeat_s <= self.mission_t0_s or vid in self._reengaging:
-                continue
-            rebooted = t.reboots > self._reboots_at_start.get(vid, 0)
-            if t.in_offboard and t.armed and not rebooted:
-                continue
-            if rebooted:
-                why = "rebooted (its boot time went back)"
-            elif not t.armed:
-                why = f"disarmed (mode {t.mode})"
-            else:
-                why = f"left offboard control (mode {t.mode})"
-            if t.last_statustext:
-                why += f"; last STATUSTEXT: {t.last_statustext}"
-            self.failsafes += 1
-            policy = self.cfg.on_failsafe
-            recoverable = t.armed and not rebooted
-            action = policy.value if recoverable or policy is FailsafePolicy.ABORT else "drop"
-            self.emit(EventKind.FAILSAFE, vehicle=vid, mode=t.mode, reason=why, action=action,
-                      statustext=t.last_statustext)
-            if policy is FailsafePolicy.ABORT:
-                self.request_abort(f"{t.name} {why} (--on-failsafe abort)")
-                return
-            if action == "drop":
-                self._leave(t, now, f"failsafe: {why}")
-                continue
-            self._start_reengage(t, rejoin=False)
-
-    def _start_reengage(self, t: VehicleTrack, *, rejoin: bool) -> None:
-        task = asyncio.create_task(self._reengage(t, rejoin=rejoin))
-        self._reengaging[t.vehicle_id] = task
-        vid = t.vehicle_id
-
-        def done(_task: asyncio.Task[None]) -> None:
-            if self._reengaging.get(vid) is _task:
-                del self._reengaging[vid]
-
-        task.add_done_callback(done)
-
-    async def _reengage(self, t: VehicleTrack, *, rejoin: bool) -> None:
-        """Switch a vehicle back to OFFBOARD (PX4) or GUIDED (ArduPilot) while its setpoints
-        stream, `failsafe_tries` times at most; it leaves the mission if that fails."""
-        clock, vid = self.station.clock, t.vehicle_id
-        assert t.autopilot is not None
-        for attempt in range(1, self.cfg.failsafe_tries + 1):
-            if rejoin:  # a returning vehicle streams hold setpoints before the switch
-                for _ in range(5):
-                    self._send_hold_setpoint(t)
-                    await clock.sleep(1.0 / self.cfg.rate_hz)
-            with contextlib.suppress(CommandError):
-                await self.station.set_mode(t.key, offboard_mode(t.autopilot))
-            deadline = clock.now_s() + REENGAGE_WAIT_S
-            while clock.now_s() < deadline and not (t.in_offboard and t.armed):
-                await clock.sleep(0.1)
-            if t.in_offboard and t.armed:
-                now = clock.now_s()
-                self.emit(EventKind.FAILSAFE_RECOVERED, vehicle=vid, attempt=attempt)
-                if rejoin:
-                    self._rejoin(t, now)
-                return
-        if not rejoin:
-            self._leave(t, clock.now_s(), f"failsafe: not re-engaged after "
-                        f"{self.cfg.failsafe_tries} tries (mode {t.mode})")
 
     def _progress_line(self, now: float, sample: TickSample | None) -> str:
         assert self.controller is not None
@@ -991,10 +843,11 @@ class MissionRunner:
             "autopilots": {str(t.vehicle_id): t.autopilot.value if t.autopilot else None
                            for t in self.fleet},
             "lost_vehicles": [t.vehicle_id for t in self.fleet if t.lost],
-            "left_mission": {str(vid): why for vid, why in sorted(self.left_mission.items())},
+            "left_mission": {str(vid): why for vid, why
+                             in sorted(self.fleet_watch.left_mission.items())},
             "on_failsafe": self.cfg.on_failsafe.value,
-            "failsafes": self.failsafes,
-            "station_stalls": self.stalls,
+            "failsafes": self.fleet_watch.failsafes,
+            "station_stalls": self.station_watch.stalls,
             "end_unconfirmed": self.end_unconfirmed,
             "collisions_reported_by_vehicles": self.collisions_reported,
             "docking_contacts_reported": self.docking_contacts,

@@ -1,0 +1,55 @@
+"""What the station sends a vehicle to fly: a horizontal velocity at the mission's altitude.
+
+Every setpoint is SET_POSITION_TARGET_LOCAL_NED in the vehicle's own local frame; the
+mission's positions are in the common frame (gcs.station.frame), fixed at preflight. PX4
+takes "velocity xy + position z"; ArduCopter rejects that mix, so it gets a climb rate from
+its altitude error instead (ARDUPILOT_ALT_GAIN_1_S, at most ARDUPILOT_MAX_VD_M_S).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs.station.frame import CommonFrame
+from gcs.station.station import Station
+from gcs.station.vehicles import VehicleTrack
+from linkwire.modes import AutopilotKind
+
+#: ArduCopter's climb-rate loop from the altitude error (it rejects "velocity xy + position z").
+ARDUPILOT_ALT_GAIN_1_S = 1.0
+ARDUPILOT_MAX_VD_M_S = 1.5
+
+
+class Setpoints:
+    """The mission's setpoints to each vehicle, in the common frame fixed at preflight."""
+
+    def __init__(self, station: Station, frame: CommonFrame, altitude_m: float) -> None:
+        self.station = station
+        self.frame = frame
+        self.altitude_m = altitude_m
+
+    def common_ned(self, t: VehicleTrack) -> NDArray[np.float64]:
+        """The vehicle's latest local position in the common frame (north, east, down m)."""
+        assert t.local_fix is not None
+        return self.frame.to_common(t.vehicle_id, t.local_fix)
+
+    def altitude_of(self, t: VehicleTrack) -> float:
+        """Its height above the common frame's reference (m)."""
+        return float(-self.common_ned(t)[2])
+
+    def _target_local_down(self, t: VehicleTrack) -> float:
+        return self.frame.local_down_for(t.vehicle_id, -self.altitude_m)
+
+    def velocity(self, t: VehicleTrack, vel_ne: tuple[float, float]) -> None:
+        """Fly north/east at vel_ne (m/s), holding the mission's altitude."""
+        z_target = self._target_local_down(t)
+        vd = 0.0
+        if t.autopilot is AutopilotKind.ARDUPILOT and t.local_fix is not None:
+            vd = float(np.clip(ARDUPILOT_ALT_GAIN_1_S * (z_target - t.local_fix.down_m),
+                               -ARDUPILOT_MAX_VD_M_S, ARDUPILOT_MAX_VD_M_S))
+        self.station.send_velocity(t, vel_ne, z_target, vd)
+
+    def hold(self, t: VehicleTrack) -> None:
+        """Stay where it is, at the mission's altitude (zero velocity)."""
+        self.velocity(t, (0.0, 0.0))

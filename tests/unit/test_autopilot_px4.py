@@ -138,6 +138,41 @@ def test_rtl_returns_home_and_lands() -> None:
     assert not g.autopilot(1).armed
 
 
+# --- flight termination and motor cuts ---------------------------------------------------
+def test_flight_termination_lasts_until_reboot() -> None:
+    g = make()
+    airborne(g)
+    assert g.command(1, mavlink.MAV_CMD_DO_FLIGHTTERMINATION, 1) == ACCEPTED
+    ap = g.autopilot(1)
+    assert not ap.armed and ap.terminated
+    g.run(3.0)  # it falls to the ground
+    assert g.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == DENIED
+    assert g.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196) == DENIED  # forced too
+    assert any("flight termination active" in t for t in g.statustexts(1))
+    g.run(1.0)
+    assert not ap.armed and ap.terminated
+    assert g.latest[(1, "HEARTBEAT")].system_status == mavlink.MAV_STATE_FLIGHT_TERMINATION
+    assert not g.latest[(1, "SYS_STATUS")].onboard_control_sensors_health & (
+        mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+
+
+def test_disarm_on_offboard_loss_is_no_flight_termination() -> None:
+    g = make()
+    g.send(1, mavlink.MAVLink_param_set_message(
+        1, 1, b"COM_OBL_RC_ACT", struct.unpack("<f", struct.pack("<i", 7))[0],
+        mavlink.MAV_PARAM_TYPE_INT32))
+    airborne(g)
+    g.setpoint(1, VEL_YAW)
+    assert g.set_mode_px4(1, OFFBOARD) == ACCEPTED
+    g.run(4.0)  # the setpoints stop: motors cut after COM_OF_LOSS_T, it falls
+    ap = g.autopilot(1)
+    assert not ap.armed and not ap.terminated
+    assert any("offboard signal lost, disarming" in t for t in g.statustexts(1))
+    assert all(hb.system_status != mavlink.MAV_STATE_FLIGHT_TERMINATION
+               for hb in g.of_type("HEARTBEAT", 1))
+    assert g.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
+
+
 # --- offboard -------------------------------------------------------------------------------
 def test_offboard_refused_without_a_setpoint_stream() -> None:
     g = make()

@@ -292,14 +292,14 @@ class Autopilot:
     def _arm(self, force: bool) -> Result:
         if self.armed:
             return Result.ACCEPTED
-        reason = None if force else self.prearm_failure()
+        # Forcing skips the pre-arm checks, never a flight termination (it lasts until reboot).
+        reason = self.prearm_failure() if not force or self.terminated else None
         if reason is not None:
             self.statustext(mavlink.MAV_SEVERITY_CRITICAL, reason)
             return Result.DENIED if self.px4 else Result.FAILED
         self.armed = True
         self.took_off_since_arming = False
         self.ground_since_s = self.t_s
-        self.terminated = False
         self.home_ned_m = (self.state.pos_ned_m[0], self.state.pos_ned_m[1],
                            self.state.pos_ned_m[2])
         self.home_geodetic = self.world.geodetic(self.row)
@@ -459,8 +459,13 @@ class Autopilot:
         return Result.ACCEPTED
 
     def terminate(self, reason: str) -> None:
-        """Cut the motors at once (the vehicle falls); arming is refused afterwards."""
+        """Flight termination: cut the motors at once (the vehicle falls) and refuse to arm
+        again, forced or not, until reboot (as PX4)."""
         self.terminated = True
+        self.cut_motors(reason)
+
+    def cut_motors(self, reason: str) -> None:
+        """Disarm at once, in the air too (the vehicle falls)."""
         if self.armed:
             self.armed = False
             self._emit_now(mavlink.MAVLINK_MSG_ID_HEARTBEAT)
@@ -729,8 +734,7 @@ class Autopilot:
                     self.statustext(mavlink.MAV_SEVERITY_CRITICAL,
                                     "Failsafe: offboard signal lost, disarming")
                     self._set_mode(PX4Mode.HOLD)
-                    self.terminate("Failsafe: motors stopped")
-                    self.terminated = False
+                    self.cut_motors("Failsafe: motors stopped")
                     return
                 self.statustext(mavlink.MAV_SEVERITY_CRITICAL,
                                 f"Failsafe: offboard signal lost, {name} activated")

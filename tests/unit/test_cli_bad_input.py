@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 import gcs.cli
+import gcs.cli_run
 import gcs.demo
 import vehicle_sim.cli
 from gcs.sim import positions as gcs_positions
@@ -57,7 +58,8 @@ def nothing_binds(monkeypatch: pytest.MonkeyPatch) -> None:
     async def refuse_async(*_args: object, **_kwargs: object) -> None:
         refuse()
 
-    monkeypatch.setattr(gcs.cli, "fly_over_mavlink", refuse)
+    monkeypatch.setattr(gcs.cli, "fly_over_mavlink", refuse)  # what link-demo calls
+    monkeypatch.setattr(gcs.cli_run, "fly_over_mavlink", refuse)  # what run and serve call
     monkeypatch.setattr(FleetServer, "open", refuse_async)
 
 

@@ -1,0 +1,207 @@
+"""The command line of `link-gcs` as argparse sees it: the number options' ranges (each shown
+in --help and refused in one line outside it), the options of `simulate`, `run` and `serve`
+(`add_run_options` also builds most of `link-demo`'s), `build_parser`, and the checks across
+options that argparse cannot make (`check_run_options`). Nothing here opens a file or socket.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gcs.cli_base import PROG, UserError
+from gcs.guidance import GuidanceParams
+from gcs.mqtt.config import DEFAULT_RATE_HZ, ENV_PASSWORD, ENV_USERNAME
+from gcs.sim.positions import MAX_FILE_VEHICLES, MAX_SQUARE_COUNT
+from gcs.station.runner import FailsafePolicy
+from linkwire.argtypes import OneLineParser, RangedFloat, RangedInt, range_help
+
+#: MAVLink system ids 1-254 tell the vehicles of one network (one --connect URL) apart.
+MAX_SYSIDS_PER_NETWORK = 254
+DEFAULT_CONNECT = "udpin://0.0.0.0:14550"
+
+
+#: The number options' ranges (docs/ground-station.md, "Bad input").
+SIM_COUNT = RangedInt(1, MAX_FILE_VEHICLES)
+RUN_COUNT = RangedInt(1, MAX_FILE_VEHICLES)  # and at most 254 per network: check_run_options
+SEED = RangedInt(0, 2**32 - 1)
+SPEED = RangedFloat(0.1, 100.0)
+RATE_HZ = RangedFloat(1.0, 200.0, "Hz")
+ALTITUDE_M = RangedFloat(1.0, 500.0, "m")
+TIMEOUT_S = RangedFloat(0.1, 86_400.0, "s")
+MQTT_RATE_HZ = RangedFloat(0.1, 50.0, "Hz")  # gcs.mqtt.config caps it at 50
+PERCENT = RangedFloat(0.0, 100.0, "%")
+K_GAIN = RangedFloat(0.0, 100.0, lo_open=True, name="K")
+DELTA_M = RangedFloat(0.001, 10.0, "m", name="delta")
+MAX_SPEED_M_S = RangedFloat(0.1, 50.0, "m/s")
+
+
+def _add_guidance_options(
+    p: argparse.ArgumentParser, max_speed_default: float | None = None
+) -> None:
+    d = GuidanceParams()
+    g = p.add_argument_group("guidance (paper Table 1 defaults)")
+    for flag, name, what in (("--wa", "Wa", "attraction weight W_a"),
+                             ("--wr", "Wr", "repulsion weight W_r"),
+                             ("--wf", "Wf", "flock-centring weight W_f")):
+        weight = RangedFloat(0.0, 1e6, name=name)
+        g.add_argument(flag, type=weight, default=getattr(d, name),
+                       help=range_help(what, weight, getattr(d, name)))
+    g.add_argument("--k-gain", type=K_GAIN, default=d.K,
+                   help=range_help("descent gain K", K_GAIN, d.K))
+    g.add_argument("--delta-m", type=DELTA_M, default=d.delta,
+                   help=range_help("linking distance delta", DELTA_M, d.delta))
+    g.add_argument("--max-speed-m-s", type=MAX_SPEED_M_S, default=max_speed_default,
+                   help=range_help("clamp the commanded horizontal speed", MAX_SPEED_M_S,
+                                   "off, as in the paper" if max_speed_default is None
+                                   else f"{max_speed_default:g} m/s"))
+
+
+def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
+    """The options of `link-gcs run` (and, where they apply, of `link-demo`)."""
+    if not demo:
+        p.add_argument("--count", type=RUN_COUNT, required=True,
+                       help=f"number of vehicles to discover and fly ({RUN_COUNT}, at most "
+                       f"{MAX_SYSIDS_PER_NETWORK} per --connect URL)")
+        p.add_argument("--connect", action="append", metavar="URL", default=None,
+                       help=f"MAVSDK-style URL, repeatable: {DEFAULT_CONNECT} (default), "
+                       "udpout://HOST:PORT; each URL is one network")
+        p.add_argument("--speed", type=SPEED, default=1.0,
+                       help=range_help("simulated seconds per wall second of the fleet, 1 for "
+                                       "real vehicles", SPEED, 1))
+    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/*)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier run in --out (only a run's own files are removed)")
+    p.add_argument("--rate", type=RATE_HZ, default=20.0,
+                   help=range_help("guidance rate", RATE_HZ, 20))
+    p.add_argument("--altitude-m", type=ALTITUDE_M, default=10.0,
+                   help=range_help("common flight altitude above the first vehicle's home",
+                                   ALTITUDE_M, 10))
+    p.add_argument("--land", action="store_true", help="land everyone at the end")
+    p.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file (64 hex digits, 32 bytes or a passphrase)")
+    p.add_argument("--preflight-timeout-s", type=TIMEOUT_S, default=60.0,
+                   help=range_help("how long the vehicles may take to be heard and pass the "
+                                   "pre-arm checks", TIMEOUT_S, 60))
+    p.add_argument("--phase-timeout-s", type=TIMEOUT_S, default=300.0,
+                   help=range_help("simulated seconds a phase may take before the mission aborts",
+                                   TIMEOUT_S, 300))
+    p.add_argument("--lost-timeout-s", type=TIMEOUT_S, default=3.0,
+                   help=range_help("a vehicle silent this long is dropped from the mission",
+                                   TIMEOUT_S, 3))
+    p.add_argument("--on-failsafe", choices=[x.value for x in FailsafePolicy],
+                   default=FailsafePolicy.REENGAGE.value,
+                   help="a vehicle that leaves OFFBOARD/GUIDED, disarms or reboots mid-mission: "
+                   "reengage (default: stream setpoints and switch back, 3 tries, then drop it), "
+                   "drop (out of the mission at once, its mate pairs again) or abort (HOLD for "
+                   "everyone, the mission fails)")
+    p.add_argument("--no-rejoin", action="store_true",
+                   help="a lost vehicle that comes back stays out (default: it rejoins at the "
+                   "next phase when armed and at the mission altitude)")
+    p.add_argument("--fleet-silence-timeout-s", type=TIMEOUT_S, default=30.0,
+                   help=range_help("no vehicle at all heard this long (wall seconds: the "
+                                   "fleet's clock stops with it) fails the mission", TIMEOUT_S,
+                                   30))
+    p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
+    p.add_argument("--quiet", action="store_true", help="print only the final lines")
+    m = p.add_argument_group("MQTT (docs/mqtt.md)")
+    m.add_argument("--mqtt", metavar="URL", default=None,
+                   help="publish the fleet and take operator commands through a broker: "
+                   "mqtt://[USER@]HOST[:PORT][/PREFIX] or mqtts:// (TLS); PREFIX names the "
+                   f"fleet (default link/fleet); user and password also from {ENV_USERNAME} "
+                   f"and {ENV_PASSWORD}")
+    m.add_argument("--mqtt-rate-hz", type=MQTT_RATE_HZ, default=None,
+                   help=range_help("fleet snapshots per wall second", MQTT_RATE_HZ,
+                                   DEFAULT_RATE_HZ))
+    m.add_argument("--mqtt-password-file", type=Path, default=None, metavar="FILE",
+                   help=f"the broker password: the file's first line (instead of {ENV_PASSWORD})")
+    m.add_argument("--mqtt-ca", type=Path, default=None, metavar="FILE",
+                   help="CA certificate (PEM) that signed the broker's, for mqtts://")
+    _add_guidance_options(p, max_speed_default=5.0)
+
+
+def guidance_from(args: argparse.Namespace) -> GuidanceParams:
+    """The guidance parameters of the options; a bad combination is a UserError."""
+    try:
+        return GuidanceParams(
+            Wa=args.wa, Wr=args.wr, Wf=args.wf, K=args.k_gain, delta=args.delta_m,
+            speed_limit_m_s=args.max_speed_m_s,
+        )
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(
+        prog=PROG, description="Link! fleet ground station: potential-field in-flight linking."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=OneLineParser)
+
+    sim = sub.add_parser(
+        "simulate",
+        help="fly the linking mission in process (the paper's Section IV experiment)",
+        description="Fly the whole linking mission on the in-process backend: every vehicle "
+        "runs the paper's vehicle model, the guidance runs at --rate. Writes a run directory.",
+    )
+    sim.add_argument("--count", type=SIM_COUNT, default=None,
+                     help=range_help(f"number of vehicles, at most {MAX_SQUARE_COUNT} without "
+                                     "--positions", SIM_COUNT, "16, or the positions file's count"))
+    sim.add_argument("--seed", type=SEED, default=1,
+                     help=range_help("seed of the random start positions", SEED, 1))
+    sim.add_argument("--positions", type=Path, default=None,
+                     help="JSON array of [north_m, east_m] pairs; vehicle k is id k+1")
+    sim.add_argument("--out", type=Path, default=None, help="run directory (default runs/sim-*)")
+    sim.add_argument("--overwrite", action="store_true",
+                     help="replace an earlier run in --out (only a run's own files are removed)")
+    sim.add_argument("--rate", type=RATE_HZ, default=20.0,
+                     help=range_help("guidance rate, a divisor of the 200 Hz physics rate", RATE_HZ,
+                                     20))
+    sim.add_argument("--altitude-m", type=ALTITUDE_M, default=10.0,
+                     help=range_help("common altitude", ALTITUDE_M, 10))
+    sim.add_argument("--phase-timeout-s", type=TIMEOUT_S, default=600.0,
+                     help=range_help("simulated seconds a phase may take before the mission aborts",
+                                     TIMEOUT_S, 600))
+    sim.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
+    sim.add_argument("--quiet", action="store_true", help="print only the final line")
+    _add_guidance_options(sim)
+
+    run = sub.add_parser(
+        "run",
+        help="fly the linking mission with real or simulated vehicles over MAVLink",
+        description="Connect (default: listen on udp 14550, where every PX4 SITL vehicle "
+        "sends), discover --count vehicles by heartbeat, arm, take off, fly the linking "
+        "phases in OFFBOARD (PX4) or GUIDED (ArduPilot), hold (or land). Writes a run "
+        "directory with telemetry.tlog.",
+    )
+    add_run_options(run)
+
+    serve = sub.add_parser(
+        "serve",
+        help="connect to the vehicles, then wait for a start command over MQTT and fly",
+        description="As `run`, with --mqtt required: connect, discover and check the vehicles, "
+        "publish the status `ready` and wait for a `start` command on PREFIX/commands "
+        "(docs/mqtt.md); then fly the linking mission and write the run directory.",
+    )
+    add_run_options(serve)
+
+    rep = sub.add_parser("report", help="redraw the figures of a run directory")
+    rep.add_argument("run_dir", type=Path, help="a run directory written by simulate or run")
+    return parser
+
+
+def check_run_options(args: argparse.Namespace) -> str | None:
+    """What is wrong across the options of run, serve and link-demo (one line), or None:
+    MQTT options without --mqtt, more vehicles than the networks have sysids."""
+    if args.mqtt is None:
+        for flag in ("--mqtt-rate-hz", "--mqtt-password-file", "--mqtt-ca"):
+            if getattr(args, flag[2:].replace("-", "_")) is not None:
+                return f"{flag} needs --mqtt URL"
+    networks = len(getattr(args, "connect", None) or [DEFAULT_CONNECT])
+    most = MAX_SYSIDS_PER_NETWORK * networks
+    if args.count is not None and args.count > most:
+        these = "one network" if networks == 1 else f"{networks} networks"
+        return (f"--count {args.count} is more than the {most} vehicles {these} can address "
+                f"(MAVLink sysids 1-{MAX_SYSIDS_PER_NETWORK}): give one --connect URL per "
+                "network")
+    return None

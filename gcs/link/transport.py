@@ -21,6 +21,7 @@ Strangers get nothing: the GCS heartbeat goes to the routes of known vehicles an
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import socket
 import time
@@ -71,24 +72,21 @@ def _same(protocol: _Protocol) -> _Protocol:
     return protocol
 
 
-#: A fleet's telemetry arrives in bursts (every vehicle streams in step); the default 208 KiB
-#: receive buffer overflowed with 192+ vehicles at 1x, 4 MiB lost nothing at 250
-#: (docs/performance.md). The kernel caps the request at net.core.rmem_max unless the
-#: process may force it (CAP_NET_ADMIN).
+#: A fleet's telemetry arrives in bursts (every vehicle streams in step); the kernel's default
+#: receive buffer (net.core.rmem_default, 208 KiB here) overflowed with 192+ vehicles at 1x,
+#: a 4 MiB one lost nothing at 250 (docs/performance.md). What the station asks for by
+#: default; the kernel caps a request at net.core.rmem_max (CPython's socket module has no
+#: SO_RCVBUFFORCE to go past it) and Linux reports double what it granted.
 RECEIVE_BUFFER_BYTES = 8 * 1024 * 1024
 
 
-def _enlarge_receive_buffer(transport: asyncio.BaseTransport) -> int:
-    """Ask for RECEIVE_BUFFER_BYTES; return what the kernel granted (it reports double)."""
+def _set_receive_buffer(transport: asyncio.BaseTransport, size: int | None) -> int:
+    """Ask for a receive buffer of `size` bytes (None: leave the kernel's default); return
+    what the kernel reports it granted (getsockopt SO_RCVBUF, on Linux double the grant)."""
     sock = transport.get_extra_info("socket")
-    for option in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
-        if option is None:
-            continue
-        try:
-            sock.setsockopt(socket.SOL_SOCKET, option, RECEIVE_BUFFER_BYTES)
-            break
-        except OSError:
-            continue
+    if size is not None:
+        with contextlib.suppress(OSError):  # refused: the kernel's default stays
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
     return int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
 
 
@@ -123,10 +121,15 @@ class MavlinkLinks:
         self.peers_forgotten = 0
         #: Drops decided here, above the codecs (duplicate_sysid, no_heartbeat_yet).
         self.route_drops: dict[str, int] = {}
-        #: Each link's receive buffer as the kernel granted it (bytes).
+        #: Each link's receive buffer as getsockopt reports it (bytes; Linux: double the grant).
         self.rcvbuf_bytes: list[int] = []
 
-    async def open(self) -> None:
+    async def open(self, rcvbuf_bytes: int | None = RECEIVE_BUFFER_BYTES) -> None:
+        """Bind or connect every endpoint (LinkError, one line, if one cannot be opened), each
+        socket asking for a receive buffer of rcvbuf_bytes (None: the kernel's default); what
+        each got is in `rcvbuf_bytes`, as getsockopt reports it."""
+        if rcvbuf_bytes is not None and not 0 < rcvbuf_bytes < 2**31:
+            raise ValueError(f"rcvbuf_bytes must be 1 to 2^31 - 1, got {rcvbuf_bytes}")
         loop = asyncio.get_running_loop()
         for network, ep in enumerate(self.endpoints):
             protocol = _Protocol(self, network)
@@ -135,7 +138,7 @@ class MavlinkLinks:
                 transport, _ = await loop.create_datagram_endpoint(
                     functools.partial(_same, protocol), local_addr=local, family=socket.AF_INET
                 )
-                self.rcvbuf_bytes.append(_enlarge_receive_buffer(transport))
+                self.rcvbuf_bytes.append(_set_receive_buffer(transport, rcvbuf_bytes))
                 if ep.mode is LinkMode.SEND:
                     self._fixed.add((network, (ep.host, ep.port)))
                     self._peer(network, (ep.host, ep.port))

@@ -26,7 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from gcs.station.runner import StationState
+from gcs.station.operator import OperatorCommand, StationState
 
 MAX_PAYLOAD_BYTES = 4096
 MAX_ID_CHARS = 64
@@ -49,12 +49,8 @@ COMMAND_RATE_PER_S = 5.0
 RATE_LIMITED_RESULT_INTERVAL_S = 1.0
 
 
-class CommandName(enum.Enum):
-    START = "start"
-    PAUSE = "pause"  # hold everyone where they are; the phase clock stops
-    RESUME = "resume"
-    ABORT = "abort"  # end the linking, every vehicle in HOLD
-    LAND = "land"
+#: The commands: the operator's of the station's transition table (gcs.station.operator).
+CommandName = OperatorCommand
 
 
 #: abort and land have a bucket of their own: a flood of anything else (a script gone wrong
@@ -73,9 +69,12 @@ class ResultCode(enum.Enum):
 
 class CommandTarget(Protocol):
     """What a command acts on: `gcs.station.runner.MissionRunner`'s operator hooks, each
-    returning None when accepted or a one-line reason why not."""
+    returning None when accepted or a one-line reason why not (the runner decides by the
+    table of gcs.station.operator)."""
 
-    state: StationState
+    @property
+    def state(self) -> StationState: ...
+
 
     def command_start(self) -> str | None: ...
     def command_pause(self) -> str | None: ...

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import enum
 import math
 import re
 import signal
@@ -50,6 +49,7 @@ from gcs.station.autopilots import offboard_mode
 from gcs.station.commands import CommandError
 from gcs.station.frame import CommonFrame
 from gcs.station.latches import LatchCoordinator
+from gcs.station.operator import OperatorCommand, StationState, decide
 from gcs.station.setpoints import Setpoints
 from gcs.station.station import Station
 from gcs.station.vehicles import GPS_3D_FIX, VehicleTable, VehicleTrack
@@ -77,21 +77,6 @@ def _first_ten(items: Iterable[str]) -> str:
     names = list(items)
     more = f" and {len(names) - 10} more" if len(names) > 10 else ""
     return ", ".join(names[:10]) + more
-
-
-class StationState(enum.Enum):
-    """Where the station's mission stands (published over MQTT, checked by operator commands)."""
-
-    CONNECTING = "connecting"
-    PREFLIGHT = "preflight"
-    READY = "ready"  # preflight done, waiting for a start command (`link-gcs serve`)
-    TAKING_OFF = "taking_off"
-    LINKING = "linking"
-    PAUSED = "paused"
-    HOLDING = "holding"  # linking over (complete or aborted), vehicles in HOLD
-    LANDING = "landing"
-    LANDED = "landed"
-    FAILED = "failed"
 
 
 class MissionError(Exception):
@@ -213,51 +198,54 @@ class MissionRunner:
         self.start_event.set()  # a station waiting for start stops waiting
 
     # --- operator commands (MQTT): each returns None when accepted, else why not -------------
-    def command_start(self) -> str | None:
-        if self.start_event.is_set():
-            return f"already started (state {self.state.value})"
-        if self.state is not StationState.READY:
-            return f"not ready to start yet (state {self.state.value})"
-        self.start_event.set()
+    def command(self, command: OperatorCommand, reason: str | None = None) -> str | None:
+        """An operator's command, by the table of gcs.station.operator: None when accepted,
+        else why not (one line). `reason` is an abort's."""
+        outcome = decide(self.state, command, started=self.start_event.is_set(),
+                         end_decided=self._land_decided)
+        if isinstance(outcome, str):
+            return outcome
+        self.state = outcome
+        match command:
+            case OperatorCommand.START:
+                self.start_event.set()
+            case OperatorCommand.PAUSE:
+                self.paused_since_s = self.station.clock.now_s()
+                self.emit(EventKind.MISSION_PAUSED)
+            case OperatorCommand.RESUME:
+                self.emit(EventKind.MISSION_RESUMED, paused_s=self._resume_time())
+            case OperatorCommand.ABORT:
+                self.request_abort(reason or "abort from the operator")
+            case OperatorCommand.LAND:
+                self.land_requested = True
+                if outcome in (StationState.LINKING, StationState.PAUSED,
+                               StationState.TAKING_OFF):
+                    self.request_abort("land from the operator")
         return None
 
-    def command_pause(self) -> str | None:
-        if self.state is not StationState.LINKING:
-            return f"only a linking mission can pause (state {self.state.value})"
-        self.paused_since_s = self.station.clock.now_s()
-        self.state = StationState.PAUSED
-        self.emit(EventKind.MISSION_PAUSED)
-        return None
-
-    def command_resume(self) -> str | None:
-        if self.state is not StationState.PAUSED or self.paused_since_s is None:
-            return f"not paused (state {self.state.value})"
+    def _resume_time(self) -> float:
+        """How long the mission was paused; the phase timeout does not count it."""
+        assert self.paused_since_s is not None
         paused_for = self.station.clock.now_s() - self.paused_since_s
-        if self.controller is not None:  # the phase timeout does not count the pause
+        if self.controller is not None:
             self.controller.phase_started_t_s += paused_for
         self.paused_since_s = None
-        self.state = StationState.LINKING
-        self.emit(EventKind.MISSION_RESUMED, paused_s=paused_for)
-        return None
+        return paused_for
+
+    def command_start(self) -> str | None:
+        return self.command(OperatorCommand.START)
+
+    def command_pause(self) -> str | None:
+        return self.command(OperatorCommand.PAUSE)
+
+    def command_resume(self) -> str | None:
+        return self.command(OperatorCommand.RESUME)
 
     def command_abort(self, reason: str = "abort from the operator") -> str | None:
-        if self.state in (StationState.HOLDING, StationState.LANDING, StationState.LANDED,
-                          StationState.FAILED):
-            return f"nothing to abort (state {self.state.value})"
-        self.request_abort(reason)
-        return None
+        return self.command(OperatorCommand.ABORT, reason)
 
     def command_land(self) -> str | None:
-        if self.state in (StationState.LANDING, StationState.LANDED, StationState.FAILED):
-            return f"cannot land now (state {self.state.value})"
-        if self.state in (StationState.CONNECTING, StationState.PREFLIGHT, StationState.READY):
-            return f"the vehicles are not flying (state {self.state.value})"
-        if self._land_decided:
-            return f"the mission is over (state {self.state.value}): land from the vehicles' GCS"
-        self.land_requested = True
-        if self.state in (StationState.LINKING, StationState.PAUSED, StationState.TAKING_OFF):
-            self.request_abort("land from the operator")
-        return None
+        return self.command(OperatorCommand.LAND)
 
     def snapshot(self) -> dict[str, Any]:
         """The fleet now, JSON-ready (docs/mqtt.md): vehicles, phase, pairs, distances."""

@@ -75,8 +75,15 @@ class LinkingController:
         self.collision_radius_m = float(collision_radius_m)
         self.state = MissionState.READY
         self.abort_reason: str | None = None
+        #: When the current phase started (its first tick), pauses included.
         self.phase_started_t_s = 0.0
+        #: Each finished phase's linking time: its span less the time it was paused.
         self.phase_durations_s: list[float] = []
+        #: Each finished phase's paused time (`pause` to `resume`).
+        self.phase_paused_s: list[float] = []
+        #: The current phase's paused time so far (pauses that ended).
+        self.paused_s = 0.0
+        self._paused_since_t_s: float | None = None
         self.min_nonmate_separation_m = float("inf")
         self.collisions = 0
         self._in_contact: set[tuple[int, int]] = set()
@@ -96,8 +103,33 @@ class LinkingController:
     def finished(self) -> bool:
         return self.state in (MissionState.COMPLETED, MissionState.ABORTED)
 
+    @property
+    def paused(self) -> bool:
+        return self._paused_since_t_s is not None
+
+    def pause(self, t_s: float) -> None:
+        """The operator paused the mission at t_s: the caller holds the vehicles and does not
+        tick until `resume`; the time in between is no phase time (timeout, duration)."""
+        if self._paused_since_t_s is None:
+            self._paused_since_t_s = t_s
+
+    def resume(self, t_s: float) -> float:
+        """The pause ends at t_s; how long it lasted (s), 0 when there was none."""
+        if self._paused_since_t_s is None:
+            return 0.0
+        paused_for = t_s - self._paused_since_t_s
+        self._paused_since_t_s = None
+        self.paused_s += paused_for
+        return paused_for
+
+    def _phase_time(self, t_s: float) -> float:
+        """How long the current phase has been linking at t_s: since its start, less pauses."""
+        ongoing = 0.0 if self._paused_since_t_s is None else t_s - self._paused_since_t_s
+        return t_s - (self.phase_started_t_s + self.paused_s + ongoing)
+
     def abort(self, t_s: float, reason: str) -> MissionEvent:
         """Stop linking: every later tick commands zero velocity (hold)."""
+        self.resume(t_s)  # a pause ends with the mission
         self.state = MissionState.ABORTED
         self.abort_reason = reason
         return MissionEvent(t_s, EventKind.MISSION_ABORTED, {"reason": reason})
@@ -167,8 +199,9 @@ class LinkingController:
                 )
             if not plan.is_phase_complete() or self._latch_pending():
                 break
-            duration = t_s - self.phase_started_t_s
+            duration = self._phase_time(t_s)
             self.phase_durations_s.append(duration)
+            self.phase_paused_s.append(self.paused_s)
             plan.finish_phase()
             out.events.append(
                 MissionEvent(
@@ -192,7 +225,7 @@ class LinkingController:
             return out
 
         phase = plan.phase
-        if t_s - self.phase_started_t_s > self.phase_timeout_s:
+        if self._phase_time(t_s) > self.phase_timeout_s:
             out.events.append(
                 self.abort(
                     t_s,
@@ -222,6 +255,7 @@ class LinkingController:
     def _start_phase(self, t_s: float, agent_pos: FloatArray) -> MissionEvent:
         phase: Phase = self.plan.start_phase(agent_pos)
         self.phase_started_t_s = t_s
+        self.paused_s = 0.0
         return MissionEvent(
             t_s,
             EventKind.PHASE_STARTED,

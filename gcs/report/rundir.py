@@ -69,12 +69,14 @@ def build_summary(
     plan = controller.plan
     starts = {e.details["phase"]: e.t_s for e in events if e.kind.value == "phase_started"}
     phases = []
-    for phase, duration in zip(plan.history, controller.phase_durations_s, strict=False):
+    for phase, duration, paused in zip(plan.history, controller.phase_durations_s,
+                                       controller.phase_paused_s, strict=False):
         phases.append(
             {
                 "index": phase.index,
                 "start_t_s": round(starts.get(phase.index, math.nan), 4),
                 "duration_s": round(duration, 4),
+                "paused_s": round(paused, 4),
                 "agents": [list(a) for a in phase.agents],
                 "mates": list(phase.mates),
                 "pairs": phase.pairs_as_ensembles(),
@@ -88,6 +90,7 @@ def build_summary(
                 "index": phase.index,
                 "start_t_s": round(controller.phase_started_t_s, 4),
                 "duration_s": None,
+                "paused_s": round(controller.paused_s, 4),
                 "agents": [list(a) for a in phase.agents],
                 "mates": list(phase.mates),
                 "pairs": phase.pairs_as_ensembles(),

@@ -156,7 +156,6 @@ class MissionRunner:
         self.start_event = asyncio.Event()
         if not cfg.wait_for_start:
             self.start_event.set()
-        self.paused_since_s: float | None = None
         self.land_requested = False
         self._land_decided = False  # past the point where a land request is still honoured
         self.signalled = False  # Ctrl-C or SIGTERM (exit 130), not an operator's abort
@@ -210,10 +209,11 @@ class MissionRunner:
             case OperatorCommand.START:
                 self.start_event.set()
             case OperatorCommand.PAUSE:
-                self.paused_since_s = self.station.clock.now_s()
+                self._linking().pause(self.station.clock.now_s())
                 self.emit(EventKind.MISSION_PAUSED)
             case OperatorCommand.RESUME:
-                self.emit(EventKind.MISSION_RESUMED, paused_s=self._resume_time())
+                paused_for = self._linking().resume(self.station.clock.now_s())
+                self.emit(EventKind.MISSION_RESUMED, paused_s=paused_for)
             case OperatorCommand.ABORT:
                 self.request_abort(reason or "abort from the operator")
             case OperatorCommand.LAND:
@@ -223,14 +223,10 @@ class MissionRunner:
                     self.request_abort("land from the operator")
         return None
 
-    def _resume_time(self) -> float:
-        """How long the mission was paused; the phase timeout does not count it."""
-        assert self.paused_since_s is not None
-        paused_for = self.station.clock.now_s() - self.paused_since_s
-        if self.controller is not None:
-            self.controller.phase_started_t_s += paused_for
-        self.paused_since_s = None
-        return paused_for
+    def _linking(self) -> LinkingController:
+        """The controller (the linking phases have begun: LINKING or PAUSED)."""
+        assert self.controller is not None
+        return self.controller
 
     def command_start(self) -> str | None:
         return self.command(OperatorCommand.START)

@@ -98,3 +98,40 @@ def test_lost_vehicle_is_dropped_and_its_nan_position_ignored() -> None:
     out = ctrl.tick(2.0, pos)
     done = [e for e in out.events if e.kind is EventKind.MISSION_COMPLETED]
     assert done and done[0].details["ensemble"] == [1, 3, 4]
+
+
+def test_a_pause_is_no_phase_time() -> None:
+    """pause/resume: the phase timeout and the phase's duration leave the pause out, and the
+    phase keeps its true start (the runner used to move phase_started_t_s instead)."""
+    ctrl = LinkingController([1, 2], GuidanceParams(), phase_timeout_s=10.0)
+    far = np.array([[0.0, 0.0], [10.0, 0.0]])
+    ctrl.tick(1.0, far)  # phase 1 starts
+    ctrl.pause(3.0)
+    assert ctrl.paused
+    assert ctrl.resume(50.0) == 47.0 and not ctrl.paused
+    assert ctrl.resume(51.0) == 0.0  # not paused: nothing to resume
+    assert kinds(ctrl.tick(55.0, far).events) == []  # 7 s of linking, not 54
+    assert ctrl.phase_started_t_s == 1.0 and ctrl.paused_s == 47.0
+    out = ctrl.tick(57.0, np.array([[0.0, 0.0], [0.01, 0.0]]))
+    done = [e for e in out.events if e.kind is EventKind.PHASE_COMPLETED]
+    assert done and done[0].details["duration_s"] == 9.0
+    assert ctrl.phase_durations_s == [9.0] and ctrl.phase_paused_s == [47.0]
+
+
+def test_a_pause_does_not_stop_the_timeout_after_it() -> None:
+    ctrl = LinkingController([1, 2], GuidanceParams(), phase_timeout_s=10.0)
+    far = np.array([[0.0, 0.0], [10.0, 0.0]])
+    ctrl.tick(0.0, far)
+    ctrl.pause(2.0)
+    ctrl.resume(100.0)
+    out = ctrl.tick(108.5, far)  # 10.5 s of linking
+    assert kinds(out.events) == ["mission_aborted"]
+    assert "phase 1 exceeded its timeout of 10 s" in out.events[0].details["reason"]
+
+
+def test_an_abort_while_paused_ends_the_pause() -> None:
+    ctrl = LinkingController([1, 2], GuidanceParams())
+    ctrl.tick(1.0, np.array([[0.0, 0.0], [10.0, 0.0]]))
+    ctrl.pause(4.0)
+    ctrl.abort(10.0, "abort from the operator")
+    assert not ctrl.paused and ctrl.paused_s == 6.0 and ctrl.phase_started_t_s == 1.0

@@ -15,8 +15,9 @@ meet, so they are not collisions).
 from __future__ import annotations
 
 import enum
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import NDArray
@@ -98,6 +99,12 @@ class LinkingController:
     @property
     def vehicle_ids(self) -> tuple[int, ...]:
         return self.plan.vehicle_ids
+
+    @property
+    def pair_distances_m(self) -> Mapping[tuple[int, int], float]:
+        """The current phase's pairs (agent indices) and their distances (m) at the last tick
+        that steered; read-only."""
+        return MappingProxyType(self._last_pair_distance)
 
     @property
     def finished(self) -> bool:

@@ -37,11 +37,13 @@ from gcs.mqtt.payloads import (
     encode,
     encode_lenient,
     event_payload,
+    fleet_snapshot,
     snapshot_payload,
     status_payload,
     will_payload,
 )
-from gcs.station.runner import MissionRunner, StationState
+from gcs.station.operator import StationState
+from gcs.station.runner import MissionRunner
 
 #: CONNACK codes that mean "not with these credentials" (MQTT 3.1.1: 4, 5; MQTT 5: 134,
 #: 135, 138 banned, 140 bad authentication method).
@@ -59,11 +61,46 @@ class MqttRefusedError(Exception):
 
 
 class MissionSource(CommandTarget, Protocol):
-    """What the bridge reads: MissionRunner's listeners, snapshot() and operator hooks."""
+    """What the bridge reads: the mission's listeners, a snapshot and the operator hooks."""
 
-    listeners: list[Callable[[MissionEvent], None]]
+    @property
+    def listeners(self) -> list[Callable[[MissionEvent], None]]: ...
 
     def snapshot(self) -> dict[str, Any]: ...
+
+
+class RunnerSource:
+    """A MissionRunner as the bridge's MissionSource: its own listeners, state and operator
+    hooks, and `payloads.fleet_snapshot` of it."""
+
+    def __init__(self, runner: MissionRunner) -> None:
+        self.runner = runner
+
+    @property
+    def listeners(self) -> list[Callable[[MissionEvent], None]]:
+        return self.runner.listeners
+
+    @property
+    def state(self) -> StationState:
+        return self.runner.state
+
+    def snapshot(self) -> dict[str, Any]:
+        return fleet_snapshot(self.runner)
+
+    def command_start(self) -> str | None:
+        return self.runner.command_start()
+
+    def command_pause(self) -> str | None:
+        return self.runner.command_pause()
+
+    def command_resume(self) -> str | None:
+        return self.runner.command_resume()
+
+    def command_abort(self, reason: str = "abort from the operator") -> str | None:
+        return self.runner.command_abort(reason)
+
+    def command_land(self) -> str | None:
+        return self.runner.command_land()
 
 
 @dataclass
@@ -387,8 +424,8 @@ class MqttEdge:
         self.bridge: MqttBridge | None = None
 
     def __call__(self, runner: MissionRunner) -> MqttBridge:
-        self.bridge = MqttBridge(self.cfg, runner, runner.cfg.count, say=self.say,
-                                 warn=self.warn)
+        self.bridge = MqttBridge(self.cfg, RunnerSource(runner), runner.cfg.count,
+                                 say=self.say, warn=self.warn)
         return self.bridge
 
     def summary(self) -> dict[str, Any] | None:

@@ -5,7 +5,7 @@ Every payload is one compact JSON object (UTF-8). Publishing properties per topi
 | topic             | direction | QoS | retained | payload                              |
 |-------------------|-----------|-----|----------|--------------------------------------|
 | PREFIX/status     | out       | 1   | yes      | online, state, count, reason, t_s    |
-| PREFIX/snapshot   | out       | 0   | no       | seq + MissionRunner.snapshot()       |
+| PREFIX/snapshot   | out       | 0   | no       | seq + fleet_snapshot(runner)         |
 | PREFIX/events     | out       | 1   | no       | seq + MissionEvent.to_json()         |
 | PREFIX/commands   | in        | 1   |          | id, command[, reason] (commands.py)  |
 | PREFIX/results    | out       | 1   | no       | id, command, ok, code, error, state  |
@@ -19,9 +19,13 @@ import enum
 import json
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from gcs.mission import MissionEvent
+from gcs.mission import LinkingController, MissionEvent
+
+if TYPE_CHECKING:
+    from gcs.station.runner import MissionRunner
+    from gcs.station.vehicles import VehicleTrack
 
 SCHEMA_VERSION = 1
 
@@ -112,6 +116,47 @@ def status_payload(*, online: bool, state: str | None, count: int, reason: str |
 def will_payload(count: int) -> dict[str, Any]:
     """What the broker publishes (retained) if the station vanishes without saying so."""
     return status_payload(online=False, state=None, count=count, reason="connection lost")
+
+
+def _vehicle_snapshot(runner: MissionRunner, t: VehicleTrack) -> dict[str, Any]:
+    pos = vel = None
+    frame, setpoints = runner.frame, runner.setpoints
+    if (frame is not None and setpoints is not None and t.local_fix is not None
+            and t.vehicle_id in frame.origins):
+        pos = [round(float(x), 3) for x in setpoints.common_ned(t)]
+        f = t.local_fix
+        vel = [round(f.vn_m_s, 3), round(f.ve_m_s, 3), round(f.vd_m_s, 3)]
+    link = "lost" if t.lost else ("held" if t.vehicle_id in runner.fleet_watch.held else "ok")
+    return {
+        "id": t.vehicle_id, "sysid": t.sysid, "network": t.key[0],
+        "autopilot": t.autopilot.value if t.autopilot else None,
+        "pos_ned_m": pos, "vel_ned_m_s": vel, "mode": t.mode, "armed": t.armed,
+        "link": link, "latch_group": t.latch_group_sysid,
+    }
+
+
+def _phase_snapshot(ctrl: LinkingController | None) -> dict[str, Any] | None:
+    if ctrl is None or ctrl.plan.phase is None:
+        return None
+    p = ctrl.plan.phase
+    dist = ctrl.pair_distances_m
+    return {
+        "index": p.index, "of": ctrl.plan.total_phases,
+        "pairs": [
+            {"agents": [list(p.agents[i]), list(p.agents[j])],
+             "distance_m": round(dist[(i, j)], 4) if (i, j) in dist else None,
+             "linked": (i, j) in ctrl.plan.linked}
+            for i, j in p.pairs
+        ],
+    }
+
+
+def fleet_snapshot(runner: MissionRunner) -> dict[str, Any]:
+    """The fleet now, JSON-ready (docs/mqtt.md): vehicles, phase, pairs, distances."""
+    now = runner.station.clock.now_s()
+    return {"t_s": round(now, 3), "state": runner.state.value,
+            "phase": _phase_snapshot(runner.controller),
+            "vehicles": [_vehicle_snapshot(runner, t) for t in runner.fleet]}
 
 
 def snapshot_payload(seq: int, snapshot: dict[str, Any]) -> dict[str, Any]:

@@ -243,43 +243,6 @@ class MissionRunner:
     def command_land(self) -> str | None:
         return self.command(OperatorCommand.LAND)
 
-    def snapshot(self) -> dict[str, Any]:
-        """The fleet now, JSON-ready (docs/mqtt.md): vehicles, phase, pairs, distances."""
-        now = self.station.clock.now_s()
-        vehicles = []
-        for t in self.fleet:
-            pos = vel = None
-            if self.frame is not None and t.local_fix is not None and t.vehicle_id in (
-                self.frame.origins
-            ):
-                pos = [round(float(x), 3) for x in self._common_ned(t)]
-                f = t.local_fix
-                vel = [round(f.vn_m_s, 3), round(f.ve_m_s, 3), round(f.vd_m_s, 3)]
-            link = "lost" if t.lost else ("held" if t.vehicle_id in self.fleet_watch.held
-                                          else "ok")
-            vehicles.append({
-                "id": t.vehicle_id, "sysid": t.sysid, "network": t.key[0],
-                "autopilot": t.autopilot.value if t.autopilot else None,
-                "pos_ned_m": pos, "vel_ned_m_s": vel, "mode": t.mode, "armed": t.armed,
-                "link": link, "latch_group": t.latch_group_sysid,
-            })
-        phase: dict[str, Any] | None = None
-        ctrl = self.controller
-        if ctrl is not None and ctrl.plan.phase is not None:
-            p = ctrl.plan.phase
-            dist = ctrl._last_pair_distance
-            phase = {
-                "index": p.index, "of": ctrl.plan.total_phases,
-                "pairs": [
-                    {"agents": [list(p.agents[i]), list(p.agents[j])],
-                     "distance_m": round(dist[(i, j)], 4) if (i, j) in dist else None,
-                     "linked": (i, j) in ctrl.plan.linked}
-                    for i, j in p.pairs
-                ],
-            }
-        return {"t_s": round(now, 3), "state": self.state.value, "phase": phase,
-                "vehicles": vehicles}
-
     # --- preflight --------------------------------------------------------------------------
     async def discover(self) -> None:
         cfg, clock, table = self.cfg, self.station.clock, self.station.table

@@ -5,10 +5,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
+import numpy as np
 import pytest
 
-from gcs.mission import EventKind, MissionEvent
+from gcs.guidance import GuidanceParams
+from gcs.link.urls import Endpoint, LinkMode
+from gcs.mission import EventKind, LinkingController, MissionEvent
 from gcs.mqtt.commands import (
     MAX_PAYLOAD_BYTES,
     Command,
@@ -28,12 +33,13 @@ from gcs.mqtt.payloads import (
     encode,
     encode_lenient,
     event_payload,
+    fleet_snapshot,
     snapshot_payload,
     status_payload,
     will_payload,
 )
 from gcs.mqtt.urls import DEFAULT_PREFIX, MqttUrlError, Scheme, parse_broker_url
-from gcs.station.runner import StationState
+from gcs.station.runner import MissionRunner, RunConfig, StationState
 
 # --- broker URLs ------------------------------------------------------------------------------
 
@@ -319,3 +325,24 @@ def test_reliable_bound_is_a_last_resort() -> None:
         box.offer_reliable(_msg(Kind.RELIABLE, n))
     assert box.reliable_dropped == 2
     assert [int(m.payload) for m in iter(box.take, None)] == [2, 3, 4]
+
+
+def test_the_fleet_snapshot_reads_the_controllers_public_distances(tmp_path: Path) -> None:
+    """payloads.fleet_snapshot of a runner in its first phase: the pairs' distances come from
+    LinkingController.pair_distances_m (read-only), the vehicles without a frame have no
+    position yet."""
+    clock = SimpleNamespace(now_s=lambda: 2.5)
+    station: Any = SimpleNamespace(clock=clock, table=SimpleNamespace(),
+                                   links=SimpleNamespace())
+    runner = MissionRunner(RunConfig(count=2, endpoints=(Endpoint(LinkMode.LISTEN, "h", 0),),
+                                     out_dir=tmp_path), station)
+    ctrl = runner.controller = LinkingController([1, 2], GuidanceParams())
+    ctrl.tick(1.0, np.array([[0.0, 0.0], [3.0, 4.0]]))
+    runner.state = StationState.LINKING
+    assert dict(ctrl.pair_distances_m) == {(0, 1): 5.0}
+    with pytest.raises(TypeError):
+        ctrl.pair_distances_m[(0, 1)] = 1.0  # type: ignore[index]
+    snap = fleet_snapshot(runner)
+    assert snap == {"t_s": 2.5, "state": "linking", "vehicles": [],
+                    "phase": {"index": 1, "of": 1, "pairs": [
+                        {"agents": [[1], [2]], "distance_m": 5.0, "linked": False}]}}

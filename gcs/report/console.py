@@ -1,10 +1,13 @@
-"""Live progress on the terminal: one line per mission event worth a person's attention."""
+"""Live progress on the terminal: one line per mission event worth a person's attention, and
+the station's periodic progress line (`progress_line`)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
+from gcs.guidance import LinkingPlan
 from gcs.mission import EventKind, MissionEvent
+from gcs.mission.controller import TickSample
 
 
 def _fmt(event: MissionEvent) -> str | None:  # noqa: PLR0911 - one return per event kind
@@ -77,3 +80,18 @@ def progress_printer(quiet: bool, out: Callable[[str], None] = print) -> Callabl
             out(f"[{event.t_s:7.1f} s] {text}")
 
     return on_event
+
+
+def progress_line(now_s: float, plan: LinkingPlan, sample: TickSample | None, *, connected: int,
+                  lost: int, not_offboard: int) -> str:
+    """`[   t s] phase k/n | pair distances (m): ... | c connected, l lost[, f not in
+    offboard]`: the station's progress every `progress_every_s` (the first 8 distances)."""
+    phase = plan.phase.index if plan.phase else len(plan.history)
+    dists = ""
+    if sample is not None and sample.pair_distance_m.size:
+        shown = ", ".join(f"{d:.2f}" for d in sample.pair_distance_m[:8])
+        more = " ..." if sample.pair_distance_m.size > 8 else ""
+        dists = f" | pair distances (m): {shown}{more}"
+    held = f", {not_offboard} not in offboard" if not_offboard else ""
+    return (f"[{now_s:7.1f} s] phase {phase}/{plan.total_phases}"
+            f"{dists} | {connected} connected, {lost} lost{held}")

@@ -45,6 +45,7 @@ from gcs.link.urls import Endpoint, LinkMode
 from gcs.mission import EventKind, LinkingController, MissionEvent
 from gcs.mission.controller import TickOutput, TickSample
 from gcs.mission.verdict import judge, judge_run
+from gcs.report.console import progress_line
 from gcs.station.autopilots import offboard_mode
 from gcs.station.commands import CommandError
 from gcs.station.frame import CommonFrame
@@ -666,18 +667,10 @@ class MissionRunner:
 
     def _progress_line(self, now: float, sample: TickSample | None) -> str:
         assert self.controller is not None
-        plan = self.controller.plan
         lost = sum(t.lost for t in self.fleet)
-        phase = plan.phase.index if plan.phase else len(plan.history)
-        dists = ""
-        if sample is not None and sample.pair_distance_m.size:
-            shown = ", ".join(f"{d:.2f}" for d in sample.pair_distance_m[:8])
-            more = " ..." if sample.pair_distance_m.size > 8 else ""
-            dists = f" | pair distances (m): {shown}{more}"
-        failsafe = sum(1 for t in self.fleet if not t.lost and not t.in_offboard)
-        held = f", {failsafe} not in offboard" if failsafe else ""
-        return (f"[{now:7.1f} s] phase {phase}/{plan.total_phases}"
-                f"{dists} | {len(self.fleet) - lost} connected, {lost} lost{held}")
+        return progress_line(now, self.controller.plan, sample, connected=len(self.fleet) - lost,
+                             lost=lost, not_offboard=sum(1 for t in self.fleet
+                                                         if not t.lost and not t.in_offboard))
 
     # --- the end ----------------------------------------------------------------------------
     async def hold_all(self, reason: str) -> None:

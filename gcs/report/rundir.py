@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from gcs.mission import LinkingController, MissionEvent
+from gcs.mission import EventKind, LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
 from gcs.mission.verdict import Outcome, judge_run
 
@@ -67,7 +67,7 @@ def build_summary(
 ) -> dict[str, Any]:
     """summary.json's content from the controller's history and the recorded events."""
     plan = controller.plan
-    starts = {e.details["phase"]: e.t_s for e in events if e.kind.value == "phase_started"}
+    starts = {e.details["phase"]: e.t_s for e in events if e.kind is EventKind.PHASE_STARTED}
     phases = []
     for phase, duration, paused in zip(plan.history, controller.phase_durations_s,
                                        controller.phase_paused_s, strict=False):

@@ -42,7 +42,7 @@ from gcs.guidance import GuidanceParams
 from gcs.link.tlog import TlogWriter
 from gcs.link.transport import Address, VehicleKey
 from gcs.link.urls import Endpoint, LinkMode
-from gcs.mission import EventKind, LinkingController, MissionEvent
+from gcs.mission import EventKind, LinkingController, MissionEvent, MissionState
 from gcs.mission.controller import TickOutput, TickSample
 from gcs.mission.verdict import judge, judge_run
 from gcs.report.console import progress_line
@@ -742,7 +742,7 @@ class MissionRunner:
             ctrl = self.controller
             assert ctrl is not None
             self.state = StationState.HOLDING
-            if ctrl.state.value == "completed":
+            if ctrl.state is MissionState.COMPLETED:
                 await self.hold_all("mission complete")
             else:
                 error = ctrl.abort_reason

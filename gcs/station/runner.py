@@ -67,6 +67,12 @@ HOME_POSITION_ID = mavlink.MAVLINK_MSG_ID_HOME_POSITION
 LATCH_REPORT_WAIT_S = 0.5
 #: How long (simulated s) the end waits for every heartbeat to show HOLD.
 END_CONFIRM_S = 3.0
+#: The slowest default landing descent of the autopilots flown: ArduCopter's LAND_SPEED
+#: (50 cm/s; PX4's MPC_LAND_SPEED is 0.7 m/s).
+LAND_DESCENT_M_S = 0.5
+#: What a landing takes beyond the descent (simulated s): touchdown, the autopilot's landing
+#: detector, its disarm. From the default 10 m: 20 s + 50 s, the 70 s it always was.
+LAND_MARGIN_S = 50.0
 #: A vehicle's own collision report (link-sim's STATUSTEXT).
 COLLISION_TEXT = re.compile(r"Collision with vehicle (\d+) at ([0-9.]+) m")
 #: Two reports of one pair within this many simulated seconds are one collision.
@@ -78,6 +84,12 @@ def _first_ten(items: Iterable[str]) -> str:
     names = list(items)
     more = f" and {len(names) - 10} more" if len(names) > 10 else ""
     return ", ".join(names[:10]) + more
+
+
+def landing_timeout_s(altitude_m: float) -> float:
+    """How long (simulated s) a landing from altitude_m may take until every vehicle
+    disarmed: the descent at LAND_DESCENT_M_S, then LAND_MARGIN_S."""
+    return altitude_m / LAND_DESCENT_M_S + LAND_MARGIN_S
 
 
 class MissionError(Exception):
@@ -711,7 +723,7 @@ class MissionRunner:
         clock = self.station.clock
         flying = self._commanded()
         await self._all(self.station.land)
-        deadline = clock.now_s() + self.cfg.takeoff_timeout_s + self.cfg.altitude_m
+        deadline = clock.now_s() + landing_timeout_s(self.cfg.altitude_m)
         while any(t.armed for t in flying):
             if clock.now_s() > deadline:
                 names = ", ".join(t.name for t in flying if t.armed)

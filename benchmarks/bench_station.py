@@ -13,12 +13,18 @@
    HOLD and still writes its run directory): missed_ticks, messages in per second, tick
    intervals, CPU of both processes, lost MAVLink messages (sequence gaps per vehicle in the
    tlog), the station socket's kernel drops and receive queue (/proc/net/udp), the fleet's
-   lag, held vehicles and collisions. Then one diagnostic run of the largest fleet with the
-   station's socket receive buffer enlarged by a wrapper around `link-gcs` (gcs/ unchanged).
+   lag, held vehicles and collisions. Then diagnostic runs of the largest fleet with another
+   receive buffer on the station's sockets (`--rcvbuf-mib`, default 0: the kernel's default
+   instead of the station's 8 MiB request): a wrapper around `link-gcs` passes the size to
+   the transport's own parameter, `MavlinkLinks.open(rcvbuf_bytes=...)`, and every run checks
+   what the sockets got (getsockopt SO_RCVBUF, from summary.json's
+   `mavlink.receive_buffer_bytes`) against what Linux should grant (double the request,
+   capped at net.core.rmem_max; net.core.rmem_default when nothing is asked).
 
 Nothing inside gcs/ is instrumented: everything comes from the processes' output, their run
-directories, /proc and the tlog (whose stamps are taken when the station decodes a frame,
-not when the datagram reached its socket: time spent queued in the kernel is not in them).
+directories (summary.json), /proc and the tlog (whose stamps are taken when the station
+decodes a frame, not when the datagram reached its socket: time spent queued in the kernel is
+not in them).
 
     .venv/bin/python benchmarks/bench_station.py [--quick] [--out DIR] [--md FILE]
 
@@ -69,22 +75,37 @@ def _exe(name: str) -> list[str]:
     return [sys.executable, "-m", module[name]]
 
 
-#: `link-gcs` with a bigger receive buffer on its sockets, patched from outside gcs/ (asyncio's
-#: datagram endpoint), for the diagnostic row only: argv[1] is the size in bytes.
+#: `link-gcs` whose transport asks for another receive buffer, for the diagnostic rows only:
+#: argv[1] is the size in bytes, 0 for the kernel's default. It sets the transport's own
+#: parameter (`MavlinkLinks.open(rcvbuf_bytes=...)`; the station calls open() without one),
+#: so nothing in gcs/ overrides it afterwards.
 RCVBUF_WRAPPER = """
-import asyncio.base_events as be, socket, sys
+import functools, sys
+from gcs.link.transport import MavlinkLinks
 size = int(sys.argv.pop(1))
-orig = be.BaseEventLoop.create_datagram_endpoint
-async def patched(self, *a, **k):
-    transport, protocol = await orig(self, *a, **k)
-    sock = transport.get_extra_info("socket")
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
-    print("bench: SO_RCVBUF", sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF), flush=True)
-    return transport, protocol
-be.BaseEventLoop.create_datagram_endpoint = patched
+MavlinkLinks.open = functools.partialmethod(MavlinkLinks.open, rcvbuf_bytes=size or None)
 from gcs.cli import main
 sys.exit(main(sys.argv[1:]))
 """
+
+
+def sysctl_net_core(name: str) -> int | None:
+    try:
+        return int(Path(f"/proc/sys/net/core/{name}").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def expected_rcvbuf(asked: int | None) -> int | None:
+    """What getsockopt SO_RCVBUF should read on Linux for a request of `asked` bytes (None:
+    the station's own request, 0: none, the kernel's default)."""
+    if asked == 0:
+        return sysctl_net_core("rmem_default")
+    from gcs.link.transport import RECEIVE_BUFFER_BYTES  # noqa: PLC0415 - the station's default
+
+    cap = sysctl_net_core("rmem_max")
+    size = RECEIVE_BUFFER_BYTES if asked is None else asked
+    return None if cap is None else 2 * min(size, cap)
 
 
 def pct(values: Any, q: float) -> float:
@@ -547,9 +568,6 @@ def station_run(count: int, linking_s: float, out: Path, seed: int = 1,
         rec["load1"] = [load0, os.getloadavg()[0]]
         rec["rcvbuf_errors"] = udp_rcvbuf_errors() - rcv0
         rec["gcs_lines"] = gcs.text()
-        got = [ln.split()[-1] for ln in rec["gcs_lines"] if ln.startswith("bench: SO_RCVBUF")]
-        if got:
-            rec["rcvbuf_effective"] = int(got[0])
     finally:
         if sampler is not None:
             sampler.stop()
@@ -575,6 +593,12 @@ def station_run(count: int, linking_s: float, out: Path, seed: int = 1,
             phases_done=sum(1 for p in s.get("phases", []) if p.get("duration_s") is not None),
             abort=s.get("abort_reason"), error=s.get("error"),
         )
+    mavlink_stats = rec.get("mavlink") or {}
+    got = mavlink_stats.get("receive_buffer_bytes") if isinstance(mavlink_stats, dict) else None
+    if got:  # what the transport read back with getsockopt, one value per link
+        rec["rcvbuf_effective"] = int(got[0])
+        rec["rcvbuf_expected"] = expected_rcvbuf(rcvbuf)
+        rec["rcvbuf_ok"] = rec["rcvbuf_expected"] in (None, rec["rcvbuf_effective"])
         events = [json.loads(ln) for ln in (out / "events.jsonl").read_text().splitlines()
                   if ln]
         kinds: dict[str, int] = {}
@@ -630,17 +654,33 @@ def _pc(x: float) -> str:
 
 def _label(r: dict[str, Any]) -> str:
     rb = r.get("rcvbuf")
-    return str(r["count"]) if rb is None else f"{r['count']} (SO_RCVBUF {rb >> 20} MiB)"
+    if rb is None:
+        return str(r["count"])
+    return f"{r['count']} (kernel default buffer)" if rb == 0 else (
+        f"{r['count']} (SO_RCVBUF {rb / 2**20:g} MiB asked)")
+
+
+def _rcvbuf(r: dict[str, Any]) -> str:
+    """Asked (station default, none, or MiB) and what getsockopt read (KiB), flagged when it
+    is not what Linux should have granted."""
+    rb = r.get("rcvbuf")
+    asked = "8 MiB (station)" if rb is None else ("none" if rb == 0 else f"{rb / 2**20:g} MiB")
+    got = r.get("rcvbuf_effective")
+    if got is None:
+        return f"{asked} / ?"
+    flag = "" if r.get("rcvbuf_ok", True) else f" (**expected {r['rcvbuf_expected']:,}**)"
+    return f"{asked} / {got / 1024:,.0f} KiB{flag}"
 
 
 def print_sweep(rows: list[dict[str, Any]], emit: Any) -> None:
-    emit("| vehicles | outcome | linking flown | missed ticks | msgs in/s (linking) "
+    emit("| vehicles | SO_RCVBUF asked / getsockopt | outcome | linking flown | missed ticks "
+         "| msgs in/s (linking) "
          "| setpoints/s | tick interval median / p99 / max | ticks back to back "
          "| station CPU linking (peak 5 s) | fleet CPU linking (peak 5 s) "
          "| msgs lost, linking / whole run | socket drops (kernel) | socket rx queue max "
          "| fleet lag max "
          "| held vehicles | collisions station / fleet |")
-    emit("|---|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    emit("|---|---|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     nan = float("nan")
     for r in rows:
         lat: Latency | None = r.get("lat")
@@ -656,7 +696,8 @@ def print_sweep(rows: list[dict[str, Any]], emit: Any) -> None:
         kernel = f"{kernel} | {rxq / 1024:,.0f} KiB" if rxq is not None else f"{kernel} | -"
         coll = f"{r.get('collisions', '-')} / {r.get('fleet_collisions', '-')}"
         if lat is None:
-            emit(f"| {_label(r)} | **failed**: {_short(r.get('error'), 140)} | - | - | - | - | - "
+            emit(f"| {_label(r)} | {_rcvbuf(r)} | **failed**: {_short(r.get('error'), 140)} "
+                 "| - | - | - | - | - "
                  f"| - | {cpu_g} | {cpu_f} | - / {whole_txt} | {kernel} | {lag:.0f} ms | - "
                  f"| {coll} |")
             continue
@@ -666,7 +707,8 @@ def print_sweep(rows: list[dict[str, Any]], emit: Any) -> None:
             f"exit {r.get('rc')}: {_short(r.get('error'))}")
         lin = lat.seq_lost
         lin_txt = f"{lin} ({lin / (lin + lat.msgs_in) * 100:.1f} %)" if lin + lat.msgs_in else "0"
-        emit(f"| {_label(r)} | {outcome} | {lat.window_s:.0f} s | {r['missed_ticks']} "
+        emit(f"| {_label(r)} | {_rcvbuf(r)} | {outcome} | {lat.window_s:.0f} s "
+             f"| {r['missed_ticks']} "
              f"| {lat.msgs_in / w:,.0f} | {lat.setpoints / w:,.0f} "
              f"| {ms(pct(ti, 50))} / {ms(pct(ti, 99))} / {ms(max(ti) if ti else nan)} "
              f"| {lat.back_to_back} of {len(lat.tick_sizes)} "
@@ -701,9 +743,11 @@ def main() -> None:
     ap.add_argument("--only", choices=["demo", "station"], default=None)
     ap.add_argument("--sizes", type=lambda s: [int(x) for x in s.split(",")], default=None,
                     help="fleet sizes of the sweep (default 16,64,128,192,250,250; quick 16,250)")
-    ap.add_argument("--rcvbuf-mib", type=int, default=4,
-                    help="a diagnostic run of the largest fleet with the station's socket "
-                    "receive buffer set to this many MiB from outside gcs/ (0: skip)")
+    ap.add_argument("--rcvbuf-mib", type=lambda s: [float(x) for x in s.split(",") if x],
+                    default=[0.0],
+                    help="diagnostic runs of the largest fleet, one per size: the station's "
+                    "sockets ask for this many MiB (0: the kernel's default, no request; "
+                    "default 0; an empty string: no diagnostic run)")
     ap.add_argument("--linking-s", type=float, default=None,
                     help="wall seconds of linking per sweep run (default 40, quick 20)")
     args = ap.parse_args()
@@ -720,7 +764,8 @@ def main() -> None:
 
     emit(f"machine: {machine()}; nproc {nproc}; pymavlink "
          f"{getattr(pymavlink, '__version__', '?')}; load average at start "
-         f"{os.getloadavg()[0]:.2f}")
+         f"{os.getloadavg()[0]:.2f}; net.core.rmem_default {sysctl_net_core('rmem_default')}, "
+         f"rmem_max {sysctl_net_core('rmem_max')}")
     emit(f"command: {' '.join([Path(sys.executable).name, *sys.argv])}")
     emit(f"run directories: {root}")
     t_all = time.perf_counter()
@@ -744,8 +789,7 @@ def main() -> None:
         sizes = args.sizes or ([16, 250] if args.quick else [16, 64, 128, 192, 250, 250])
         linking_s = args.linking_s or (20.0 if args.quick else 40.0)
         plan: list[tuple[int, int | None]] = [(n, None) for n in sizes]
-        if args.rcvbuf_mib > 0:
-            plan.append((max(sizes), args.rcvbuf_mib << 20))
+        plan += [(max(sizes), int(mib * 2**20)) for mib in args.rcvbuf_mib]
         rows = []
         for i, (count, rcvbuf) in enumerate(plan):
             tag = f"station-{count}-{i}" + ("" if rcvbuf is None else "-rcvbuf")
@@ -789,7 +833,8 @@ def main() -> None:
                 notes.append(f"failsafe {r['failsafe'][:20]}")
             if r.get("rcvbuf_effective"):
                 notes.append(f"station socket SO_RCVBUF reads back {r['rcvbuf_effective']:,} "
-                             "bytes (the kernel doubles the asked size)")
+                             "bytes" + ("" if r.get("rcvbuf_ok", True) else
+                                        f", NOT the expected {r['rcvbuf_expected']:,}"))
             if r.get("error") and "lat" in r and not r["error"].startswith("SIG"):
                 notes.append(f"error {r['error']!r}")
             warn = [ln for ln in r.get("gcs_lines", []) if "warning" in ln.lower()]

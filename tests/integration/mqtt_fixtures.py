@@ -41,6 +41,11 @@ def mosquitto_binary() -> str | None:
 
 
 def free_tcp_port() -> int:
+    """A TCP port nobody had bound a moment ago, for mosquitto's `listener` line: the one
+    "free port, bound later by another process" in the tests (the UDP side binds port 0 and
+    reads it back, tests/integration/sim_fixtures.py), because mosquitto cannot be told to
+    take port 0 and say which, and `Mosquitto.start()` must come back on the same port after
+    a kill. A port taken meanwhile makes mosquitto exit at start (a RuntimeError here)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])

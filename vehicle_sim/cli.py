@@ -25,8 +25,8 @@ from pathlib import Path
 
 from linkwire.argtypes import OneLineParser, RangedFloat, RangedInt
 from linkwire.argtypes import range_help as _help
-from linkwire.modes import AutopilotKind
 from linkwire.signing import load_signing_key
+from vehicle_sim.autopilot.registry import PERSONALITIES
 from vehicle_sim.dynamics import VehicleParams
 from vehicle_sim.faults import FaultConfig
 from vehicle_sim.positions import fleet_positions
@@ -111,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--speed", type=SPEED, default=1.0, metavar="X",
                        help=_help("simulated seconds per wall second; max = as fast as "
                                   "possible", SPEED, 1))
-        p.add_argument("--autopilot", choices=[x.value for x in AutopilotKind], default="px4")
+        p.add_argument("--autopilot", choices=list(PERSONALITIES), default="px4")
         p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
                        help="local address of the vehicle links (default 127.0.0.1)")
         p.add_argument("--gcs-host", default="127.0.0.1", metavar="ADDR",
@@ -177,7 +177,7 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
     for flag, host in (("--bind", args.bind), ("--gcs-host", args.gcs_host),
                        ("--api-host", args.api_host)):
         _check_host(flag, host)
-    personality = AutopilotKind(args.autopilot)
+    personality = PERSONALITIES[args.autopilot]
     try:
         start = fleet_positions(count, first, args.seed, args.positions)
         cfg = WorldConfig(

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from linkwire.latch import LatchAction
 from linkwire.modes import AutopilotKind
 from vehicle_sim.autopilot.core import Autopilot, AutopilotConfig, VehicleState
+from vehicle_sim.autopilot.personality import Personality
 from vehicle_sim.dynamics import FleetCommand, QuadrotorFleet, VehicleParams
 
 FloatArray = NDArray[np.float64]
@@ -54,7 +55,7 @@ class CollisionAction(Enum):
 class WorldConfig:
     """Everything that defines a world except the start positions."""
 
-    personality: AutopilotKind = AutopilotKind.PX4
+    personality: AutopilotKind | Personality = AutopilotKind.PX4  # a kind: its default
     first_instance: int = 0
     home: tuple[float, float, float] = PX4_SITL_HOME
     capture_distance_m: float = 0.10

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from vehicle_sim.autopilot import telemetry
 from vehicle_sim.autopilot.streams import STREAMABLE
 from vehicle_sim.codec import ChannelCodec, OutMsg, SigningConfig
 from vehicle_sim.world import World, WorldConfig
@@ -21,10 +22,10 @@ def telemetry_messages() -> list[OutMsg]:
     w = World(np.array([[3.0, 4.0]]), WorldConfig(channel_count=1), log=lambda _t: None)
     ap = w.autopilots[0]
     w.tick()
-    msgs = [ap._build(m) for m in sorted(STREAMABLE)] + [ap._autopilot_version()]
+    msgs = [telemetry.build(ap, m) for m in sorted(STREAMABLE)] + [telemetry.autopilot_version(ap)]
     ap.statustext(mavlink.MAV_SEVERITY_INFO, "hello")
     ap.outbox.append((0, OutMsg(mavlink.MAVLink_command_ack_message, 400, 0, 0, 0, 255, 190)))
-    ap.outbox.append((0, ap._param_value(0)))
+    ap.outbox.append((0, ap.params.value_message(0)))
     return msgs + [m for _channel, m in ap.outbox]
 
 

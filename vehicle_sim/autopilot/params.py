@@ -1,12 +1,13 @@
 """Parameters of a simulated autopilot: the PARAM_* protocol's data.
 
-Each personality has its own table with PX4's or ArduCopter's names, types, defaults and
-ranges for the parameters this simulation uses (each one changes behaviour when set). The
-vehicle model's parameters (Table 1 of the paper and the project's altitude hold) appear under
-LNK_*; they belong to the world's one vehicle model, so a set on any vehicle applies to every
-vehicle of that fleet process (read-only ones refuse a set).
+Each personality has its own table (`param_specs` in px4.py, ardupilot.py) with PX4's or
+ArduCopter's names, types, defaults and ranges for the parameters this simulation uses (each
+one changes behaviour when set). The vehicle model's parameters (Table 1 of the paper and the
+project's altitude hold) appear under LNK_* in every table (`model_specs`); they belong to the
+world's one vehicle model, so a set on any vehicle applies to every vehicle of that fleet
+process (read-only ones refuse a set).
 
-Wire encoding: PX4 sends integer parameters bytewise in the float field
+Wire encoding, the personality's too: PX4 sends integer parameters bytewise in the float field
 (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), ArduPilot casts them
 (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST).
 """
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from linkwire.modes import AutopilotKind
+from vehicle_sim.codec import OutMsg
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
@@ -54,7 +55,8 @@ class ParamSpec:
         return self.param_type in _INT_TYPES
 
 
-def _model_specs() -> list[ParamSpec]:
+def model_specs() -> list[ParamSpec]:
+    """The vehicle model's parameters (LNK_*), the same in every personality's table."""
     m = [
         ("LNK_KV", "kv_1_s", 0.0, 100.0, "Velocity loop gain Kv, eq. 16 (1/s)", False),
         ("LNK_U_MAX", "u_max_m_s2", 0.0, 20.0, "Velocity loop saturation u_max (m/s^2)", False),
@@ -78,69 +80,25 @@ def _model_specs() -> list[ParamSpec]:
     ]
 
 
-def px4_specs(sysid: int) -> list[ParamSpec]:
-    return [
-        ParamSpec("MAV_SYS_ID", INT32, sysid, 1, 250, "MAVLink system id (applies at reboot)"),
-        ParamSpec("MIS_TAKEOFF_ALT", REAL32, 2.5, 0.0, 80.0, "Takeoff altitude (m)"),
-        ParamSpec("COM_OF_LOSS_T", REAL32, 1.0, 0.0, 60.0, "Offboard loss timeout (s)"),
-        ParamSpec("COM_OBL_RC_ACT", INT32, 0, 0, 7,
-                  "Offboard loss action: 0 Position (Hold without RC), 1 Altitude (Hold), "
-                  "2 Manual (Hold), 3 Return, 4 Land, 5 Hold, 6/7 Disarm"),
-        ParamSpec("COM_DISARM_LAND", REAL32, 2.0, -1.0, 20.0, "Auto-disarm after landing (s)"),
-        ParamSpec("COM_DISARM_PRFLT", REAL32, 10.0, -1.0, 30.0,
-                  "Auto-disarm when armed without takeoff (s)"),
-        ParamSpec("COM_RC_IN_MODE", INT32, 4, 0, 4,
-                  "Manual control input: 4 = none needed (SITL here has no RC)"),
-        ParamSpec("NAV_RCL_ACT", INT32, 0, 0, 6, "RC loss action (stored only)"),
-        ParamSpec("NAV_DLL_ACT", INT32, 0, 0, 6, "Data link loss action (stored only)"),
-        ParamSpec("COM_RCL_EXCEPT", INT32, 4, 0, 7, "RC loss exceptions (stored only)"),
-        ParamSpec("MPC_XY_VEL_MAX", REAL32, 12.0, 0.0, 20.0, "Horizontal speed limit (m/s)"),
-        ParamSpec("MPC_XY_CRUISE", REAL32, 5.0, 0.0, 20.0, "Horizontal speed in auto modes"),
-        ParamSpec("MPC_XY_P", REAL32, 0.95, 0.0, 2.0, "Horizontal position P gain (1/s)"),
-        ParamSpec("MPC_Z_VEL_MAX_UP", REAL32, 3.0, 0.5, 8.0, "Climb speed limit (m/s)"),
-        ParamSpec("MPC_Z_VEL_MAX_DN", REAL32, 1.5, 0.5, 4.0, "Descent speed limit (m/s)"),
-        ParamSpec("MPC_TKO_SPEED", REAL32, 1.5, 0.1, 5.0, "Takeoff climb speed (m/s)"),
-        ParamSpec("MPC_LAND_SPEED", REAL32, 0.7, 0.1, 3.0, "Landing descent speed (m/s)"),
-        ParamSpec("RTL_RETURN_ALT", REAL32, 60.0, 0.0, 150.0, "Return altitude (m)"),
-        *_model_specs(),
-    ]
-
-
-def ardupilot_specs(sysid: int) -> list[ParamSpec]:
-    return [
-        ParamSpec("SYSID_THISMAV", INT16, sysid, 1, 255, "MAVLink system id (at reboot)"),
-        ParamSpec("GUID_TIMEOUT", REAL32, 3.0, 0.1, 5.0,
-                  "GUIDED: stop when no velocity/acceleration target for this long (s)"),
-        ParamSpec("WPNAV_SPEED", REAL32, 1000.0, 20.0, 2000.0, "Horizontal speed (cm/s)"),
-        ParamSpec("WPNAV_SPEED_UP", REAL32, 250.0, 10.0, 1000.0, "Climb speed (cm/s)"),
-        ParamSpec("WPNAV_SPEED_DN", REAL32, 150.0, 10.0, 500.0, "Descent speed (cm/s)"),
-        ParamSpec("LAND_SPEED", INT16, 50, 30, 200, "Final landing speed (cm/s)"),
-        ParamSpec("RTL_ALT", INT32, 1500, 200, 300000, "Return altitude (cm)"),
-        ParamSpec("DISARM_DELAY", INT8, 10, 0, 127, "Auto-disarm on the ground (s)"),
-        ParamSpec("PSC_POSXY_P", REAL32, 1.0, 0.0, 2.0, "Horizontal position P gain (1/s)"),
-        ParamSpec("ARMING_CHECK", INT32, 1, 0, 0x7FFFFFFF, "Pre-arm checks (stored only)"),
-        *_model_specs(),
-    ]
-
-
 class ParamStore:
     """A vehicle's parameter values, in table order, with the wire encodings."""
 
     def __init__(
         self,
-        personality: AutopilotKind,
-        sysid: int,
+        specs: list[ParamSpec],
         model_get: Callable[[str], float],
         model_set: Callable[[str, float], None],
+        *,
+        bytewise: bool,
     ) -> None:
-        specs = px4_specs(sysid) if personality is AutopilotKind.PX4 else ardupilot_specs(sysid)
-        self.personality = personality
         self.specs = specs
+        self.bytewise = bytewise  # integers bytewise in the float field (PX4), else cast
         self._index = {s.name: i for i, s in enumerate(specs)}
         self._values: dict[str, float] = {s.name: float(s.default) for s in specs}
         self._model_get = model_get
         self._model_set = model_set
         self.rejected_sets = 0
+        self.generation = 0  # counts accepted sets (what was derived from the values is stale)
 
     def __len__(self) -> int:
         return len(self.specs)
@@ -182,20 +140,28 @@ class ParamStore:
                 return f"{name}: {exc}"
         else:
             self._values[name] = value
+        self.generation += 1
         return None
 
     # --- wire encoding -------------------------------------------------------------------------
     def encode_value(self, spec: ParamSpec, value: float) -> float:
         """The float sent in PARAM_VALUE.param_value."""
-        if spec.is_int and self.personality is AutopilotKind.PX4:
+        if spec.is_int and self.bytewise:
             return float(_F32.unpack(_I32.pack(int(value)))[0])
         return float(value)
 
     def decode_value(self, spec: ParamSpec, wire_value: float, wire_type: int) -> float:
         """The value a PARAM_SET carries, decoded the way this autopilot encodes."""
-        if spec.is_int and self.personality is AutopilotKind.PX4 and wire_type in _INT_TYPES:
+        if spec.is_int and self.bytewise and wire_type in _INT_TYPES:
             try:
                 return float(_I32.unpack(_F32.pack(wire_value))[0])
             except (OverflowError, struct.error):
                 return math.nan
         return float(wire_value)
+
+    def value_message(self, index: int) -> OutMsg:
+        """PARAM_VALUE of the parameter at `index`."""
+        spec = self.specs[index]
+        value = self.encode_value(spec, self.get(spec.name))
+        return OutMsg(mavlink.MAVLink_param_value_message, spec.name.encode("ascii"), value,
+                      spec.param_type, len(self.specs), index)

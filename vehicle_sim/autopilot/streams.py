@@ -8,10 +8,11 @@ channel it came on, as on PX4). Streams are phase-aligned to multiples of their 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-#: Default stream intervals (s) of a channel, per message id.
+#: Default stream intervals (s) of a channel, per message id (both personalities' defaults).
 DEFAULT_INTERVALS_S: dict[int, float] = {
     mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
@@ -60,16 +61,18 @@ DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
 class ChannelStreams:
     """The stream intervals and due times of one channel."""
 
-    def __init__(self, min_interval_s: float) -> None:
+    def __init__(self, min_interval_s: float,
+                 defaults: Mapping[int, float] = DEFAULT_INTERVALS_S) -> None:
         self.min_interval_s = min_interval_s
-        self.interval_s: dict[int, float] = dict(DEFAULT_INTERVALS_S)
+        self.defaults = defaults
+        self.interval_s: dict[int, float] = dict(defaults)
         self.next_due_s: dict[int, float] = {m: 0.0 for m in self.interval_s}
         self.earliest_s = 0.0
 
     def set_interval(self, msg_id: int, interval_s: float | None, t_s: float) -> None:
         """interval None = back to the default; <= 0 or inf = off."""
         if interval_s is None:
-            default = DEFAULT_INTERVALS_S.get(msg_id)
+            default = self.defaults.get(msg_id)
             if default is None:
                 self.interval_s.pop(msg_id, None)
                 self.next_due_s.pop(msg_id, None)

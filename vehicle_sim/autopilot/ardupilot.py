@@ -1,0 +1,241 @@
+"""The ArduCopter personality (4.5 rules).
+
+Modes are ArduCopter's mode numbers; it boots in STABILIZE and arms in the modes of
+`ARMABLE` (AUTO, RTL and LAND refuse: "Mode not armable"); every mode it knows is accepted.
+NAV_TAKEOFF works in GUIDED only, armed and landed (param7 is the altitude above the vehicle);
+the takeoff ends in GUIDED, stopped.
+
+Setpoints are read in GUIDED only, all-or-nothing per group: any ignored position axis drops
+the whole position, likewise velocity and acceleration, so a "velocity xy + position z" mask
+leaves nothing and the vehicle stops where it is (as does any refused setpoint). It accepts
+the offset frames too (LOCAL_OFFSET_NED, BODY_OFFSET_NED; BODY_NED positions are offsets as
+well). A velocity or acceleration target lapses after GUID_TIMEOUT: the vehicle stops, still
+GUIDED. It disarms at touchdown in LAND and RTL, and DISARM_DELAY after landing otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, ClassVar
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from linkwire.modes import AutopilotKind, CopterMode
+from vehicle_sim.autopilot.commands import Command, Result
+from vehicle_sim.autopilot.controller import FlightLimits
+from vehicle_sim.autopilot.navigation import TRANSITIONS, Nav, NavEvent, NavState
+from vehicle_sim.autopilot.params import (
+    INT8,
+    INT16,
+    INT32,
+    REAL32,
+    ParamSpec,
+    ParamStore,
+    model_specs,
+)
+from vehicle_sim.autopilot.personality import Mode, Personality
+from vehicle_sim.autopilot.setpoint import (
+    FORCE_SET,
+    IGNORE_AX,
+    IGNORE_AY,
+    IGNORE_AZ,
+    IGNORE_PX,
+    IGNORE_PY,
+    IGNORE_PZ,
+    IGNORE_VX,
+    IGNORE_VY,
+    IGNORE_VZ,
+    SETPOINT_LIMIT,
+    RawSetpoint,
+    Setpoint,
+    SetpointError,
+    check_position,
+    clamp,
+    rotate,
+    yaw_fields,
+)
+
+if TYPE_CHECKING:
+    from vehicle_sim.autopilot.core import Autopilot
+
+#: Above this altitude (m) LAND descends at WPNAV_SPEED_DN, below it at LAND_SPEED.
+LAND_HIGH_ALT_M = 10.0
+FRAMES = frozenset(
+    {
+        mavlink.MAV_FRAME_LOCAL_NED,
+        mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
+        mavlink.MAV_FRAME_BODY_NED,
+        mavlink.MAV_FRAME_BODY_OFFSET_NED,
+    }
+)
+NAVS: dict[Mode, Nav] = {
+    CopterMode.STABILIZE: Nav.MANUAL,
+    CopterMode.ACRO: Nav.MANUAL,
+    CopterMode.ALT_HOLD: Nav.MANUAL,
+    CopterMode.AUTO: Nav.HOLD,
+    CopterMode.GUIDED: Nav.GUIDED,
+    CopterMode.LOITER: Nav.HOLD,
+    CopterMode.RTL: Nav.RTL,
+    CopterMode.LAND: Nav.LAND,
+    CopterMode.POSHOLD: Nav.HOLD,
+    CopterMode.BRAKE: Nav.HOLD,
+}
+#: Modes it may arm in (AUTO, RTL and LAND refuse: "Mode not armable").
+ARMABLE = frozenset(
+    {
+        CopterMode.STABILIZE,
+        CopterMode.ACRO,
+        CopterMode.ALT_HOLD,
+        CopterMode.GUIDED,
+        CopterMode.LOITER,
+        CopterMode.POSHOLD,
+        CopterMode.BRAKE,
+    }
+)
+
+
+def stop(ap: Autopilot) -> None:
+    """GUIDED without a target: stop where the vehicle can (and hold there)."""
+    ap.setpoint = None
+    ap.controller.capture(ap.state)
+
+
+class ArduCopter(Personality):
+    kind = AutopilotKind.ARDUPILOT
+    name = "ardupilot"
+    label = "ArduCopter"
+    firmware_version = (4 << 24) | (5 << 16) | (0 << 8) | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
+    param_bytewise = False
+    boot_mode = CopterMode.STABILIZE
+    land_mode = CopterMode.LAND
+    rtl_mode = CopterMode.RTL
+    navs = NAVS
+    transitions: ClassVar[Mapping[tuple[NavState, NavEvent], NavState]] = {
+        **TRANSITIONS,
+        (NavState.TAKEOFF, NavEvent.ALTITUDE_REACHED): NavState.GUIDED,
+    }
+    refused = Result.FAILED
+    text_armed = "Arming motors"
+    text_disarmed = "Disarming motors"
+
+    def param_specs(self, sysid: int) -> list[ParamSpec]:
+        return [
+            ParamSpec("SYSID_THISMAV", INT16, sysid, 1, 255, "MAVLink system id (at reboot)"),
+            ParamSpec("GUID_TIMEOUT", REAL32, 3.0, 0.1, 5.0,
+                      "GUIDED: stop when no velocity/acceleration target for this long (s)"),
+            ParamSpec("WPNAV_SPEED", REAL32, 1000.0, 20.0, 2000.0, "Horizontal speed (cm/s)"),
+            ParamSpec("WPNAV_SPEED_UP", REAL32, 250.0, 10.0, 1000.0, "Climb speed (cm/s)"),
+            ParamSpec("WPNAV_SPEED_DN", REAL32, 150.0, 10.0, 500.0, "Descent speed (cm/s)"),
+            ParamSpec("LAND_SPEED", INT16, 50, 30, 200, "Final landing speed (cm/s)"),
+            ParamSpec("RTL_ALT", INT32, 1500, 200, 300000, "Return altitude (cm)"),
+            ParamSpec("DISARM_DELAY", INT8, 10, 0, 127, "Auto-disarm on the ground (s)"),
+            ParamSpec("PSC_POSXY_P", REAL32, 1.0, 0.0, 2.0, "Horizontal position P gain (1/s)"),
+            ParamSpec("ARMING_CHECK", INT32, 1, 0, 0x7FFFFFFF, "Pre-arm checks (stored only)"),
+            *model_specs(),
+        ]
+
+    def limits(self, params: ParamStore) -> FlightLimits:
+        p = params.get
+        wp = p("WPNAV_SPEED") / 100.0
+        down = p("WPNAV_SPEED_DN") / 100.0
+        up = p("WPNAV_SPEED_UP") / 100.0
+        return FlightLimits(
+            xy_m_s=wp, cruise_m_s=wp, up_m_s=up, down_m_s=down, xy_gain=p("PSC_POSXY_P"),
+            takeoff_up_m_s=up, land_m_s=p("LAND_SPEED") / 100.0, land_high_m_s=down,
+            land_high_alt_m=LAND_HIGH_ALT_M, rtl_alt_m=p("RTL_ALT") / 100.0,
+        )
+
+    # --- modes -----------------------------------------------------------------------------
+    def mode_from_command(self, main: int, sub: int) -> Mode | None:
+        return CopterMode.from_number(main)
+
+    def mode_from_custom(self, custom_mode: int) -> Mode | None:
+        return CopterMode.from_number(custom_mode)
+
+    def arm_refusal(self, ap: Autopilot) -> str | None:
+        return None if ap.mode in ARMABLE else "Arm: Mode not armable"
+
+    def takeoff(self, ap: Autopilot, cmd: Command) -> Result:
+        if ap.mode is not CopterMode.GUIDED or not ap.armed:
+            ap.statustext(mavlink.MAV_SEVERITY_WARNING,
+                          "Takeoff: need GUIDED mode and armed motors")
+            return Result.FAILED
+        if not ap.landed:
+            return Result.FAILED
+        p7 = cmd.params[6]  # the altitude above the vehicle (m)
+        if not (math.isfinite(p7) and 0.0 < p7 < 10_000.0):
+            return Result.DENIED
+        ap.controller.takeoff_down_m = ap.state.pos_ned_m[2] - p7
+        ap.enter(NavState.TAKEOFF)  # a phase of GUIDED: the mode stays
+        return Result.ACCEPTED
+
+    # --- setpoints -------------------------------------------------------------------------
+    def accepts_setpoints(self, ap: Autopilot) -> bool:
+        return ap.mode is CopterMode.GUIDED
+
+    def setpoint_refused(self, ap: Autopilot) -> None:
+        stop(ap)  # an unusable target stops the vehicle
+
+    def parse_setpoint(self, raw: RawSetpoint, *, t_s: float, yaw_now_rad: float,
+                       pos_now_local_m: tuple[float, float, float]) -> Setpoint:
+        frame, mask, pos, vel, acc = raw.frame, raw.type_mask, raw.pos, raw.vel, raw.acc
+        if frame not in FRAMES:
+            raise SetpointError(f"coordinate frame {frame} unsupported")
+        sp = Setpoint(t_s)
+        lim = SETPOINT_LIMIT
+        pos_ignore = bool(mask & (IGNORE_PX | IGNORE_PY | IGNORE_PZ))
+        vel_ignore = bool(mask & (IGNORE_VX | IGNORE_VY | IGNORE_VZ))
+        acc_ignore = bool(mask & (IGNORE_AX | IGNORE_AY | IGNORE_AZ)) or bool(mask & FORCE_SET)
+        body = frame in (mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
+        offset = frame != mavlink.MAV_FRAME_LOCAL_NED
+        if not pos_ignore:
+            if not all(math.isfinite(p) for p in pos):
+                raise SetpointError("position must be finite")
+            x, y, z = pos
+            if body:
+                x, y = rotate(x, y, yaw_now_rad)
+            if offset:
+                now = pos_now_local_m
+                x, y, z = x + now[0], y + now[1], z + now[2]
+            sp.pos_ne_m = (check_position(x), check_position(y))
+            sp.pos_d_m = check_position(z)
+        if not vel_ignore:
+            if any(math.isnan(v) for v in vel):
+                raise SetpointError("velocity must not be NaN")
+            v3 = [clamp(v, lim, sp) for v in vel]
+            vn, ve = rotate(v3[0], v3[1], yaw_now_rad) if body else (v3[0], v3[1])
+            sp.vel_ne_m_s = (vn, ve)
+            sp.vel_d_m_s = v3[2]
+        if not acc_ignore and pos_ignore:
+            if any(math.isnan(a) for a in acc):
+                raise SetpointError("acceleration must not be NaN")
+            a3 = [clamp(a, lim, sp) for a in acc]
+            an, ae = rotate(a3[0], a3[1], yaw_now_rad) if body else (a3[0], a3[1])
+            sp.acc_ne_m_s2 = (an, ae)
+            sp.acc_d_m_s2 = a3[2]
+        if sp.pos_ne_m is None and sp.vel_ne_m_s is None and sp.acc_ne_m_s2 is None:
+            raise SetpointError("type_mask leaves no complete position, velocity or acceleration")
+        yaw_fields(sp, mask, raw.yaw, raw.yaw_rate)
+        return sp
+
+    # --- failsafes -------------------------------------------------------------------------
+    def failsafes(self, ap: Autopilot, t_s: float) -> None:
+        """GUID_TIMEOUT: a velocity or acceleration target (without a position) lapses."""
+        sp = ap.setpoint
+        if (
+            ap.mode is CopterMode.GUIDED
+            and sp is not None
+            and sp.has_velocity_or_accel
+            and sp.pos_ne_m is None
+            and t_s - ap.last_setpoint_s > ap.params.get("GUID_TIMEOUT")
+        ):
+            stop(ap)
+
+    def auto_disarm(self, ap: Autopilot, on_ground_s: float) -> str | None:
+        if ap.nav in (Nav.LAND, Nav.RTL) and ap.took_off_since_arming:
+            return "Disarming motors"  # at touchdown
+        if ap.nav is Nav.TAKEOFF:
+            return None
+        limit = ap.params.get("DISARM_DELAY")
+        return "Disarming motors (auto disarm)" if limit > 0 and on_ground_s >= limit else None

@@ -1,0 +1,184 @@
+"""What an autopilot does with each message it receives, by message type.
+
+Commands go to commands.py; SET_POSITION_TARGET_LOCAL_NED and SET_MODE are read by the
+personality's rules; parameters, stream rates, TIMESYNC and PING are answered the same way by
+every personality. A message for another system (or component) is ignored, as is a type that
+has no handler here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from vehicle_sim.autopilot.commands import Command
+from vehicle_sim.autopilot.setpoint import RawSetpoint, SetpointError
+from vehicle_sim.autopilot.streams import DATA_STREAM_GROUPS
+from vehicle_sim.channels import ALL_CHANNELS
+from vehicle_sim.codec import OutMsg
+
+if TYPE_CHECKING:
+    from vehicle_sim.autopilot.core import Autopilot
+
+
+def _for_me(ap: Autopilot, target_system: int, target_component: int) -> bool:
+    return target_system in (0, ap.sysid) and target_component in (
+        0,
+        mavlink.MAV_COMP_ID_AUTOPILOT1,
+    )
+
+
+def _heartbeat(ap: Autopilot, msg: Any, channel: int) -> None:
+    pass  # a ground station's presence; no data-link-loss failsafe is simulated
+
+
+# --- commands and modes -------------------------------------------------------------------
+def _command_long(ap: Autopilot, msg: Any, channel: int) -> None:
+    if not _for_me(ap, msg.target_system, msg.target_component):
+        return
+    params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+              msg.param7)
+    ap.run_command(
+        Command(msg.command, params, msg.get_srcSystem(), msg.get_srcComponent(), channel)
+    )
+
+
+def _command_int(ap: Autopilot, msg: Any, channel: int) -> None:
+    if not _for_me(ap, msg.target_system, msg.target_component):
+        return
+    params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7,
+              msg.z)
+    ap.run_command(
+        Command(msg.command, params, msg.get_srcSystem(), msg.get_srcComponent(), channel,
+                is_int=True)
+    )
+
+
+def _set_mode(ap: Autopilot, msg: Any, channel: int) -> None:
+    if msg.target_system != ap.sysid:
+        return
+    if not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        return
+    mode = ap.personality.mode_from_custom(msg.custom_mode)
+    if mode is not None:
+        ap.request_mode(mode)
+
+
+# --- setpoints ----------------------------------------------------------------------------
+def _set_position_target_local_ned(ap: Autopilot, msg: Any, channel: int) -> None:
+    if not _for_me(ap, msg.target_system, msg.target_component):
+        return
+    personality = ap.personality
+    if not personality.accepts_setpoints(ap):
+        return
+    s, b = ap.state, ap.boot
+    local = (s.pos_ned_m[0] - b[0], s.pos_ned_m[1] - b[1], s.pos_ned_m[2] - b[2])
+    raw = RawSetpoint(msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z),
+                      (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), msg.yaw,
+                      msg.yaw_rate)
+    try:
+        sp = personality.parse_setpoint(raw, t_s=ap.t_s, yaw_now_rad=s.att_rad[2],
+                                        pos_now_local_m=local)
+    except SetpointError:
+        ap.setpoint_rejects += 1
+        personality.setpoint_refused(ap)
+        return
+    ap.last_setpoint_s = ap.t_s
+    ap.setpoint = sp
+
+
+# --- parameters ---------------------------------------------------------------------------
+def _param_request_list(ap: Autopilot, msg: Any, channel: int) -> None:
+    if not _for_me(ap, msg.target_system, msg.target_component):
+        return
+    for i in range(len(ap.params)):
+        ap.send(channel, ap.params.value_message(i))
+
+
+def _param_request_read(ap: Autopilot, msg: Any, channel: int) -> None:
+    if not _for_me(ap, msg.target_system, msg.target_component):
+        return
+    index = msg.param_index
+    if index < 0:
+        name = _param_name(msg.param_id)
+        if ap.params.spec(name) is None:
+            return
+        index = ap.params.index(name)
+    if not 0 <= index < len(ap.params):
+        return
+    ap.send(channel, ap.params.value_message(index))
+
+
+def _param_set(ap: Autopilot, msg: Any, channel: int) -> None:
+    if not _for_me(ap, msg.target_system, msg.target_component):
+        return
+    name = _param_name(msg.param_id)
+    spec = ap.params.spec(name)
+    if spec is None:
+        return
+    value = ap.params.decode_value(spec, msg.param_value, msg.param_type)
+    error = ap.params.set(name, value)
+    index = ap.params.index(name)
+    if error is not None:
+        ap.statustext(mavlink.MAV_SEVERITY_WARNING, f"Param set refused: {error}")
+        ap.send(channel, ap.params.value_message(index))
+        return
+    ap.send(ALL_CHANNELS, ap.params.value_message(index))
+
+
+def _param_name(raw: Any) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).split("\x00", 1)[0]
+
+
+# --- streams, time sync, ping -------------------------------------------------------------
+def _request_data_stream(ap: Autopilot, msg: Any, channel: int) -> None:
+    if msg.target_system not in (0, ap.sysid):
+        return
+    rate = msg.req_message_rate
+    groups = (
+        list(DATA_STREAM_GROUPS)
+        if msg.req_stream_id == mavlink.MAV_DATA_STREAM_ALL
+        else [msg.req_stream_id]
+    )
+    streams = ap.channel_streams(channel)
+    for g in groups:
+        for mid in DATA_STREAM_GROUPS.get(g, ()):
+            if not msg.start_stop or rate <= 0:
+                streams.set_interval(mid, -1.0 if not msg.start_stop else None, ap.t_s)
+            else:
+                streams.set_interval(mid, 1.0 / rate, ap.t_s)
+
+
+def _timesync(ap: Autopilot, msg: Any, channel: int) -> None:
+    if msg.tc1 != 0:
+        return
+    ap.send(channel, OutMsg(mavlink.MAVLink_timesync_message, int(ap.t_s * 1e9), msg.ts1))
+
+
+def _ping(ap: Autopilot, msg: Any, channel: int) -> None:
+    if msg.target_system != 0:
+        return
+    ap.send(channel, OutMsg(mavlink.MAVLink_ping_message, msg.time_usec, msg.seq,
+                            msg.get_srcSystem(), msg.get_srcComponent()))
+
+
+Handler = Callable[["Autopilot", Any, int], None]
+
+#: The handler of each message type (pymavlink's get_type()).
+HANDLERS: Mapping[str, Handler] = {
+    "HEARTBEAT": _heartbeat,
+    "COMMAND_LONG": _command_long,
+    "COMMAND_INT": _command_int,
+    "SET_POSITION_TARGET_LOCAL_NED": _set_position_target_local_ned,
+    "SET_MODE": _set_mode,
+    "PARAM_REQUEST_LIST": _param_request_list,
+    "PARAM_REQUEST_READ": _param_request_read,
+    "PARAM_SET": _param_set,
+    "REQUEST_DATA_STREAM": _request_data_stream,
+    "TIMESYNC": _timesync,
+    "PING": _ping,
+}

@@ -1,0 +1,150 @@
+"""What makes an autopilot PX4 or ArduCopter: the personality.
+
+The autopilot (core.py) keeps the vehicle's state and runs the protocol; everything in which
+two firmwares differ is asked of its `Personality`, one stateless object per firmware (px4.py,
+ardupilot.py), shared by every vehicle of a fleet:
+- identity: HEARTBEAT autopilot, firmware version, parameter table and encoding, stream
+  defaults;
+- modes: the boot mode, what each mode flies (`navs`), how DO_SET_MODE and SET_MODE name a
+  mode, which modes it refuses and why, which it arms in, what NAV_TAKEOFF, NAV_LAND and
+  NAV_RETURN_TO_LAUNCH do, where a takeoff ends (`transitions`);
+- setpoints: how SET_POSITION_TARGET_LOCAL_NED's type_mask and frame are read, in which modes;
+- failsafes and auto-disarm (offboard loss, GUID_TIMEOUT, disarm after landing);
+- speed limits and gains, from its own parameter names (`limits`);
+- STATUSTEXT wording, and the MAV_RESULT of a refusal.
+
+A new personality (another firmware, or another version of one with different rules) is one
+subclass in its own file; `registry.py` names the ones link-sim offers.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, ClassVar
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from linkwire.modes import AutopilotKind, CopterMode, PX4Mode
+from vehicle_sim.autopilot.commands import Command, Result
+from vehicle_sim.autopilot.controller import FlightLimits
+from vehicle_sim.autopilot.navigation import Nav, NavEvent, NavState
+from vehicle_sim.autopilot.params import ParamSpec, ParamStore
+from vehicle_sim.autopilot.setpoint import RawSetpoint, Setpoint
+from vehicle_sim.autopilot.streams import DEFAULT_INTERVALS_S
+
+if TYPE_CHECKING:
+    from vehicle_sim.autopilot.core import Autopilot
+
+#: A flight mode of either firmware (the wire contract's enums, linkwire/modes.py).
+Mode = PX4Mode | CopterMode
+
+
+class Personality(ABC):
+    """The rules of one autopilot firmware. Methods get the vehicle's autopilot (`ap`) and may
+    change its state through its public methods (set_mode, enter, disarm, statustext...)."""
+
+    #: HEARTBEAT.autopilot, and the contract's name of the firmware.
+    kind: ClassVar[AutopilotKind]
+    #: The `--autopilot` name and the label in link-sim's ready line.
+    name: ClassVar[str]
+    label: ClassVar[str]
+    #: AUTOPILOT_VERSION.flight_sw_version.
+    firmware_version: ClassVar[int]
+    #: Integer parameters bytewise in PARAM_VALUE's float (PX4) rather than cast (ArduPilot).
+    param_bytewise: ClassVar[bool]
+    #: Default stream intervals (s) of each channel, per message id.
+    stream_intervals_s: ClassVar[Mapping[int, float]] = DEFAULT_INTERVALS_S
+    #: The mode at boot, and the modes NAV_LAND and NAV_RETURN_TO_LAUNCH select.
+    boot_mode: ClassVar[Mode]
+    land_mode: ClassVar[Mode]
+    rtl_mode: ClassVar[Mode]
+    #: What each of its modes flies.
+    navs: ClassVar[Mapping[Mode, Nav]]
+    #: The navigator's transition table (navigation.TRANSITIONS plus its own rows).
+    transitions: ClassVar[Mapping[tuple[NavState, NavEvent], NavState]]
+    #: The mode a transition switches to when the current mode does not fly the new
+    #: behaviour (PX4: Hold when a takeoff is done); none: the mode stays.
+    modes_after: ClassVar[Mapping[Nav, Mode]] = {}
+    #: HEARTBEAT base_mode flags of a mode that flies by itself (Hold, Return, offboard...).
+    guided_mode_flags: ClassVar[int] = mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+    #: The MAV_RESULT of a command it understood and refuses (arming now, an unknown mode).
+    refused: ClassVar[Result] = Result.DENIED
+    #: STATUSTEXT wording.
+    text_armed: ClassVar[str]
+    text_disarmed: ClassVar[str]
+    text_disarm_refused: ClassVar[str] = "Disarming denied: not landed"
+    text_terminated: ClassVar[str] = "Arming denied: flight termination active"
+    text_touchdown: ClassVar[str] = "Landing detected"
+
+    # --- identity --------------------------------------------------------------------------
+    @abstractmethod
+    def param_specs(self, sysid: int) -> list[ParamSpec]:
+        """Its parameter table (params.model_specs() included), in PARAM_VALUE order."""
+
+    @property
+    def param_capability(self) -> int:
+        """The AUTOPILOT_VERSION capability bit of its parameter encoding."""
+        if self.param_bytewise:
+            return int(mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
+        return int(mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+
+    @abstractmethod
+    def limits(self, params: ParamStore) -> FlightLimits:
+        """Speed limits and gains from its parameters."""
+
+    # --- modes -----------------------------------------------------------------------------
+    def nav_of(self, mode: Mode) -> Nav:
+        return self.navs[mode]
+
+    def custom_mode(self, mode: Mode) -> int:
+        """HEARTBEAT custom_mode of a mode."""
+        return mode.custom_mode if isinstance(mode, PX4Mode) else int(mode)
+
+    @abstractmethod
+    def mode_from_command(self, main: int, sub: int) -> Mode | None:
+        """The mode MAV_CMD_DO_SET_MODE's param2 and param3 name, or None."""
+
+    @abstractmethod
+    def mode_from_custom(self, custom_mode: int) -> Mode | None:
+        """The mode a SET_MODE message's custom_mode names, or None."""
+
+    def request_mode(self, ap: Autopilot, mode: Mode) -> Result:
+        """A mode change a ground station asks for: checks, then the switch."""
+        if mode == ap.mode:
+            return Result.ACCEPTED
+        ap.set_mode(mode)
+        return Result.ACCEPTED
+
+    @abstractmethod
+    def arm_refusal(self, ap: Autopilot) -> str | None:
+        """Why it refuses to arm now (the STATUSTEXT), or None; a flight termination is
+        checked before."""
+
+    @abstractmethod
+    def takeoff(self, ap: Autopilot, cmd: Command) -> Result:
+        """MAV_CMD_NAV_TAKEOFF."""
+
+    # --- setpoints -------------------------------------------------------------------------
+    def accepts_setpoints(self, ap: Autopilot) -> bool:
+        """Whether SET_POSITION_TARGET_LOCAL_NED is read now (else ignored)."""
+        return True
+
+    @abstractmethod
+    def parse_setpoint(self, raw: RawSetpoint, *, t_s: float, yaw_now_rad: float,
+                       pos_now_local_m: tuple[float, float, float]) -> Setpoint:
+        """Decode a setpoint by its type_mask and frame; SetpointError when refused."""
+
+    def setpoint_refused(self, ap: Autopilot) -> None:
+        """What a refused setpoint does to the vehicle (by default nothing)."""
+        return
+
+    # --- failsafes -------------------------------------------------------------------------
+    def failsafes(self, ap: Autopilot, t_s: float) -> None:
+        """Checked every step before the controller runs (by default none)."""
+        return
+
+    @abstractmethod
+    def auto_disarm(self, ap: Autopilot, on_ground_s: float) -> str | None:
+        """Why an armed vehicle landed `on_ground_s` ago disarms now (the STATUSTEXT), or
+        None to stay armed."""

@@ -289,7 +289,7 @@ async def _serve(world: World, server: FleetServer, ready: str, duration: float 
         server.close()
         if watch is not None:
             watch.cancel()
-    rx = server.rx_totals()
+    rx, stats = server.rx_totals(), server.stats
     why = f"stopped by {received[0]}" if received else "finished"
     lost, duplicated = server.fault_totals()
     faults = (f"; injected faults: {lost} datagrams lost, {duplicated} duplicated"
@@ -299,7 +299,9 @@ async def _serve(world: World, server: FleetServer, ready: str, duration: float 
         f"real time); rx {rx.messages} messages, {rx.dropped} dropped (bad frames "
         f"{rx.bad_frames}, truncated {rx.truncated}, MAVLink 1 {rx.mavlink1}, unknown id "
         f"{rx.unknown_id}, unsigned {rx.unsigned}, bad signature {rx.bad_signature}); "
-        f"tx {server.stats.messages_sent} messages; {world.collisions} collisions{faults}"
+        f"tx {stats.messages_sent} messages in {stats.datagrams_sent} datagrams, "
+        f"{stats.send_errors} send errors; {world.collisions} collisions; {stats.stalls} "
+        f"stalls{faults}"
     )
 
 

@@ -18,7 +18,7 @@ import asyncio
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, cast
 
 from vehicle_sim.autopilot.core import Autopilot
@@ -102,15 +102,15 @@ LinkPlan = ChannelPlan
 
 @dataclass
 class FleetStats:
+    """The pacing and sending of a fleet (its exit summary line; rx is per channel codec)."""
+
     wall_start_s: float = 0.0
     sim_start_s: float = 0.0
     max_lag_s: float = 0.0
-    lag_s: float = 0.0
     stalls: int = 0  # the process was stopped (SIGSTOP, a swapped machine) and resumed
     datagrams_sent: int = 0
     messages_sent: int = 0
     send_errors: int = 0
-    rx: RxCounters = field(default_factory=RxCounters)
 
 
 class VehicleChannel(asyncio.DatagramProtocol):
@@ -369,7 +369,6 @@ class FleetServer:
                     break
             if not math.isinf(speed):
                 lag = target - world.time_s
-                stats.lag_s = lag
                 if world.time_s - sim0 > 1.0:
                     stats.max_lag_s = max(stats.max_lag_s, lag)
             if n == MAX_TICKS_PER_SLICE:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import signal
 import socket
 import subprocess
@@ -68,6 +69,10 @@ def test_ready_line_and_clean_stop(sig: int) -> None:
         line = sim.stop(sig)
         assert sim.proc.returncode == 0
         assert f"stopped by {signal.Signals(sig).name}" in line
+        assert re.search(r"x[\d.]+ real time", line)
+        sent = re.search(r"tx (\d+) messages in (\d+) datagrams, \d+ send errors; "
+                         r"0 collisions; \d+ stalls$", line)
+        assert sent is not None and int(sent[2]) <= int(sent[1])
         assert not any("Traceback" in e for e in sim.stderr_lines)
 
 

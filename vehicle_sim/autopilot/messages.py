@@ -2,8 +2,8 @@
 
 Commands go to commands.py; SET_POSITION_TARGET_LOCAL_NED and SET_MODE are read by the
 personality's rules; parameters, stream rates, TIMESYNC and PING are answered the same way by
-every personality. A message for another system (or component) is ignored, as is a type that
-has no handler here.
+every personality. Messages addressed to another system (or component) are ignored, as are
+types without a handler here.
 """
 
 from __future__ import annotations

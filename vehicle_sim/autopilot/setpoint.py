@@ -76,7 +76,7 @@ class SetpointError(ValueError):
 
 
 def clamp(v: float, limit: float, sp: Setpoint) -> float:
-    """v within +-limit (marking the setpoint clamped when it was not)."""
+    """v limited to +-limit (the setpoint is marked clamped when that changed it)."""
     if v > limit:
         sp.clamped = True
         return limit

@@ -19,12 +19,12 @@ import sys
 import time
 
 from vehicle_sim.positions import square_positions
-from vehicle_sim.udp import FleetServer, LinkPlan
+from vehicle_sim.udp import FleetServer, ChannelPlan
 from vehicle_sim.world import World, WorldConfig
 
 
-def _plan() -> LinkPlan:
-    return LinkPlan(gcs_port=9, gcs_local_base_port=0, api_base_port=10, api_local_base_port=0)
+def _plan() -> ChannelPlan:
+    return ChannelPlan(gcs_port=9, gcs_local_base_port=0, api_base_port=10, api_local_base_port=0)
 
 
 async def _run(count: int, speed: float, sim_s: float) -> tuple[float, float, int]:

@@ -96,10 +96,6 @@ class ChannelPlan:
         return problems[:3]
 
 
-#: The former name, still imported by benchmarks/bench_fleet.py.
-LinkPlan = ChannelPlan
-
-
 @dataclass
 class FleetStats:
     """The pacing and sending of a fleet (its exit summary line; rx is per channel codec)."""

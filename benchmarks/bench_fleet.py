@@ -19,7 +19,7 @@ import sys
 import time
 
 from vehicle_sim.positions import square_positions
-from vehicle_sim.udp import FleetServer, ChannelPlan
+from vehicle_sim.udp import ChannelPlan, FleetServer
 from vehicle_sim.world import World, WorldConfig
 
 

@@ -153,6 +153,9 @@ class Station:
         )
         self._heartbeat_task: asyncio.Task[None] | None = None
         self.tlog = tlog
+        if tlog is not None:  # the log's durations are the mission's (simulated) seconds
+            started_unix_s = time.time()
+            tlog.clock_unix_s = lambda: started_unix_s + self.clock.now_s()
 
     def name(self, key: VehicleKey) -> str:
         track = self.table.vehicles.get(key)

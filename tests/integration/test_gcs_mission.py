@@ -80,6 +80,13 @@ def test_two_px4_vehicles_link_and_the_tlog_is_readable(tmp_path: Path) -> None:
     gcs_heartbeats = [m for m in messages if m.get_type() == "HEARTBEAT"
                       and m.get_srcSystem() == STATION_SYSID]
     assert len(gcs_heartbeats) >= 0.8 * float(summary["wall_time_s"])  # 1 Hz, wall clock
+    # The tlog is stamped in the station's (simulated) time, so pymavlink's tools read the
+    # mission's duration from it, not the wall time a 10x fleet took.
+    span_s = messages[-1]._timestamp - messages[0]._timestamp
+    assert span_s >= 0.9 * float(summary["total_time_s"]), (span_s, summary["total_time_s"])
+    assert span_s > 2 * float(summary["wall_time_s"]), (span_s, summary["wall_time_s"])
+    stamps = [m._timestamp for m in messages]
+    assert stamps == sorted(stamps)
 
 
 def test_five_vehicles_from_a_positions_file_pair_as_algorithm_1(tmp_path: Path) -> None:

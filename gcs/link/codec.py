@@ -22,8 +22,6 @@ GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 MAVLINK2_MAGIC = bytes([mavlink.PROTOCOL_MARKER_V2])
 
 
-
-
 @dataclass
 class CodecStats:
     datagrams_in: int = 0
@@ -35,8 +33,6 @@ class CodecStats:
     def drop(self, reason: str) -> None:
         self.dropped += 1
         self.dropped_by_reason[reason] = self.dropped_by_reason.get(reason, 0) + 1
-
-
 
 
 class PeerCodec:

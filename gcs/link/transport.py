@@ -117,6 +117,8 @@ class MavlinkLinks:
         self.conflicts: dict[VehicleKey, list[Address]] = {}
         self.on_conflict: Callable[[VehicleKey, Address, Address], None] | None = None
         self.on_route_change: Callable[[VehicleKey, Address, Address], None] | None = None
+        #: Told every admitted vehicle frame, as received (the forwarder, gcs.link.forward).
+        self.on_vehicle_frame: Callable[[VehicleKey, bytes], None] | None = None
         self.send_errors = 0
         self.peers_forgotten = 0
         #: Drops decided here, above the codecs (duplicate_sysid, no_heartbeat_yet).
@@ -217,6 +219,8 @@ class MavlinkLinks:
             key = (network, sysid)
             if not self._admit(key, address, msg):
                 continue
+            if self.on_vehicle_frame is not None:
+                self.on_vehicle_frame(key, bytes(msg.get_msgbuf()))
             self.on_message(key, msg)
 
     def _admit(self, key: VehicleKey, address: Address, msg: Any) -> bool:
@@ -251,6 +255,21 @@ class MavlinkLinks:
         if address is None or network >= len(self._transports):
             return False
         self._send_to(network, address, msg)
+        return True
+
+    def send_frame(self, key: VehicleKey, frame: bytes) -> bool:
+        """Send an already encoded frame (one a second ground station sent, forwarded) to
+        one vehicle's route; False when no route to it is known."""
+        network, _ = key
+        address = self.routes.get(key)
+        if address is None or network >= len(self._transports):
+            return False
+        if self.tlog is not None:
+            self.tlog.write(frame)
+        try:
+            self._transports[network].sendto(frame, address)
+        except OSError:
+            self.send_errors += 1
         return True
 
     def broadcast(self, msg: Any) -> None:

@@ -12,11 +12,12 @@ import asyncio
 import contextlib
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs.link.forward import Forwarder
 from gcs.link.tlog import TlogWriter
 from gcs.link.transport import MavlinkLinks, VehicleKey
 from gcs.link.urls import Endpoint
@@ -129,6 +130,10 @@ class Station:
         signing_key: bytes | None = None,
         tlog: TlogWriter | None = None,
         lost_timeout_s: float = 3.0,
+        *,
+        forward: Sequence[Endpoint] = (),
+        forward_commands: bool = False,
+        on_forward_refused: Callable[[str], None] | None = None,
     ) -> None:
         self.clock = StationClock(speed)
         self.table = VehicleTable(self.clock.now_s)
@@ -152,6 +157,14 @@ class Station:
             max_attempt_timeout_s=max(COMMAND_RETRY_MAX_S / speed, COMMAND_RETRY_MIN_WALL_S),
         )
         self._heartbeat_task: asyncio.Task[None] | None = None
+        #: The second ground station the fleet's traffic is forwarded to (--forward), if any.
+        self.forwarder: Forwarder | None = None
+        if forward:
+            self.forwarder = Forwarder(forward, forward_commands=forward_commands,
+                                       send_to_vehicles=self._forward_to_vehicles,
+                                       on_refused=on_forward_refused)
+            forwarder = self.forwarder
+            self.links.on_vehicle_frame = lambda _key, frame: forwarder.vehicle_frame(frame)
         self.tlog = tlog
         if tlog is not None:  # the log's durations are the mission's (simulated) seconds
             started_unix_s = time.time()
@@ -161,8 +174,22 @@ class Station:
         track = self.table.vehicles.get(key)
         return track.name if track else f"sysid {key[1]}"
 
+    def _forward_to_vehicles(self, target_sysid: int, frame: bytes) -> int:
+        """A frame from the second ground station, on to the mission's vehicles with that
+        sysid (0: all of them); how many it reached."""
+        keys = [key for key in self.links.routes
+                if (target_sysid == 0 or key[1] == target_sysid)
+                and (self.clock_keys is None or key in self.clock_keys)]
+        return sum(self.links.send_frame(key, frame) for key in keys)
+
     async def __aenter__(self) -> Station:
         await self.links.open()
+        if self.forwarder is not None:
+            try:
+                await self.forwarder.open()
+            except OSError:
+                self.links.close()
+                raise
         self._heartbeat_task = asyncio.create_task(self._heartbeats())
         return self
 
@@ -171,6 +198,8 @@ class Station:
             self._heartbeat_task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await self._heartbeat_task
+        if self.forwarder is not None:
+            self.forwarder.close()
         self.links.close()
 
     def _on_message(self, key: VehicleKey, msg: Any) -> None:

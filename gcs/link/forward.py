@@ -1,0 +1,154 @@
+"""Forwarding the fleet to a second ground station (`link-gcs run --forward URL`), as QGC
+users chain MAVProxy's `--out` or mavlink-router.
+
+Every frame a mission vehicle sends (admitted by the transport: its own route, never a
+duplicate sysid or a stranger) is sent on, byte for byte, to each forward endpoint, so that
+QGroundControl shows the fleet on its map while the station flies it. A `udpout://HOST:PORT`
+endpoint sends to that address (QGC listens on 14550 by default; use another port when the
+station has it); a `udpin://HOST:PORT` endpoint listens and sends to whoever spoke to it last.
+
+What the second ground station sends back is dropped and counted unless `--forward-commands`:
+the mission is the one flying. With it, a message with a target_system goes to that vehicle
+on every network that has it, a message without one (or with target 0) to every mission
+vehicle. Forwarded frames go as they came: with signing on, the vehicles drop them unless the
+second ground station signs with the same key.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import socket
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+from gcs.link.codec import PeerCodec
+from gcs.link.urls import Endpoint, LinkMode
+
+Address = tuple[str, int]
+VehicleKey = tuple[int, int]
+
+
+@dataclass
+class ForwardStats:
+    """What forwarding did, for summary.json's `mavlink.forward`."""
+
+    frames_out: int = 0  # vehicle frames sent on to the forward endpoints
+    frames_in: int = 0  # messages heard from the second ground station
+    commands_forwarded: int = 0  # of those, sent on to vehicles (--forward-commands)
+    dropped_commands_off: int = 0  # of those, dropped: --forward-commands is off
+    dropped_no_vehicle: int = 0  # of those, dropped: no mission vehicle has that sysid
+    send_errors: int = 0
+    undecodable: int = 0  # datagrams from the second ground station with nothing valid in
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(vars(self))
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    def __init__(self, owner: Forwarder, index: int) -> None:
+        self.owner = owner
+        self.index = index
+
+    def datagram_received(self, data: bytes, addr: tuple[Any, ...]) -> None:
+        self.owner._on_datagram(self.index, data, (str(addr[0]), int(addr[1])))
+
+    def error_received(self, exc: Exception) -> None:  # nobody listening there (yet)
+        self.owner.stats.send_errors += 1
+
+
+def _same(protocol: _Protocol) -> _Protocol:
+    return protocol
+
+
+@dataclass
+class _Target:
+    endpoint: Endpoint
+    transport: asyncio.DatagramTransport | None = None
+    #: Where frames go: the udpout address, or the last address heard on a udpin endpoint.
+    peer: Address | None = None
+    codec: PeerCodec = field(default_factory=PeerCodec)
+
+
+class Forwarder:
+    """The forward endpoints: vehicle frames out, the second ground station's messages in."""
+
+    def __init__(
+        self,
+        endpoints: Iterable[Endpoint],
+        *,
+        forward_commands: bool,
+        send_to_vehicles: Callable[[int, bytes], int],
+        on_refused: Callable[[str], None] | None = None,
+    ) -> None:
+        """`send_to_vehicles(target_sysid, frame)` sends a frame on to the mission vehicles
+        with that sysid (0: all) and returns how many it reached; `on_refused` is told once,
+        in one line, that the second ground station's commands are being dropped."""
+        self.targets = [_Target(ep, peer=(ep.host, ep.port) if ep.mode is LinkMode.SEND
+                                else None) for ep in endpoints]
+        self.forward_commands = forward_commands
+        self.send_to_vehicles = send_to_vehicles
+        self.on_refused = on_refused
+        self.stats = ForwardStats()
+        self._told = False
+
+    async def open(self) -> None:
+        """Bind every forward endpoint (OSError with the endpoint named, one line)."""
+        loop = asyncio.get_running_loop()
+        for index, target in enumerate(self.targets):
+            ep = target.endpoint
+            local = (ep.host, ep.port) if ep.mode is LinkMode.LISTEN else ("0.0.0.0", 0)
+            try:
+                transport, _ = await loop.create_datagram_endpoint(
+                    functools.partial(_same, _Protocol(self, index)), local_addr=local,
+                    family=socket.AF_INET)
+            except OSError as exc:
+                self.close()
+                raise OSError(f"cannot open --forward {ep}: {exc.strerror or exc}") from None
+            target.transport = transport
+
+    def close(self) -> None:
+        for target in self.targets:
+            if target.transport is not None:
+                target.transport.close()
+                target.transport = None
+
+    def local_port(self, index: int) -> int:
+        transport = self.targets[index].transport
+        assert transport is not None, "open() first"
+        return int(transport.get_extra_info("socket").getsockname()[1])
+
+    def vehicle_frame(self, frame: bytes) -> None:
+        """A frame a mission vehicle sent: on to every forward endpoint with a peer."""
+        for target in self.targets:
+            if target.transport is None or target.peer is None:
+                continue
+            try:
+                target.transport.sendto(frame, target.peer)
+                self.stats.frames_out += 1
+            except OSError:
+                self.stats.send_errors += 1
+
+    def _on_datagram(self, index: int, data: bytes, address: Address) -> None:
+        target = self.targets[index]
+        if target.endpoint.mode is LinkMode.LISTEN:
+            target.peer = address  # a udpin endpoint answers whoever spoke last
+        messages = target.codec.parse(data)
+        if not messages:
+            self.stats.undecodable += 1
+        for msg in messages:
+            self.stats.frames_in += 1
+            if not self.forward_commands:
+                self.stats.dropped_commands_off += 1
+                if msg.get_type() != "HEARTBEAT" and not self._told and self.on_refused:
+                    self._told = True
+                    self.on_refused(f"forward: dropped {msg.get_type()} from {address[0]}:"
+                                    f"{address[1]} (commands are forwarded only with "
+                                    "--forward-commands)")
+                continue
+            target_sysid = int(getattr(msg, "target_system", 0) or 0)
+            if self.send_to_vehicles(target_sysid, bytes(msg.get_msgbuf())):
+                self.stats.commands_forwarded += 1
+            else:
+                self.stats.dropped_no_vehicle += 1

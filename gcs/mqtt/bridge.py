@@ -42,6 +42,7 @@ from gcs.mqtt.payloads import (
     status_payload,
     will_payload,
 )
+from gcs.report.console import lines_to
 from gcs.station.operator import StationState
 from gcs.station.runner import MissionRunner
 
@@ -51,6 +52,7 @@ AUTH_REFUSALS = frozenset({4, 5, 134, 135, 138, 140})
 STATE_POLL_S = 0.1
 FLUSH_TIMEOUT_S = 3.0
 
+log = logging.getLogger(__name__)
 _PAHO_LOG = logging.getLogger("gcs.mqtt.paho")
 _PAHO_LOG.addHandler(logging.NullHandler())
 _PAHO_LOG.propagate = False  # paho's chatter never reaches the user's terminal
@@ -152,8 +154,10 @@ class MqttBridge(contextlib.AbstractAsyncContextManager["MqttBridge"]):
         self.cfg = cfg
         self.source = source
         self.count = count
+        #: Where the bridge's diagnostics (logging, gcs.mqtt) go while it runs.
         self.say = say
         self.warn = warn
+        self._lines = contextlib.ExitStack()
         self.topics = Topics(cfg.prefix)
         self.outbox = Outbox(cfg.snapshot_queue_len, cfg.reliable_queue_len)
         self.desk = CommandDesk(source)
@@ -205,7 +209,7 @@ class MqttBridge(contextlib.AbstractAsyncContextManager["MqttBridge"]):
         except Exception as exc:  # an edge must never take the mission down
             if not self._listener_failed:
                 self._listener_failed = True
-                self.warn(f"mqtt: cannot publish a mission event ({describe(exc)})")
+                log.warning("mqtt: cannot publish a mission event (%s)", describe(exc))
 
     def publish_snapshot(self) -> None:
         """Take one fleet snapshot and queue it (or count it dropped while offline)."""
@@ -270,10 +274,10 @@ class MqttBridge(contextlib.AbstractAsyncContextManager["MqttBridge"]):
         self._reported = None
         self._offer_status()  # retained state again: the broker may have lost or willed it
         if s.connections == 1:
-            self.say(f"mqtt: connected to {self.cfg.url} (topics {self.cfg.prefix}/...)")
+            log.info("mqtt: connected to %s (topics %s/...)", self.cfg.url, self.cfg.prefix)
         else:
             s.reconnects += 1
-            self.warn(f"mqtt: reconnected to {self.cfg.url}")
+            log.warning("mqtt: reconnected to %s", self.cfg.url)
         if self._first is not None and not self._first.done():
             self._first.set_result(None)
 
@@ -290,15 +294,16 @@ class MqttBridge(contextlib.AbstractAsyncContextManager["MqttBridge"]):
                 s.failed_attempts += 1
                 return
         if was_connected:
-            self.warn(f"mqtt: lost the broker {self.cfg.url} ({why}); the mission goes on, "
-                      "reconnecting")
+            log.warning("mqtt: lost the broker %s (%s); the mission goes on, reconnecting",
+                        self.cfg.url, why)
         else:
             s.failed_attempts += 1
             if why != self._reported:
                 hint = (f" (check {ENV_USERNAME}/{ENV_PASSWORD} or --mqtt-password-file)"
                         if is_auth_refusal(exc) else "")
-                self.warn(f"mqtt: cannot connect to {self.cfg.url}: {why}{hint}; the mission "
-                          f"goes on, retrying every {self.cfg.backoff_max_s:g} s at most")
+                log.warning("mqtt: cannot connect to %s: %s%s; the mission goes on, retrying "
+                            "every %g s at most", self.cfg.url, why, hint,
+                            self.cfg.backoff_max_s)
         self._reported = why
 
     async def _session(self, client: aiomqtt.Client) -> None:
@@ -354,12 +359,20 @@ class MqttBridge(contextlib.AbstractAsyncContextManager["MqttBridge"]):
                 self._offer(Channel.RESULTS, encode(handled.result))
             self._check_state()
             if handled.line is not None:
-                self.say(handled.line)
+                log.info("%s", handled.line)
             if handled.warning is not None:
-                self.warn(handled.warning)
+                log.warning("%s", handled.warning)
 
     # --- the edge's life --------------------------------------------------------------------
     async def __aenter__(self) -> MqttBridge:
+        self._lines.enter_context(lines_to("gcs.mqtt", say=self.say, warn=self.warn))
+        try:
+            return await self._enter()
+        except BaseException:
+            self._lines.close()
+            raise
+
+    async def _enter(self) -> MqttBridge:
         self._first = asyncio.get_running_loop().create_future()
         self._offer_status()
         self._connection = asyncio.create_task(self._connection_loop())
@@ -377,6 +390,12 @@ class MqttBridge(contextlib.AbstractAsyncContextManager["MqttBridge"]):
     async def __aexit__(self, *exc: object) -> None:
         """The last snapshot and events, then the offline status (retained), then a clean
         disconnect (so the broker does not publish the will)."""
+        try:
+            await self._exit()
+        finally:
+            self._lines.close()
+
+    async def _exit(self) -> None:
         with contextlib.suppress(ValueError):
             self.source.listeners.remove(self.on_event)
         await _cancel(self._timer)

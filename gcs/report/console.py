@@ -3,7 +3,11 @@ the station's periodic progress line (`progress_line`)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import contextvars
+import logging
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
 from gcs.guidance import LinkingPlan
 from gcs.mission import EventKind, MissionEvent
@@ -95,3 +99,61 @@ def progress_line(now_s: float, plan: LinkingPlan, sample: TickSample | None, *,
     held = f", {not_offboard} not in offboard" if not_offboard else ""
     return (f"[{now_s:7.1f} s] phase {phase}/{plan.total_phases}"
             f"{dists} | {connected} connected, {lost} lost{held}")
+
+
+# --- diagnostics: the `logging` records of gcs, as terminal lines ------------------------------
+#: Each module of gcs logs its diagnostics to its own logger (`logging.getLogger(__name__)`,
+#: the vehicle in `extra={"vehicle": id}`). Whoever runs a part of gcs and shows lines to a
+#: person names, for the time it runs (`lines_to`), where that part's records go: their
+#: message alone, the line the terminal always showed. The sinks are per asyncio task (a
+#: context variable, inherited by the tasks it starts), so two missions in one process each
+#: see their own; records nobody routes go only where the application's logging sends them.
+
+
+@dataclass(frozen=True)
+class LineSink:
+    logger: str  # the records of this logger and of its children
+    say: Callable[[str], None] | None  # INFO (and below)
+    warn: Callable[[str], None] | None  # WARNING and above
+
+
+_SINKS: contextvars.ContextVar[tuple[LineSink, ...]] = contextvars.ContextVar(
+    "gcs_line_sinks", default=())
+
+
+class _SinkHandler(logging.Handler):
+    """On the `gcs` logger: a record's message to the sinks of the task that logged it."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        for sink in _SINKS.get():
+            if record.name == sink.logger or record.name.startswith(sink.logger + "."):
+                out = sink.warn if record.levelno >= logging.WARNING else sink.say
+                if out is not None:
+                    try:
+                        out(record.getMessage())
+                    except Exception:  # a terminal gone away must not stop the mission
+                        self.handleError(record)
+
+
+_HANDLER = _SinkHandler()
+
+
+def _install() -> None:
+    root = logging.getLogger("gcs")
+    if _HANDLER not in root.handlers:
+        root.addHandler(_HANDLER)  # also keeps Python's last-resort stderr printer quiet
+        if root.level == logging.NOTSET:
+            root.setLevel(logging.INFO)
+
+
+@contextlib.contextmanager
+def lines_to(logger: str, *, say: Callable[[str], None] | None = None,
+             warn: Callable[[str], None] | None = None) -> Iterator[None]:
+    """While inside: the records of `logger` (and its children) logged by this task, or by
+    tasks it starts, go to `say` (INFO) and `warn` (WARNING and above) as their messages."""
+    _install()
+    token = _SINKS.set((*_SINKS.get(), LineSink(logger, say, warn)))
+    try:
+        yield
+    finally:
+        _SINKS.reset(token)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import logging
 import threading
 import time
 from collections.abc import AsyncIterator, Callable, Sequence
@@ -31,6 +32,7 @@ from typing import IO, TYPE_CHECKING, Any
 
 from gcs.mission import EventKind, MissionEvent
 from gcs.mission.controller import TickSample
+from gcs.report.console import lines_to
 from gcs.report.rundir import (
     EVENTS,
     SUMMARY,
@@ -44,6 +46,8 @@ from gcs.report.rundir import (
 
 if TYPE_CHECKING:
     from gcs.station.runner import Edge, MissionRunner
+
+log = logging.getLogger(__name__)
 
 #: The events after which the station's provisional summary is rewritten.
 SUMMARY_EVENTS = frozenset({EventKind.PREFLIGHT_OK, EventKind.READY, EventKind.PHASE_STARTED,
@@ -241,9 +245,8 @@ class _SummaryWriter:
     """Writes the latest provisional summary from a worker thread (a newer one replaces a
     pending one) and writes the trace when it is due while no sample comes (a pause)."""
 
-    def __init__(self, recorder: RunRecorder, warn: Callable[[str], None]) -> None:
+    def __init__(self, recorder: RunRecorder) -> None:
         self.recorder = recorder
-        self.warn = warn
         self.pending: dict[str, Any] | None = None
         self.wake = asyncio.Event()
         self.stopping = False
@@ -266,7 +269,7 @@ class _SummaryWriter:
                 except RunDirError as exc:
                     if not self.warned:
                         self.warned = True
-                        self.warn(str(exc))
+                        log.warning("%s", exc)
             if self.stopping and self.pending is None:
                 return
 
@@ -285,7 +288,7 @@ def recording_edge(recorder: RunRecorder, meta: dict[str, Any] | None = None,
 
     @contextlib.asynccontextmanager
     async def recording(runner: MissionRunner) -> AsyncIterator[None]:
-        writer = _SummaryWriter(recorder, warn or (lambda _text: None))
+        writer = _SummaryWriter(recorder)
         recorder.extend_events(runner.events)
         recorder.extend_samples(runner.samples)
 
@@ -296,12 +299,13 @@ def recording_edge(recorder: RunRecorder, meta: dict[str, Any] | None = None,
 
         runner.listeners.append(on_event)
         runner.sample_listeners.append(recorder.sample)
-        task = asyncio.create_task(writer.run())
-        try:
-            yield
-        finally:
-            runner.listeners.remove(on_event)
-            runner.sample_listeners.remove(recorder.sample)
-            await writer.stop(task)
+        with lines_to(__name__, warn=warn):  # the writer's warnings, a task of this one's
+            task = asyncio.create_task(writer.run())
+            try:
+                yield
+            finally:
+                runner.listeners.remove(on_event)
+                runner.sample_listeners.remove(recorder.sample)
+                await writer.stop(task)
 
     return recording

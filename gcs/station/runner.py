@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 import math
 import re
 import signal
@@ -45,7 +46,7 @@ from gcs.link.urls import Endpoint, LinkMode
 from gcs.mission import EventKind, LinkingController, MissionEvent, MissionState
 from gcs.mission.controller import TickOutput, TickSample
 from gcs.mission.verdict import judge, judge_run
-from gcs.report.console import progress_line
+from gcs.report.console import lines_to, progress_line
 from gcs.station.autopilots import offboard_mode
 from gcs.station.commands import CommandError
 from gcs.station.frame import CommonFrame
@@ -60,6 +61,8 @@ from linkwire.modes import AutopilotKind
 
 __all__ = ["Edge", "FailsafePolicy", "MissionError", "MissionRunner", "RunConfig", "RunResult",
            "StationState", "install_signal_handlers", "run_mission"]
+
+log = logging.getLogger(__name__)
 
 ORIGIN_SAMPLES = 10
 HOME_POSITION_ID = mavlink.MAVLINK_MSG_ID_HOME_POSITION
@@ -180,7 +183,7 @@ class MissionRunner:
         self._stream_problems: dict[int, str] = {}
         #: The watchdogs (gcs.station.watchdogs): the station's loop and the fleet's silence,
         #: each vehicle's link, failsafe and way back.
-        self.station_watch = StationWatch(cfg, station, self, self.say)
+        self.station_watch = StationWatch(cfg, station, self)
         self.fleet_watch = VehicleWatch(cfg, station, self.station_watch, self)
         self.setpoints: Setpoints | None = None  # from preflight on (the common frame)
         self._next_tick_s = 0.0
@@ -272,7 +275,7 @@ class MissionRunner:
         self._refuse_conflicts("preflight")
         if len(known) > cfg.count:
             extra = ", ".join(table.vehicles[k].name for k in known[cfg.count:])
-            self.say(f"flying the first {cfg.count} vehicles; ignoring {extra}")
+            log.info("flying the first %d vehicles; ignoring %s", cfg.count, extra)
         self.say(f"connected: {len(self.fleet)} vehicles ("
                  f"{', '.join(sorted({t.autopilot.value for t in self.fleet if t.autopilot}))})")
 
@@ -314,12 +317,12 @@ class MissionRunner:
         ):
             text = self._conflict_text(key, kept, other)
             self.emit(EventKind.DUPLICATE_SYSID, vehicle=VehicleTable.vehicle_id_of(key),
-                      kept=list(kept), other=list(other), reason=text)
+                                       kept=list(kept), other=list(other), reason=text)
 
     def _on_route_change(self, key: VehicleKey, old: Address, new: Address) -> None:
         if any(t.key == key for t in self.fleet):
             self.emit(EventKind.ROUTE_CHANGED, vehicle=VehicleTable.vehicle_id_of(key),
-                      old=list(old), new=list(new))
+                                     old=list(old), new=list(new))
 
     def _on_statustext(self, t: VehicleTrack, text: str) -> None:
         """A vehicle's own collision report counts, beside the station's estimate."""
@@ -338,7 +341,7 @@ class MissionRunner:
             return
         self.collisions_reported += 1
         self.emit(EventKind.COLLISION_REPORTED, vehicles=list(pair),
-                  distance_m=float(m.group(2)), reported_by=t.vehicle_id)
+                                      distance_m=float(m.group(2)), reported_by=t.vehicle_id)
 
     def _meant_to_meet(self, a: int, b: int) -> bool:
         """Two vehicles whose contact is the link itself, as the station's own count has it
@@ -384,7 +387,8 @@ class MissionRunner:
                 self.frame.add_sample(t.vehicle_id, t.global_fix, t.local_fix)
             await clock.sleep(0.1)
         self.emit(EventKind.PREFLIGHT_OK, vehicles=[t.vehicle_id for t in self.fleet],
-                  reference=[reference.lat_deg, reference.lon_deg, reference.alt_m])
+                                reference=[reference.lat_deg, reference.lon_deg,
+                                           reference.alt_m])
 
     async def _request_streams(self, t: VehicleTrack) -> None:
         """Ask for what the mission uses, at the rates it needs, on this link: the precise
@@ -452,7 +456,8 @@ class MissionRunner:
             grounded = [t for t in low if not t.armed and retakes.get(t.vehicle_id, 0) < 3]
             for t in grounded:
                 retakes[t.vehicle_id] = retakes.get(t.vehicle_id, 0) + 1
-                self.say(f"{t.name} disarmed on the ground: arming and taking off again")
+                log.warning("%s disarmed on the ground: arming and taking off again", t.name,
+                            extra={"vehicle": t.vehicle_id})
             if grounded:
                 results = await asyncio.gather(*(one(t) for t in grounded),
                                                return_exceptions=True)
@@ -590,8 +595,8 @@ class MissionRunner:
             self._next_tick_s = now
             if self.missed_ticks >= 20 and not self._warned_behind:
                 self._warned_behind = True
-                self.say(f"warning: the station is falling behind ({self.missed_ticks} "
-                         f"guidance ticks missed); a lower --speed keeps it in step")
+                log.warning("warning: the station is falling behind (%d guidance ticks "
+                            "missed); a lower --speed keeps it in step", self.missed_ticks)
         self._next_tick_s += period
 
     def _guide(self, now: float) -> None:
@@ -639,8 +644,9 @@ class MissionRunner:
         assert latching is not None
         for event in out.events:  # mates announced: their meeting is no collision
             if event.kind is EventKind.PHASE_STARTED:
-                for a, b in event.details["pairs"]:
-                    latching.start(tuple(a), tuple(b), self._last_pos, LatchAction.APPROACH)
+                for mate_a, mate_b in event.details["pairs"]:
+                    latching.start(tuple(mate_a), tuple(mate_b), self._last_pos,
+                                   LatchAction.APPROACH)
         for a, b in out.latch_requests:  # linked within delta: latch them physically
             latching.start(a, b, self._last_pos, LatchAction.ARM)
 
@@ -713,11 +719,11 @@ class MissionRunner:
         self.end_unconfirmed = sorted(set(self.end_unconfirmed) | set(unconfirmed))
         if unconfirmed:
             names = _first_ten(t.name for t in missing)
-            self.say(f"warning: {what} not confirmed (no acknowledgement, not in the heartbeat) "
-                     f"by {names}")
+            log.warning("warning: %s not confirmed (no acknowledgement, not in the heartbeat) "
+                        "by %s", what, names, extra={"vehicles": unconfirmed})
         self.emit(EventKind.END_CONFIRMED, what=what,
-                  confirmed=sorted(t.vehicle_id for t in flying if t not in missing),
-                  unconfirmed=unconfirmed)
+            confirmed=sorted(t.vehicle_id for t in flying if t not in missing),
+            unconfirmed=unconfirmed)
 
     async def land_all(self) -> None:
         clock = self.station.clock
@@ -732,6 +738,11 @@ class MissionRunner:
         self.emit(EventKind.LANDED, vehicles=[t.vehicle_id for t in flying])
 
     async def run(self) -> RunResult:
+        """Fly the whole mission; its diagnostics (logging, gcs.station) go to `say` too."""
+        with lines_to("gcs.station", say=self.say, warn=self.say):
+            return await self._run()
+
+    async def _run(self) -> RunResult:
         error: str | None = None
         airborne = False
         try:
@@ -778,8 +789,9 @@ class MissionRunner:
         # The verdict as an event too (events.jsonl, MQTT), judged as summary.json judges it.
         verdict = (judge(None, error=error) if self.controller is None
                    else judge_run(self.controller, result.meta))
-        self.emit(EventKind.VERDICT, outcome=verdict.outcome.value, linked=verdict.linked,
-                  final_ensemble=verdict.final_ensemble, reasons=verdict.reasons)
+        self.emit(EventKind.VERDICT, outcome=verdict.outcome.value,
+                                   linked=verdict.linked, final_ensemble=verdict.final_ensemble,
+                                   reasons=verdict.reasons)
         return result
 
     def result(self, error: str | None) -> RunResult:

@@ -24,9 +24,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import enum
+import logging
 import math
 import time
-from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol
 
 from gcs.mission import EventKind, LinkingController, MissionEvent
@@ -38,6 +38,8 @@ from gcs.station.vehicles import VehicleTrack
 
 if TYPE_CHECKING:
     from gcs.station.runner import RunConfig
+
+log = logging.getLogger(__name__)
 
 #: A guidance tick later than this (wall s, or 5 periods if longer) means the station's own
 #: loop stalled (a paused process, a swapped machine): silence before it is not the vehicles'.
@@ -68,12 +70,10 @@ class Mission(Protocol):
 class StationWatch:
     """Stalls of the station's own loop and silences of the whole fleet: nobody's loss."""
 
-    def __init__(self, cfg: RunConfig, station: Station, mission: Mission,
-                 say: Callable[[str], None]) -> None:
+    def __init__(self, cfg: RunConfig, station: Station, mission: Mission) -> None:
         self.cfg = cfg
         self.station = station
         self.mission = mission
-        self.say = say
         #: A tick later than this (wall s) is a stall of the station's loop.
         self.stall_wall_s = max(STATION_STALL_WALL_S, 5 * (1.0 / cfg.rate_hz) / cfg.speed)
         #: Silence before this (simulated s, a stall's end) does not count against a vehicle.
@@ -95,7 +95,7 @@ class StationWatch:
         stall = {"wall_s": round(wall - last, 3), "t_s": round(now, 3)}
         self.stalls.append(stall)
         self.mission.emit(EventKind.STATION_STALLED, wall_s=stall["wall_s"],
-                          note="silence during the stall does not count against the vehicles")
+            note="silence during the stall does not count against the vehicles")
 
     def check_silence(self, now: float) -> str | None:
         """No mission vehicle heard at all is a stall of the link or of the fleet, not every
@@ -109,8 +109,8 @@ class StationWatch:
             if not self.fleet_silent:
                 self.fleet_silent = True
                 self.mission.emit(EventKind.FLEET_SILENT, silent_wall_s=round(silent_wall, 3))
-                self.say(f"[{now:7.1f} s] no vehicle heard for {silent_wall:.1f} s (wall): "
-                         "waiting for the link (nobody is dropped for it)")
+                log.warning("[%7.1f s] no vehicle heard for %.1f s (wall): waiting for the "
+                            "link (nobody is dropped for it)", now, silent_wall)
             if silent_wall > cfg.fleet_silence_abort_wall_s:
                 return (f"no vehicle heard for {silent_wall:.0f} s (wall): the link to the "
                         "fleet is down")
@@ -176,7 +176,7 @@ class VehicleWatch:
         if t.vehicle_id not in self.held:
             self.held.add(t.vehicle_id)
             self.mission.emit(EventKind.VEHICLE_HELD, vehicle=t.vehicle_id,
-                              reason=f"telemetry older than {self.cfg.stale_s:g} s")
+                reason=f"telemetry older than {self.cfg.stale_s:g} s")
         self._setpoints.hold(t)
 
     def fresh_again(self, t: VehicleTrack) -> None:
@@ -256,7 +256,7 @@ class VehicleWatch:
         self._back_since.pop(t.vehicle_id, None)
         self._rejoin_pending.add(t.vehicle_id)
         self.mission.emit(EventKind.VEHICLE_REJOINED, vehicle=t.vehicle_id, was=reason,
-                          note="back in the mission from the next phase")
+                                            note="back in the mission from the next phase")
 
     # --- the failsafe policy ------------------------------------------------------------------
     def _failsafe_reason(self, t: VehicleTrack) -> str | None:
@@ -290,7 +290,7 @@ class VehicleWatch:
             recoverable = t.armed and not rebooted
             action = policy.value if recoverable or policy is FailsafePolicy.ABORT else "drop"
             self.mission.emit(EventKind.FAILSAFE, vehicle=vid, mode=t.mode, reason=why,
-                              action=action, statustext=t.last_statustext)
+                                         action=action, statustext=t.last_statustext)
             if policy is FailsafePolicy.ABORT:
                 self.mission.request_abort(f"{t.name} {why} (--on-failsafe abort)")
                 return
@@ -326,7 +326,8 @@ class VehicleWatch:
             while clock.now_s() < deadline and not (t.in_offboard and t.armed):
                 await clock.sleep(0.1)
             if t.in_offboard and t.armed:
-                self.mission.emit(EventKind.FAILSAFE_RECOVERED, vehicle=vid, attempt=attempt)
+                self.mission.emit(EventKind.FAILSAFE_RECOVERED, vehicle=vid,
+                                                      attempt=attempt)
                 if rejoin:
                     self._rejoin(t)
                 return

@@ -1,0 +1,75 @@
+"""Diagnostics go through `logging` (a logger per module, the vehicle in `extra`); while a part
+of gcs runs, `gcs.report.console.lines_to` sends its records to the terminal callbacks as the
+very lines they always were, per asyncio task."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import pytest
+
+from gcs.link.urls import Endpoint, LinkMode
+from gcs.mission import MissionEvent
+from gcs.report.console import lines_to
+from gcs.station.runner import RunConfig
+from gcs.station.watchdogs import StationWatch
+
+
+def test_records_go_to_say_and_warn_by_level_within_the_logger() -> None:
+    said: list[str] = []
+    warned: list[str] = []
+    with lines_to("gcs.station", say=said.append, warn=warned.append):
+        logging.getLogger("gcs.station.runner").info("flying the first %d vehicles", 4)
+        logging.getLogger("gcs.station.watchdogs").warning("warning: %s", "late",
+                                                           extra={"vehicle": 3})
+        logging.getLogger("gcs.mqtt.bridge").warning("not the station's")
+    logging.getLogger("gcs.station.runner").warning("after: nobody's")
+    assert said == ["flying the first 4 vehicles"] and warned == ["warning: late"]
+
+
+def test_each_task_sees_its_own_lines() -> None:
+    seen: dict[str, list[str]] = {"a": [], "b": []}
+
+    async def mission(name: str) -> None:
+        with lines_to("gcs.station", say=seen[name].append):
+            await asyncio.sleep(0)
+            # A task started here inherits the sink.
+            await asyncio.create_task(_log(f"{name} from a child task"))
+            logging.getLogger("gcs.station.runner").info("%s itself", name)
+
+    async def both() -> None:
+        await asyncio.gather(mission("a"), mission("b"))
+
+    asyncio.run(both())
+    assert seen == {"a": ["a from a child task", "a itself"],
+                    "b": ["b from a child task", "b itself"]}
+
+
+async def _log(text: str) -> None:
+    logging.getLogger("gcs.station.watchdogs").info("%s", text)
+
+
+def test_the_fleet_silence_line_is_a_warning_record(tmp_path: Path,
+                                                    caplog: pytest.LogCaptureFixture) -> None:
+    emitted: list[Any] = []
+    mission: Any = SimpleNamespace(
+        emit=lambda kind, **details: emitted.append(MissionEvent(12.25, kind, details)),
+        record=emitted.append, request_abort=emitted.append)
+    station: Any = SimpleNamespace(last_fleet_message_wall=time.monotonic() - 5.0,
+                                   clock=SimpleNamespace(now_s=lambda: 12.25))
+    cfg = RunConfig(count=1, endpoints=(Endpoint(LinkMode.LISTEN, "h", 0),), out_dir=tmp_path)
+    said: list[str] = []
+    with caplog.at_level(logging.INFO, logger="gcs"), lines_to("gcs.station",
+                                                               say=said.append,
+                                                               warn=said.append):
+        assert StationWatch(cfg, station, mission).check_silence(12.25) is None
+    assert said == ["[   12.2 s] no vehicle heard for 5.0 s (wall): waiting for the link "
+                    "(nobody is dropped for it)"]
+    assert [e.to_json()["event"] for e in emitted] == ["fleet_silent"]
+    [record] = [r for r in caplog.records if r.name == "gcs.station.watchdogs"]
+    assert record.levelno == logging.WARNING and record.getMessage() == said[0]

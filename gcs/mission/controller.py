@@ -24,7 +24,17 @@ from numpy.typing import NDArray
 
 from gcs.guidance import GuidanceParams, LinkingPlan, Phase, potential, velocity_command
 from gcs.guidance.phases import Ensemble
-from gcs.mission.events import EventKind, MissionEvent
+from gcs.mission.events import (
+    Collision,
+    MissionAborted,
+    MissionCompleted,
+    MissionEvent,
+    MissionStarted,
+    PairLinked,
+    PhaseCompleted,
+    PhaseStarted,
+    VehicleLost,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -134,12 +144,12 @@ class LinkingController:
         ongoing = 0.0 if self._paused_since_t_s is None else t_s - self._paused_since_t_s
         return t_s - (self.phase_started_t_s + self.paused_s + ongoing)
 
-    def abort(self, t_s: float, reason: str) -> MissionEvent:
+    def abort(self, t_s: float, reason: str) -> MissionAborted:
         """Stop linking: every later tick commands zero velocity (hold)."""
         self.resume(t_s)  # a pause ends with the mission
         self.state = MissionState.ABORTED
         self.abort_reason = reason
-        return MissionEvent(t_s, EventKind.MISSION_ABORTED, {"reason": reason})
+        return MissionAborted(t_s, reason=reason)
 
     def latch_settled(self, a: Ensemble, b: Ensemble) -> None:
         """The backend's latch between these two agents engaged, or will not (no latch, a
@@ -154,10 +164,10 @@ class LinkingController:
         return any(frozenset((phase.agents[i], phase.agents[j])) in self._awaiting_latch
                    for i, j in phase.pairs)
 
-    def drop_vehicle(self, t_s: float, vehicle_id: int, reason: str) -> MissionEvent:
+    def drop_vehicle(self, t_s: float, vehicle_id: int, reason: str) -> VehicleLost:
         """A vehicle is lost: the mission goes on without it (see LinkingPlan.drop_vehicle)."""
         self.plan.drop_vehicle(vehicle_id)
-        return MissionEvent(t_s, EventKind.VEHICLE_LOST, {"vehicle": vehicle_id, "reason": reason})
+        return VehicleLost(t_s, vehicle=vehicle_id, reason=reason)
 
     def tick(self, t_s: float, vehicle_pos_ne_m: FloatArray) -> TickOutput:
         """One guidance tick. Rows of dropped vehicles are ignored (they may be NaN)."""
@@ -173,11 +183,7 @@ class LinkingController:
         if self.state is MissionState.READY:
             self.state = MissionState.LINKING
             out.events.append(
-                MissionEvent(
-                    t_s,
-                    EventKind.MISSION_STARTED,
-                    {"vehicles": list(plan.vehicle_ids), "phases": plan.total_phases},
-                )
+                MissionStarted(t_s, vehicles=list(plan.vehicle_ids), phases=plan.total_phases)
             )
         if not plan.agents:  # never complete vacuously: nobody is left to link
             out.events.append(self.abort(t_s, "every vehicle left the mission"))
@@ -197,12 +203,8 @@ class LinkingController:
                     self._awaiting_latch.add(frozenset((a, b)))
                 d = float(distances[phase.pairs.index(pair)])
                 out.events.append(
-                    MissionEvent(
-                        t_s,
-                        EventKind.PAIR_LINKED,
-                        {"phase": phase.index, "pair": [list(a), list(b)], "distance_m": d,
-                         "by": "distance"},
-                    )
+                    PairLinked(t_s, phase=phase.index, pair=[list(a), list(b)], distance_m=d,
+                               by="distance")
                 )
             if not plan.is_phase_complete() or self._latch_pending():
                 break
@@ -210,11 +212,7 @@ class LinkingController:
             self.phase_durations_s.append(duration)
             self.phase_paused_s.append(self.paused_s)
             plan.finish_phase()
-            out.events.append(
-                MissionEvent(
-                    t_s, EventKind.PHASE_COMPLETED, {"phase": phase.index, "duration_s": duration}
-                )
-            )
+            out.events.append(PhaseCompleted(t_s, phase=phase.index, duration_s=duration))
             agent_pos = plan.agent_positions(pos)
             if len(plan.agents) > 1:
                 out.events.append(self._start_phase(t_s, agent_pos))
@@ -223,11 +221,7 @@ class LinkingController:
             self.state = MissionState.COMPLETED
             ensemble = sorted(plan.agents[0]) if plan.agents else []
             out.events.append(
-                MissionEvent(
-                    t_s,
-                    EventKind.MISSION_COMPLETED,
-                    {"phases": len(plan.history), "ensemble": ensemble},
-                )
+                MissionCompleted(t_s, phases=len(plan.history), ensemble=ensemble)
             )
             return out
 
@@ -259,20 +253,17 @@ class LinkingController:
         )
         return out
 
-    def _start_phase(self, t_s: float, agent_pos: FloatArray) -> MissionEvent:
+    def _start_phase(self, t_s: float, agent_pos: FloatArray) -> PhaseStarted:
         phase: Phase = self.plan.start_phase(agent_pos)
         self.phase_started_t_s = t_s
         self.paused_s = 0.0
-        return MissionEvent(
+        return PhaseStarted(
             t_s,
-            EventKind.PHASE_STARTED,
-            {
-                "phase": phase.index,
-                "of": self.plan.total_phases,
-                "agents": [list(a) for a in phase.agents],
-                "pairs": phase.pairs_as_ensembles(),
-                "unmated": [list(phase.agents[i]) for i in phase.unmated],
-            },
+            phase=phase.index,
+            of=self.plan.total_phases,
+            agents=[list(a) for a in phase.agents],
+            pairs=phase.pairs_as_ensembles(),
+            unmated=[list(phase.agents[i]) for i in phase.unmated],
         )
 
     def _watch_separation(
@@ -292,15 +283,9 @@ class LinkingController:
         )
         close = np.argwhere(np.triu(nonmate & (dist < self.collision_radius_m), 1))
         touching = {(self.vehicle_ids[i], self.vehicle_ids[j]) for i, j in close}
-        events = []
+        events: list[MissionEvent] = []
         for a, b in sorted(touching - self._in_contact):
             self.collisions += 1
-            events.append(
-                MissionEvent(
-                    t_s,
-                    EventKind.COLLISION,
-                    {"vehicles": [a, b], "radius_m": self.collision_radius_m},
-                )
-            )
+            events.append(Collision(t_s, vehicles=[a, b], radius_m=self.collision_radius_m))
         self._in_contact = touching
         return events

@@ -10,64 +10,93 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from gcs.guidance import LinkingPlan
-from gcs.mission import EventKind, MissionEvent
+from gcs.mission import MissionEvent
 from gcs.mission.controller import TickSample
+from gcs.mission.events import (
+    Collision,
+    CollisionReported,
+    DuplicateSysid,
+    EndConfirmed,
+    Failsafe,
+    FailsafeRecovered,
+    FleetHeard,
+    Hold,
+    Landed,
+    LatchNotEngaged,
+    MissionAborted,
+    OffboardEntered,
+    PairLinked,
+    PhaseCompleted,
+    PhaseStarted,
+    PreflightOk,
+    RouteChanged,
+    StationStalled,
+    TakeoffComplete,
+    VehicleBack,
+    VehicleHeld,
+    VehicleLost,
+    VehicleRejoined,
+    VirtualLink,
+)
 
 
 def _fmt(event: MissionEvent) -> str | None:  # noqa: PLR0911 - one return per event kind
-    d = event.details
-    k = event.kind
-    if k is EventKind.PHASE_STARTED:
-        return f"phase {d['phase']}/{d['of']}: {len(d['agents'])} agents, {len(d['pairs'])} pair(s)"
-    if k is EventKind.PAIR_LINKED:
-        a, b = d["pair"]
-        return f"  linked {a} + {b} at {d['distance_m'] * 100:.1f} cm"
-    if k is EventKind.PHASE_COMPLETED:
-        return f"phase {d['phase']} complete in {d['duration_s']:.1f} s"
-    if k is EventKind.COLLISION:
-        return f"COLLISION: vehicles {d['vehicles']} closer than {d['radius_m']} m"
-    if k is EventKind.MISSION_ABORTED:
-        return f"mission aborted: {d['reason']}"
-    if k is EventKind.VEHICLE_LOST:
-        return f"LOST vehicle {d['vehicle']}: {d['reason']}; the mission goes on without it"
-    if k is EventKind.VEHICLE_BACK:
-        return f"vehicle {d['vehicle']} is back ({d['note']})"
-    if k is EventKind.VEHICLE_HELD:
-        return f"holding vehicle {d['vehicle']}: {d['reason']}"
-    if k is EventKind.FAILSAFE:
-        return f"FAILSAFE: vehicle {d['vehicle']} {d['reason']}: {d['action']}"
-    if k is EventKind.FAILSAFE_RECOVERED:
-        return f"vehicle {d['vehicle']} follows the setpoints again (try {d['attempt']})"
-    if k is EventKind.VEHICLE_REJOINED:
-        return f"vehicle {d['vehicle']} rejoins the mission at the next phase"
-    if k is EventKind.STATION_STALLED:
-        return f"the station stalled for {d['wall_s']:.2f} s (wall); {d['note']}"
-    if k is EventKind.FLEET_HEARD:
-        return f"vehicles heard again after {d['silent_wall_s']:.1f} s (wall) of silence"
-    if k is EventKind.DUPLICATE_SYSID:
-        return f"DUPLICATE SYSID: {d['reason']}"
-    if k is EventKind.ROUTE_CHANGED:
-        return f"vehicle {d['vehicle']} now heard from {d['new'][0]}:{d['new'][1]}"
-    if k is EventKind.COLLISION_REPORTED:
-        return (f"COLLISION reported by vehicle {d['reported_by']}: vehicles {d['vehicles']} at "
-                f"{d['distance_m']:.2f} m")
-    if k is EventKind.END_CONFIRMED and d["unconfirmed"]:
-        return f"{d['what']} NOT confirmed by vehicle(s) {d['unconfirmed']}"
-    if k is EventKind.LATCH_NOT_ENGAGED:
-        return f"  LATCH NOT ENGAGED {d['pair'][0]} + {d['pair'][1]}: {d['reason']}"
-    if k is EventKind.VIRTUAL_LINK:
-        return f"  virtual link {d['pair'][0]} + {d['pair'][1]} ({d['reason']})"
-    if k is EventKind.PREFLIGHT_OK:
-        return f"preflight OK: {len(d['vehicles'])} vehicles, GPS, home and pre-arm checks"
-    if k is EventKind.TAKEOFF_COMPLETE:
-        return f"every vehicle at {d['altitude_m']:g} m"
-    if k is EventKind.OFFBOARD_ENTERED:
-        return "every vehicle follows the ground station's setpoints"
-    if k is EventKind.HOLD:
-        failed = f" (not acknowledged: {'; '.join(d['failed'])})" if d.get("failed") else ""
-        return f"HOLD: {d['reason']}{failed}"
-    if k is EventKind.LANDED:
-        return f"landed and disarmed: {len(d['vehicles'])} vehicles"
+    match event:
+        case PhaseStarted():
+            return (f"phase {event.phase}/{event.of}: {len(event.agents)} agents, "
+                    f"{len(event.pairs)} pair(s)")
+        case PairLinked(pair=[a, b]):
+            return f"  linked {a} + {b} at {event.distance_m * 100:.1f} cm"
+        case PhaseCompleted():
+            return f"phase {event.phase} complete in {event.duration_s:.1f} s"
+        case Collision():
+            return f"COLLISION: vehicles {event.vehicles} closer than {event.radius_m} m"
+        case MissionAborted():
+            return f"mission aborted: {event.reason}"
+        case VehicleLost():
+            return (f"LOST vehicle {event.vehicle}: {event.reason}; the mission goes on "
+                    "without it")
+        case VehicleBack():
+            return f"vehicle {event.vehicle} is back ({event.note})"
+        case VehicleHeld():
+            return f"holding vehicle {event.vehicle}: {event.reason}"
+        case Failsafe():
+            return f"FAILSAFE: vehicle {event.vehicle} {event.reason}: {event.action}"
+        case FailsafeRecovered():
+            return (f"vehicle {event.vehicle} follows the setpoints again "
+                    f"(try {event.attempt})")
+        case VehicleRejoined():
+            return f"vehicle {event.vehicle} rejoins the mission at the next phase"
+        case StationStalled():
+            return f"the station stalled for {event.wall_s:.2f} s (wall); {event.note}"
+        case FleetHeard():
+            return f"vehicles heard again after {event.silent_wall_s:.1f} s (wall) of silence"
+        case DuplicateSysid():
+            return f"DUPLICATE SYSID: {event.reason}"
+        case RouteChanged(new=[host, port]):
+            return f"vehicle {event.vehicle} now heard from {host}:{port}"
+        case CollisionReported():
+            return (f"COLLISION reported by vehicle {event.reported_by}: vehicles "
+                    f"{event.vehicles} at {event.distance_m:.2f} m")
+        case EndConfirmed(unconfirmed=[_, *_]):
+            return f"{event.what} NOT confirmed by vehicle(s) {event.unconfirmed}"
+        case LatchNotEngaged(pair=[a, b]):
+            return f"  LATCH NOT ENGAGED {a} + {b}: {event.reason}"
+        case VirtualLink(pair=[a, b]):
+            return f"  virtual link {a} + {b} ({event.reason})"
+        case PreflightOk():
+            return (f"preflight OK: {len(event.vehicles)} vehicles, GPS, home and pre-arm "
+                    "checks")
+        case TakeoffComplete():
+            return f"every vehicle at {event.altitude_m:g} m"
+        case OffboardEntered():
+            return "every vehicle follows the ground station's setpoints"
+        case Hold():
+            failed = (f" (not acknowledged: {'; '.join(event.failed)})" if event.failed
+                      else "")
+            return f"HOLD: {event.reason}{failed}"
+        case Landed():
+            return f"landed and disarmed: {len(event.vehicles)} vehicles"
     return None
 
 

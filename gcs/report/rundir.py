@@ -24,8 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from gcs.mission import EventKind, LinkingController, MissionEvent
+from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
+from gcs.mission.events import PhaseStarted
 from gcs.mission.verdict import Outcome, judge_run
 
 SUMMARY = "summary.json"
@@ -67,7 +68,7 @@ def build_summary(
 ) -> dict[str, Any]:
     """summary.json's content from the controller's history and the recorded events."""
     plan = controller.plan
-    starts = {e.details["phase"]: e.t_s for e in events if e.kind is EventKind.PHASE_STARTED}
+    starts = {e.phase: e.t_s for e in events if isinstance(e, PhaseStarted)}
     phases = []
     for phase, duration, paused in zip(plan.history, controller.phase_durations_s,
                                        controller.phase_paused_s, strict=False):

@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.mission import EventKind, LinkingController
+from gcs.mission import LinkingController, MissionEvent
+from gcs.mission.events import LatchEngaged, LatchNotEngaged, VirtualLink
 from gcs.station.commands import CommandError, result_name
 from gcs.station.station import Station
 from gcs.station.vehicles import VehicleTrack
@@ -37,12 +37,12 @@ class LatchCoordinator:
     """The latches of one mission's phases."""
 
     def __init__(self, station: Station, fleet: list[VehicleTrack],
-                 controller: LinkingController, emit: Callable[..., None],
+                 controller: LinkingController, record: Callable[[MissionEvent], None],
                  counts: dict[str, int]) -> None:
         self.station = station
         self.fleet = fleet
         self.controller = controller
-        self._emit = emit
+        self.record = record
         #: physical: engaged; virtual: no latch (UNSUPPORTED), flown as one; refused: the latch
         #: answered otherwise; unengaged: armed at delta, never confirmed (see `finish`).
         self.counts = counts
@@ -55,8 +55,8 @@ class LatchCoordinator:
         #: The member pairs the latch went to: meant to meet, their contact is no collision.
         self.docking: set[frozenset[int]] = set()
 
-    def emit(self, kind: EventKind, **details: Any) -> None:
-        self._emit(kind, **details)
+    def _now(self) -> float:
+        return self.station.clock.now_s()
 
     def _settle(self, pair: Pair) -> None:
         """The pair's latch engaged or will not: its phase may complete."""
@@ -100,9 +100,10 @@ class LatchCoordinator:
             if action is LatchAction.ARM:
                 self.virtual.add(pair)
                 self.counts["virtual"] += 1
-                self.emit(EventKind.VIRTUAL_LINK, pair=[list(a), list(b)],
-                          reason=f"{ta.name} and {tb.name} are on different networks: "
-                          "no physical latch, the pair flies one command")
+                self.record(VirtualLink(
+                    self._now(), pair=[list(a), list(b)],
+                    reason=f"{ta.name} and {tb.name} are on different networks: no physical "
+                    "latch, the pair flies one command"))
                 self._settle(pair)
             return
         if action is LatchAction.ARM:
@@ -127,14 +128,15 @@ class LatchCoordinator:
             self._settle(pair)
             self.virtual.add(pair)
             self.counts["virtual"] += 1
-            self.emit(EventKind.VIRTUAL_LINK, pair=ensembles,
-                      reason="no physical latch (UNSUPPORTED): the pair flies one command")
+            self.record(VirtualLink(
+                self._now(), pair=ensembles,
+                reason="no physical latch (UNSUPPORTED): the pair flies one command"))
         elif action is LatchAction.APPROACH:
             return  # a refusal is reported by the ARM at delta
         elif any(r != mavlink.MAV_RESULT_ACCEPTED for r in results):
             self.counts["refused"] += 1
-            self.emit(EventKind.VIRTUAL_LINK, pair=ensembles, reason="latch answered "
-                      + "/".join(result_name(r) for r in results))
+            self.record(VirtualLink(self._now(), pair=ensembles, reason="latch answered "
+                                    + "/".join(result_name(r) for r in results)))
             self._settle(pair)
 
     def confirm(self) -> None:
@@ -147,8 +149,8 @@ class LatchCoordinator:
             if ta.latch_group_sysid == tb.latch_group_sysid:
                 self.engaged.add(pair)
                 self.counts["physical"] += 1
-                self.emit(EventKind.LATCH_ENGAGED, pair=[list(pair[0]), list(pair[1])],
-                          vehicles=[ta.vehicle_id, tb.vehicle_id])
+                self.record(LatchEngaged(self._now(), pair=[list(pair[0]), list(pair[1])],
+                                         vehicles=[ta.vehicle_id, tb.vehicle_id]))
                 self._settle(pair)
 
     def expire(self, now: float) -> None:
@@ -160,9 +162,10 @@ class LatchCoordinator:
             if now - since > LATCH_ENGAGE_TIMEOUT_S:
                 self.given_up.add(pair)
                 ta, tb = self.armed[pair]
-                self.emit(EventKind.LATCH_NOT_ENGAGED, pair=[list(pair[0]), list(pair[1])],
-                          vehicles=[ta.vehicle_id, tb.vehicle_id],
-                          reason=f"armed {LATCH_ENGAGE_TIMEOUT_S:g} s ago, no LATCH report "
-                          "puts them in one group")
+                self.record(LatchNotEngaged(
+                    self._now(), pair=[list(pair[0]), list(pair[1])],
+                    vehicles=[ta.vehicle_id, tb.vehicle_id],
+                    reason=f"armed {LATCH_ENGAGE_TIMEOUT_S:g} s ago, no LATCH report puts them "
+                    "in one group"))
                 self._settle(pair)
 

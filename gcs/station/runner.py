@@ -43,8 +43,24 @@ from gcs.guidance import GuidanceParams
 from gcs.link.tlog import TlogWriter
 from gcs.link.transport import Address, VehicleKey
 from gcs.link.urls import Endpoint, LinkMode
-from gcs.mission import EventKind, LinkingController, MissionEvent, MissionState
+from gcs.mission import LinkingController, MissionEvent, MissionState
 from gcs.mission.controller import TickOutput, TickSample
+from gcs.mission.events import (
+    CollisionReported,
+    DuplicateSysid,
+    EndConfirmed,
+    Hold,
+    Landed,
+    MissionPaused,
+    MissionResumed,
+    OffboardEntered,
+    PhaseStarted,
+    PreflightOk,
+    Ready,
+    RouteChanged,
+    TakeoffComplete,
+    VerdictReached,
+)
 from gcs.mission.verdict import judge, judge_run
 from gcs.report.console import lines_to, progress_line
 from gcs.station.autopilots import offboard_mode
@@ -199,8 +215,9 @@ class MissionRunner:
         station.links.on_route_change = self._on_route_change
 
     # --- events ---------------------------------------------------------------------------
-    def emit(self, kind: EventKind, **details: Any) -> None:
-        self.record(MissionEvent(self.station.clock.now_s(), kind, details))
+    def now_s(self) -> float:
+        """The station's clock (simulated s): when an event happens."""
+        return self.station.clock.now_s()
 
     def record(self, event: MissionEvent) -> None:
         self.events.append(event)
@@ -226,10 +243,10 @@ class MissionRunner:
                 self.start_event.set()
             case OperatorCommand.PAUSE:
                 self._linking().pause(self.station.clock.now_s())
-                self.emit(EventKind.MISSION_PAUSED)
+                self.record(MissionPaused(self.now_s()))
             case OperatorCommand.RESUME:
                 paused_for = self._linking().resume(self.station.clock.now_s())
-                self.emit(EventKind.MISSION_RESUMED, paused_s=paused_for)
+                self.record(MissionResumed(self.now_s(), paused_s=paused_for))
             case OperatorCommand.ABORT:
                 self.request_abort(reason or "abort from the operator")
             case OperatorCommand.LAND:
@@ -316,13 +333,13 @@ class MissionRunner:
             StationState.TAKING_OFF,  # these fail the mission instead (_refuse_conflicts)
         ):
             text = self._conflict_text(key, kept, other)
-            self.emit(EventKind.DUPLICATE_SYSID, vehicle=VehicleTable.vehicle_id_of(key),
-                                       kept=list(kept), other=list(other), reason=text)
+            self.record(DuplicateSysid(self.now_s(), vehicle=VehicleTable.vehicle_id_of(key),
+                                       kept=list(kept), other=list(other), reason=text))
 
     def _on_route_change(self, key: VehicleKey, old: Address, new: Address) -> None:
         if any(t.key == key for t in self.fleet):
-            self.emit(EventKind.ROUTE_CHANGED, vehicle=VehicleTable.vehicle_id_of(key),
-                                     old=list(old), new=list(new))
+            self.record(RouteChanged(self.now_s(), vehicle=VehicleTable.vehicle_id_of(key),
+                                     old=list(old), new=list(new)))
 
     def _on_statustext(self, t: VehicleTrack, text: str) -> None:
         """A vehicle's own collision report counts, beside the station's estimate."""
@@ -340,8 +357,8 @@ class MissionRunner:
             self.docking_contacts += 1
             return
         self.collisions_reported += 1
-        self.emit(EventKind.COLLISION_REPORTED, vehicles=list(pair),
-                                      distance_m=float(m.group(2)), reported_by=t.vehicle_id)
+        self.record(CollisionReported(self.now_s(), vehicles=list(pair),
+                                      distance_m=float(m.group(2)), reported_by=t.vehicle_id))
 
     def _meant_to_meet(self, a: int, b: int) -> bool:
         """Two vehicles whose contact is the link itself, as the station's own count has it
@@ -386,9 +403,9 @@ class MissionRunner:
                 assert t.global_fix is not None and t.local_fix is not None
                 self.frame.add_sample(t.vehicle_id, t.global_fix, t.local_fix)
             await clock.sleep(0.1)
-        self.emit(EventKind.PREFLIGHT_OK, vehicles=[t.vehicle_id for t in self.fleet],
+        self.record(PreflightOk(self.now_s(), vehicles=[t.vehicle_id for t in self.fleet],
                                 reference=[reference.lat_deg, reference.lon_deg,
-                                           reference.alt_m])
+                                           reference.alt_m]))
 
     async def _request_streams(self, t: VehicleTrack) -> None:
         """Ask for what the mission uses, at the rates it needs, on this link: the precise
@@ -468,7 +485,7 @@ class MissionRunner:
                 raise MissionError(f"take-off: not at {cfg.altitude_m:g} m after "
                                    f"{cfg.takeoff_timeout_s:g} s: {names}")
             await clock.sleep(0.2)
-        self.emit(EventKind.TAKEOFF_COMPLETE, altitude_m=cfg.altitude_m)
+        self.record(TakeoffComplete(self.now_s(), altitude_m=cfg.altitude_m))
 
     async def enter_offboard(self) -> None:
         """Stream hold setpoints for 1 s (PX4 needs > 2 Hz before OFFBOARD), then switch."""
@@ -498,7 +515,7 @@ class MissionRunner:
             stream.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await stream
-        self.emit(EventKind.OFFBOARD_ENTERED)
+        self.record(OffboardEntered(self.now_s()))
 
     async def _stream_hold_until_cancelled(self) -> None:
         while True:
@@ -540,7 +557,7 @@ class MissionRunner:
         ids = [t.vehicle_id for t in self.fleet]
         self.controller = ctrl = LinkingController(ids, cfg.guidance, cfg.phase_timeout_s)
         ctrl.await_latches = True  # a pair's phase closes once its latch engaged (or not)
-        self.latching = LatchCoordinator(self.station, self.fleet, ctrl, self.emit,
+        self.latching = LatchCoordinator(self.station, self.fleet, ctrl, self.record,
                                          self.latches)
         self.mission_t0_s = self.station.clock.now_s()
         self._next_tick_s = self._next_progress_s = self.mission_t0_s
@@ -643,8 +660,8 @@ class MissionRunner:
         latching = self.latching
         assert latching is not None
         for event in out.events:  # mates announced: their meeting is no collision
-            if event.kind is EventKind.PHASE_STARTED:
-                for mate_a, mate_b in event.details["pairs"]:
+            if isinstance(event, PhaseStarted):
+                for mate_a, mate_b in event.pairs:
                     latching.start(tuple(mate_a), tuple(mate_b), self._last_pos,
                                    LatchAction.APPROACH)
         for a, b in out.latch_requests:  # linked within delta: latch them physically
@@ -701,7 +718,7 @@ class MissionRunner:
         failed = [str(r) for r in results if isinstance(r, BaseException)]
         acked = {t.vehicle_id for t, r in zip(flying, results, strict=True)
                  if not isinstance(r, BaseException)}
-        self.emit(EventKind.HOLD, reason=reason, failed=failed)
+        self.record(Hold(self.now_s(), reason=reason, failed=failed))
         await self._confirm_end(flying, acked, sent_s, "HOLD",
                                 lambda t: t.in_hold and t.heartbeat_s > sent_s)
 
@@ -721,9 +738,10 @@ class MissionRunner:
             names = _first_ten(t.name for t in missing)
             log.warning("warning: %s not confirmed (no acknowledgement, not in the heartbeat) "
                         "by %s", what, names, extra={"vehicles": unconfirmed})
-        self.emit(EventKind.END_CONFIRMED, what=what,
+        self.record(EndConfirmed(
+            self.now_s(), what=what,
             confirmed=sorted(t.vehicle_id for t in flying if t not in missing),
-            unconfirmed=unconfirmed)
+            unconfirmed=unconfirmed))
 
     async def land_all(self) -> None:
         clock = self.station.clock
@@ -735,7 +753,7 @@ class MissionRunner:
                 names = ", ".join(t.name for t in flying if t.armed)
                 raise MissionError(f"land: still armed after the landing timeout: {names}")
             await clock.sleep(0.25)
-        self.emit(EventKind.LANDED, vehicles=[t.vehicle_id for t in flying])
+        self.record(Landed(self.now_s(), vehicles=[t.vehicle_id for t in flying]))
 
     async def run(self) -> RunResult:
         """Fly the whole mission; its diagnostics (logging, gcs.station) go to `say` too."""
@@ -751,7 +769,7 @@ class MissionRunner:
             await self.preflight()
             self.state = StationState.READY
             if not self.start_event.is_set():
-                self.emit(EventKind.READY, vehicles=[t.vehicle_id for t in self.fleet])
+                self.record(Ready(self.now_s(), vehicles=[t.vehicle_id for t in self.fleet]))
                 self.say("ready: waiting for a start command")
             await self.start_event.wait()
             if self.abort_requested is not None:
@@ -789,9 +807,9 @@ class MissionRunner:
         # The verdict as an event too (events.jsonl, MQTT), judged as summary.json judges it.
         verdict = (judge(None, error=error) if self.controller is None
                    else judge_run(self.controller, result.meta))
-        self.emit(EventKind.VERDICT, outcome=verdict.outcome.value,
+        self.record(VerdictReached(self.now_s(), outcome=verdict.outcome.value,
                                    linked=verdict.linked, final_ensemble=verdict.final_ensemble,
-                                   reasons=verdict.reasons)
+                                   reasons=verdict.reasons))
         return result
 
     def result(self, error: str | None) -> RunResult:

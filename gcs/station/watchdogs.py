@@ -27,9 +27,19 @@ import enum
 import logging
 import math
 import time
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Protocol
 
-from gcs.mission import EventKind, LinkingController, MissionEvent
+from gcs.mission import LinkingController, MissionEvent
+from gcs.mission.events import (
+    Failsafe,
+    FailsafeRecovered,
+    FleetHeard,
+    FleetSilent,
+    StationStalled,
+    VehicleBack,
+    VehicleHeld,
+    VehicleRejoined,
+)
 from gcs.station.autopilots import offboard_mode
 from gcs.station.commands import CommandError
 from gcs.station.setpoints import Setpoints
@@ -62,7 +72,6 @@ class FailsafePolicy(enum.Enum):
 class Mission(Protocol):
     """What a watchdog tells the mission: events, and that it must end."""
 
-    def emit(self, kind: EventKind, **details: Any) -> None: ...
     def record(self, event: MissionEvent) -> None: ...
     def request_abort(self, reason: str) -> None: ...
 
@@ -83,6 +92,9 @@ class StationWatch:
         self._last_tick_wall: float | None = None
         self._stall_resumed_wall = -math.inf
 
+    def _now(self) -> float:
+        return self.station.clock.now_s()
+
     def check_stall(self, now: float) -> None:
         """A tick far later than its period on the wall clock: the station's loop stalled.
         Silence before now is then the station's, not the vehicles'."""
@@ -94,8 +106,9 @@ class StationWatch:
         self._stall_resumed_wall = wall
         stall = {"wall_s": round(wall - last, 3), "t_s": round(now, 3)}
         self.stalls.append(stall)
-        self.mission.emit(EventKind.STATION_STALLED, wall_s=stall["wall_s"],
-            note="silence during the stall does not count against the vehicles")
+        self.mission.record(StationStalled(
+            self._now(), wall_s=stall["wall_s"],
+            note="silence during the stall does not count against the vehicles"))
 
     def check_silence(self, now: float) -> str | None:
         """No mission vehicle heard at all is a stall of the link or of the fleet, not every
@@ -108,7 +121,8 @@ class StationWatch:
         if silent_wall > threshold:
             if not self.fleet_silent:
                 self.fleet_silent = True
-                self.mission.emit(EventKind.FLEET_SILENT, silent_wall_s=round(silent_wall, 3))
+                self.mission.record(FleetSilent(self._now(),
+                                                silent_wall_s=round(silent_wall, 3)))
                 log.warning("[%7.1f s] no vehicle heard for %.1f s (wall): waiting for the "
                             "link (nobody is dropped for it)", now, silent_wall)
             if silent_wall > cfg.fleet_silence_abort_wall_s:
@@ -117,7 +131,7 @@ class StationWatch:
         elif self.fleet_silent:
             self.fleet_silent = False
             self.grace_from_s = now
-            self.mission.emit(EventKind.FLEET_HEARD, silent_wall_s=round(silent_wall, 3))
+            self.mission.record(FleetHeard(self._now(), silent_wall_s=round(silent_wall, 3)))
         return None
 
 
@@ -145,6 +159,9 @@ class VehicleWatch:
         self._rejoin_pending: set[int] = set()
         self._back_since: dict[int, float] = {}
         self._back_reported: set[int] = set()
+
+    def _now(self) -> float:
+        return self.station.clock.now_s()
 
     def begin(self, fleet: list[VehicleTrack], controller: LinkingController,
               setpoints: Setpoints, t0_s: float) -> None:
@@ -175,8 +192,9 @@ class VehicleWatch:
         assert self._setpoints is not None
         if t.vehicle_id not in self.held:
             self.held.add(t.vehicle_id)
-            self.mission.emit(EventKind.VEHICLE_HELD, vehicle=t.vehicle_id,
-                reason=f"telemetry older than {self.cfg.stale_s:g} s")
+            self.mission.record(VehicleHeld(
+                self._now(), vehicle=t.vehicle_id,
+                reason=f"telemetry older than {self.cfg.stale_s:g} s"))
         self._setpoints.hold(t)
 
     def fresh_again(self, t: VehicleTrack) -> None:
@@ -240,7 +258,7 @@ class VehicleWatch:
             note = self._not_rejoined(t, now, why)
             if note is not None and vid not in self._back_reported:
                 self._back_reported.add(vid)
-                self.mission.emit(EventKind.VEHICLE_BACK, vehicle=vid, note=note)
+                self.mission.record(VehicleBack(self._now(), vehicle=vid, note=note))
             return
         if vid in self._reengaging or vid in self._rejoin_pending:
             return
@@ -255,8 +273,8 @@ class VehicleWatch:
         self._back_reported.discard(t.vehicle_id)
         self._back_since.pop(t.vehicle_id, None)
         self._rejoin_pending.add(t.vehicle_id)
-        self.mission.emit(EventKind.VEHICLE_REJOINED, vehicle=t.vehicle_id, was=reason,
-                                            note="back in the mission from the next phase")
+        self.mission.record(VehicleRejoined(self._now(), vehicle=t.vehicle_id, was=reason,
+                                            note="back in the mission from the next phase"))
 
     # --- the failsafe policy ------------------------------------------------------------------
     def _failsafe_reason(self, t: VehicleTrack) -> str | None:
@@ -289,8 +307,8 @@ class VehicleWatch:
             rebooted = t.reboots > self._reboots_at_start.get(vid, 0)
             recoverable = t.armed and not rebooted
             action = policy.value if recoverable or policy is FailsafePolicy.ABORT else "drop"
-            self.mission.emit(EventKind.FAILSAFE, vehicle=vid, mode=t.mode, reason=why,
-                                         action=action, statustext=t.last_statustext)
+            self.mission.record(Failsafe(self._now(), vehicle=vid, mode=t.mode, reason=why,
+                                         action=action, statustext=t.last_statustext))
             if policy is FailsafePolicy.ABORT:
                 self.mission.request_abort(f"{t.name} {why} (--on-failsafe abort)")
                 return
@@ -326,8 +344,8 @@ class VehicleWatch:
             while clock.now_s() < deadline and not (t.in_offboard and t.armed):
                 await clock.sleep(0.1)
             if t.in_offboard and t.armed:
-                self.mission.emit(EventKind.FAILSAFE_RECOVERED, vehicle=vid,
-                                                      attempt=attempt)
+                self.mission.record(FailsafeRecovered(self._now(), vehicle=vid,
+                                                      attempt=attempt))
                 if rejoin:
                     self._rejoin(t)
                 return

@@ -28,7 +28,7 @@ def check_linked(record: RunRecord, n: int) -> None:
     assert ctrl.plan.agents == [tuple(range(1, n + 1))]
     linked = [e for e in record.events if e.kind is EventKind.PAIR_LINKED]
     assert len(linked) == n - 1  # every link joins two agents into one
-    assert all(e.details["distance_m"] <= DELTA_M for e in linked)
+    assert all(e.distance_m <= DELTA_M for e in linked)
     # Every phase ends with all its mated pairs within delta (the latch holds them).
     for phase in ctrl.plan.history:
         last = [s for s in record.samples if s.phase == phase.index][-1]
@@ -56,7 +56,7 @@ def test_first_phase_pairs_are_algorithm1_on_the_start_positions() -> None:
     first = next(e for e in record.events if e.kind is EventKind.PHASE_STARTED)
     mates = select_mates(start)
     expected = [[[i + 1], [int(j) + 1]] for i, j in enumerate(mates) if j > i]
-    assert first.details["pairs"] == expected
+    assert first.pairs == expected
 
 
 def test_run_is_deterministic() -> None:

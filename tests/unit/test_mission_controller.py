@@ -7,6 +7,7 @@ import pytest
 
 from gcs.guidance import GuidanceParams, select_mates, velocity_command
 from gcs.mission import EventKind, LinkingController, MissionState
+from gcs.mission.events import Collision
 
 
 def kinds(events: list) -> list[str]:  # type: ignore[type-arg]
@@ -53,7 +54,7 @@ def test_phase_timeout_aborts_to_hold() -> None:
     ctrl.tick(0.0, pos)
     out = ctrl.tick(5.5, pos)
     assert kinds(out.events) == ["mission_aborted"]
-    assert "phase 1 exceeded its timeout of 5 s" in out.events[0].details["reason"]
+    assert "phase 1 exceeded its timeout of 5 s" in out.events[0].reason
     assert ctrl.state is MissionState.ABORTED
     assert np.all(out.vel_cmd_ne_m_s == 0)
 
@@ -73,7 +74,7 @@ def test_separation_watch_ignores_mates_and_counts_collisions_once() -> None:
     assert ctrl.min_nonmate_separation_m == pytest.approx(np.hypot(29.8, 0.0))
     pos[2] = [0.3, 0.1]  # vehicle 3 (mate of 4) brushes vehicle 2
     out = ctrl.tick(0.05, pos)
-    assert [e.details["vehicles"] for e in out.events if e.kind is EventKind.COLLISION] == [[2, 3]]
+    assert [e.vehicles for e in out.events if isinstance(e, Collision)] == [[2, 3]]
     ctrl.tick(0.1, pos)  # still in contact: not a new collision
     assert ctrl.collisions == 1
     assert ctrl.min_nonmate_separation_m == pytest.approx(np.hypot(0.1, 0.1))
@@ -84,7 +85,7 @@ def test_lost_vehicle_is_dropped_and_its_nan_position_ignored() -> None:
     pos = np.array([[0.0, 0.0], [0.0, 5.0], [30.0, 0.0], [30.0, 5.0]])
     ctrl.tick(0.0, pos)
     event = ctrl.drop_vehicle(0.5, 2, "silent for 3 s")
-    assert event.kind is EventKind.VEHICLE_LOST and event.details["vehicle"] == 2
+    assert event.kind is EventKind.VEHICLE_LOST and event.vehicle == 2
     pos[1] = np.nan
     out = ctrl.tick(1.0, pos)
     assert ctrl.state is MissionState.LINKING
@@ -97,7 +98,7 @@ def test_lost_vehicle_is_dropped_and_its_nan_position_ignored() -> None:
     pos[0] = pos[2] + [0.0, 0.01]
     out = ctrl.tick(2.0, pos)
     done = [e for e in out.events if e.kind is EventKind.MISSION_COMPLETED]
-    assert done and done[0].details["ensemble"] == [1, 3, 4]
+    assert done and done[0].ensemble == [1, 3, 4]
 
 
 def test_a_pause_is_no_phase_time() -> None:
@@ -114,7 +115,7 @@ def test_a_pause_is_no_phase_time() -> None:
     assert ctrl.phase_started_t_s == 1.0 and ctrl.paused_s == 47.0
     out = ctrl.tick(57.0, np.array([[0.0, 0.0], [0.01, 0.0]]))
     done = [e for e in out.events if e.kind is EventKind.PHASE_COMPLETED]
-    assert done and done[0].details["duration_s"] == 9.0
+    assert done and done[0].duration_s == 9.0
     assert ctrl.phase_durations_s == [9.0] and ctrl.phase_paused_s == [47.0]
 
 
@@ -126,7 +127,7 @@ def test_a_pause_does_not_stop_the_timeout_after_it() -> None:
     ctrl.resume(100.0)
     out = ctrl.tick(108.5, far)  # 10.5 s of linking
     assert kinds(out.events) == ["mission_aborted"]
-    assert "phase 1 exceeded its timeout of 10 s" in out.events[0].details["reason"]
+    assert "phase 1 exceeded its timeout of 10 s" in out.events[0].reason
 
 
 def test_an_abort_while_paused_ends_the_pause() -> None:

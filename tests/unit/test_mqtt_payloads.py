@@ -13,7 +13,8 @@ import pytest
 
 from gcs.guidance import GuidanceParams
 from gcs.link.urls import Endpoint, LinkMode
-from gcs.mission import EventKind, LinkingController, MissionEvent
+from gcs.mission import EventKind, LinkingController
+from gcs.mission.events import PairLinked
 from gcs.mqtt.commands import (
     MAX_PAYLOAD_BYTES,
     Command,
@@ -135,9 +136,11 @@ def test_status_and_will() -> None:
 
 
 def test_event_and_snapshot_payloads() -> None:
-    e = MissionEvent(3.5, EventKind.PAIR_LINKED, {"pair": [[1], [2]], "distance_m": 0.049})
+    e = PairLinked(3.5, phase=1, pair=[[1], [2]], distance_m=0.049, by="distance")
+    assert e.kind is EventKind.PAIR_LINKED
     assert json.loads(encode(event_payload(7, e))) == {
-        "seq": 7, "t_s": 3.5, "event": "pair_linked", "pair": [[1], [2]], "distance_m": 0.049}
+        "seq": 7, "t_s": 3.5, "event": "pair_linked", "phase": 1, "pair": [[1], [2]],
+        "distance_m": 0.049, "by": "distance"}
     snap = {"t_s": 1.0, "state": "linking", "phase": None, "vehicles": []}
     assert snapshot_payload(2, snap) == {"seq": 2, **snap}
 

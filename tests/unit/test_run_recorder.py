@@ -23,13 +23,20 @@ from gcs import cli, demo
 from gcs.guidance import GuidanceParams
 from gcs.mission import EventKind, LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
+from gcs.mission.events import event_from_json
 from gcs.report.recorder import RunRecorder, recording_edge, station_summary
 from gcs.report.rundir import RunDirError, is_run_file, load_run_dir
 from gcs.station.runner import StationState
 
+#: Each kind's fields, unless a test gives them.
+DEFAULT_FIELDS: dict[EventKind, dict[str, Any]] = {
+    EventKind.PAIR_LINKED: {"phase": 1, "pair": [[1], [2]], "distance_m": 0.05, "by": "distance"},
+    EventKind.PREFLIGHT_OK: {"vehicles": [1, 2], "reference": [47.4, 8.5, 488.0]},
+}
 
-def event(t: float, kind: EventKind = EventKind.PAIR_LINKED, **details: Any) -> MissionEvent:
-    return MissionEvent(t, kind, details or {"phase": 1, "distance_m": 0.05})
+
+def event(t: float, kind: EventKind = EventKind.PAIR_LINKED, **fields: Any) -> MissionEvent:
+    return event_from_json({"t_s": t, "event": kind.value, **DEFAULT_FIELDS[kind], **fields})
 
 
 def sample(t: float, phase: int = 1) -> TickSample:
@@ -58,7 +65,8 @@ def test_events_are_on_disk_as_they_happen(tmp_path: Path) -> None:
     rec.event(event(1.0, EventKind.PREFLIGHT_OK, vehicles=[1, 2]))
     # Read through another handle while the recorder still holds the file open.
     assert lines(tmp_path / "run" / "events.jsonl") == [
-        {"t_s": 1.0, "event": "preflight_ok", "vehicles": [1, 2]}]
+        {"t_s": 1.0, "event": "preflight_ok", "vehicles": [1, 2],
+         "reference": [47.4, 8.5, 488.0]}]
     rec.event(event(2.0))
     assert [e["event"] for e in lines(tmp_path / "run" / "events.jsonl")] == [
         "preflight_ok", "pair_linked"]

@@ -14,7 +14,6 @@ from typing import Any
 import pytest
 
 from gcs.link.urls import Endpoint, LinkMode
-from gcs.mission import MissionEvent
 from gcs.report.console import lines_to
 from gcs.station.runner import RunConfig
 from gcs.station.watchdogs import StationWatch
@@ -57,9 +56,7 @@ async def _log(text: str) -> None:
 def test_the_fleet_silence_line_is_a_warning_record(tmp_path: Path,
                                                     caplog: pytest.LogCaptureFixture) -> None:
     emitted: list[Any] = []
-    mission: Any = SimpleNamespace(
-        emit=lambda kind, **details: emitted.append(MissionEvent(12.25, kind, details)),
-        record=emitted.append, request_abort=emitted.append)
+    mission: Any = SimpleNamespace(record=emitted.append, request_abort=emitted.append)
     station: Any = SimpleNamespace(last_fleet_message_wall=time.monotonic() - 5.0,
                                    clock=SimpleNamespace(now_s=lambda: 12.25))
     cfg = RunConfig(count=1, endpoints=(Endpoint(LinkMode.LISTEN, "h", 0),), out_dir=tmp_path)

@@ -24,6 +24,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from linkwire.modes import AutopilotKind, CopterMode
 from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
+from vehicle_sim.autopilot.mission import MissionRules
+from vehicle_sim.autopilot.mission_items import GLOBAL_FRAMES, Item, MissionType, check_item
 from vehicle_sim.autopilot.navigation import TRANSITIONS, Nav, NavEvent, NavState
 from vehicle_sim.autopilot.params import (
     INT8,
@@ -93,6 +95,15 @@ ARMABLE = frozenset(
         CopterMode.BRAKE,
     }
 )
+#: ArduPilot's mission protocol: an upload item out of sequence is answered
+#: MAV_MISSION_INVALID_SEQUENCE (the transfer goes on); seq 0 is home. List sizes are about
+#: SITL's storage (not simulated exactly).
+MISSION_RULES = MissionRules(
+    max_count={MissionType.MISSION: 700, MissionType.FENCE: 84, MissionType.RALLY: 10},
+    check=lambda kind, item: check_item(kind, item, GLOBAL_FRAMES),
+    nack_bad_sequence=True,
+    hidden_items=1,
+)
 
 
 def stop(ap: Autopilot) -> None:
@@ -145,6 +156,18 @@ class ArduCopter(Personality):
             takeoff_up_m_s=up, land_m_s=p("LAND_SPEED") / 100.0, land_high_m_s=down,
             land_high_alt_m=LAND_HIGH_ALT_M, rtl_alt_m=p("RTL_ALT") / 100.0,
         )
+
+    def mission_rules(self) -> MissionRules:
+        return MISSION_RULES
+
+    def mission_download(self, ap: Autopilot, kind: MissionType, items: list[Item]) -> list[Item]:
+        """ArduPilot keeps home as mission item 0 and sends it in its place."""
+        if kind is not MissionType.MISSION:
+            return items
+        lat, lon, alt = ap.home_geodetic
+        home = Item(mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL,
+                    (0.0, 0.0, 0.0, 0.0), lat, lon, alt)
+        return [home, *items[1:]]
 
     # --- modes -----------------------------------------------------------------------------
     def mode_from_command(self, main: int, sub: int) -> Mode | None:

@@ -117,6 +117,20 @@ def _latch(ap: Autopilot, cmd: Command) -> Result:
     return Result.ACCEPTED if ok else Result.DENIED
 
 
+# --- missions -----------------------------------------------------------------------------
+def _set_mission_current(ap: Autopilot, cmd: Command) -> Result:
+    """MAV_CMD_DO_SET_MISSION_CURRENT: param1 the item (-1: keep it), param2 = 1 resets the
+    mission (not finished any more)."""
+    seq, reset = cmd.params[0], cmd.params[1]
+    if not math.isfinite(seq) or seq != int(seq):
+        return Result.DENIED
+    if int(seq) == -1:
+        if reset == 1:
+            ap.mission.finish(False)
+        return Result.ACCEPTED
+    return Result.ACCEPTED if ap.mission.set_current_checked(int(seq)) else Result.DENIED
+
+
 # --- message intervals and requests -------------------------------------------------------
 def _set_message_interval(ap: Autopilot, cmd: Command) -> Result:
     msg_id, interval_us = cmd.params[0], cmd.params[1]
@@ -185,6 +199,7 @@ HANDLERS: Mapping[int, Handler] = {
     mavlink.MAV_CMD_GET_HOME_POSITION: _get_home_position,
     mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _request_capabilities,
     mavlink.MAV_CMD_DO_FLIGHTTERMINATION: _flight_termination,
+    mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
     MAV_CMD_LATCH: _latch,
 }
 

@@ -37,6 +37,7 @@ from vehicle_sim.autopilot.controller import (
     PositionController,
     VehicleState,
 )
+from vehicle_sim.autopilot.mission import MissionProtocol
 from vehicle_sim.autopilot.navigation import ENTRY, Nav, NavEvent, NavState
 from vehicle_sim.autopilot.params import ParamStore
 from vehicle_sim.autopilot.personality import Mode, Personality
@@ -110,6 +111,9 @@ class Autopilot:
             for streams in self.streams:
                 streams.set_interval(mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT, 0.0, 0.0)
         self.controller = PositionController(world.model_param)
+        self.mission = MissionProtocol(self.sysid, config.channel_count, p.mission_rules(),
+                                       self.send, self.statustext)
+        self.mission.download_view = lambda kind, items: p.mission_download(self, kind, items)
         self.boot = config.boot_pos_ned_m
         self.home_geodetic = config.home_geodetic
         self.home_ned_m = config.boot_pos_ned_m
@@ -289,6 +293,7 @@ class Autopilot:
         else:
             self.controller.motors_off(state)
         telemetry.stream(self, t_s)
+        self.mission.tick(t_s)
 
     def _update_landed(self, t_s: float, s: VehicleState) -> None:
         if not self.armed:

@@ -1,9 +1,9 @@
 """What an autopilot does with each message it receives, by message type.
 
-Commands go to commands.py; SET_POSITION_TARGET_LOCAL_NED and SET_MODE are read by the
-personality's rules; parameters, stream rates, TIMESYNC and PING are answered the same way by
-every personality. Messages addressed to another system (or component) are ignored, as are
-types without a handler here.
+Commands go to commands.py, the mission protocol's messages to mission.py;
+SET_POSITION_TARGET_LOCAL_NED and SET_MODE are read by the personality's rules; parameters,
+stream rates, TIMESYNC and PING are answered the same way by every personality. Messages
+addressed to another system (or component) are ignored, as are types without a handler here.
 """
 
 from __future__ import annotations
@@ -166,6 +166,17 @@ def _ping(ap: Autopilot, msg: Any, channel: int) -> None:
                             msg.get_srcSystem(), msg.get_srcComponent()))
 
 
+# --- the mission protocol (mission.py) ----------------------------------------------------
+def _mission(ap: Autopilot, msg: Any, channel: int) -> None:
+    ap.mission.handle(msg, channel, ap.t_s)
+
+
+def _mission_item_int(ap: Autopilot, msg: Any, channel: int) -> None:
+    if msg.current in (2, 3) and ap.personality.guided_item(ap, msg, channel):
+        return  # ArduPilot's "fly here" (MAVProxy's `guided`), outside the protocol
+    ap.mission.handle(msg, channel, ap.t_s)
+
+
 Handler = Callable[["Autopilot", Any, int], None]
 
 #: The handler of each message type (pymavlink's get_type()).
@@ -181,4 +192,13 @@ HANDLERS: Mapping[str, Handler] = {
     "REQUEST_DATA_STREAM": _request_data_stream,
     "TIMESYNC": _timesync,
     "PING": _ping,
+    "MISSION_COUNT": _mission,
+    "MISSION_ITEM_INT": _mission_item_int,
+    "MISSION_ITEM": _mission,
+    "MISSION_REQUEST_LIST": _mission,
+    "MISSION_REQUEST_INT": _mission,
+    "MISSION_REQUEST": _mission,
+    "MISSION_ACK": _mission,
+    "MISSION_CLEAR_ALL": _mission,
+    "MISSION_SET_CURRENT": _mission,
 }

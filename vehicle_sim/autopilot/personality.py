@@ -10,6 +10,7 @@ ardupilot.py), shared by every vehicle of a fleet:
   NAV_RETURN_TO_LAUNCH do, where a takeoff ends (`transitions`);
 - setpoints: how SET_POSITION_TARGET_LOCAL_NED's type_mask and frame are read, in which modes;
 - failsafes and auto-disarm (offboard loss, GUID_TIMEOUT, disarm after landing);
+- the mission protocol's rules (which items, how many, ArduPilot's home at seq 0);
 - speed limits and gains, from its own parameter names (`limits`);
 - STATUSTEXT wording, and the MAV_RESULT of a refusal.
 
@@ -21,13 +22,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.modes import AutopilotKind, CopterMode, PX4Mode
 from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
+from vehicle_sim.autopilot.mission import MissionRules
+from vehicle_sim.autopilot.mission_items import Item, MissionType
 from vehicle_sim.autopilot.navigation import Nav, NavEvent, NavState
 from vehicle_sim.autopilot.params import ParamSpec, ParamStore
 from vehicle_sim.autopilot.setpoint import RawSetpoint, Setpoint
@@ -148,3 +151,17 @@ class Personality(ABC):
     def auto_disarm(self, ap: Autopilot, on_ground_s: float) -> str | None:
         """Why an armed vehicle landed `on_ground_s` ago disarms now (the STATUSTEXT), or
         None to stay armed."""
+
+    # --- missions --------------------------------------------------------------------------
+    @abstractmethod
+    def mission_rules(self) -> MissionRules:
+        """What its mission protocol takes: counts, item checks, a bad upload sequence."""
+
+    def mission_download(self, ap: Autopilot, kind: MissionType, items: list[Item]) -> list[Item]:
+        """The items a download returns (by default those stored)."""
+        return items
+
+    def guided_item(self, ap: Autopilot, msg: Any, channel: int) -> bool:
+        """A MISSION_ITEM_INT with current = 2 or 3 (ArduPilot's "fly here" outside any
+        transfer): True if handled; by default it is an ordinary (unexpected) item."""
+        return False

@@ -28,6 +28,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from linkwire.modes import AutopilotKind, PX4Mode
 from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
+from vehicle_sim.autopilot.mission import MissionRules
+from vehicle_sim.autopilot.mission_items import GLOBAL_FRAMES, MissionType, check_item
 from vehicle_sim.autopilot.navigation import TRANSITIONS, Nav, NavEvent, NavState
 from vehicle_sim.autopilot.params import INT32, REAL32, ParamSpec, ParamStore, model_specs
 from vehicle_sim.autopilot.personality import Mode, Personality
@@ -81,6 +83,12 @@ MANUAL_MODES = frozenset(
 #: Modes it arms in (the manual ones need RC; Land and Return refuse).
 ARMABLE = frozenset(
     {PX4Mode.HOLD, PX4Mode.TAKEOFF, PX4Mode.READY, PX4Mode.OFFBOARD, PX4Mode.MISSION}
+)
+#: PX4 SITL's list sizes (CONFIG_NUM_MISSION_ITMES_SUPPORTED=10000; dataman's 64 fence and 32
+#: safe-point slots, the first of each holding the list's stats).
+MISSION_RULES = MissionRules(
+    max_count={MissionType.MISSION: 10000, MissionType.FENCE: 63, MissionType.RALLY: 31},
+    check=lambda kind, item: check_item(kind, item, GLOBAL_FRAMES),
 )
 
 
@@ -175,6 +183,9 @@ class PX4(Personality):
             takeoff_up_m_s=min(up, p("MPC_TKO_SPEED")), land_m_s=land, land_high_m_s=land,
             land_high_alt_m=math.inf, rtl_alt_m=p("RTL_RETURN_ALT"),
         )
+
+    def mission_rules(self) -> MissionRules:
+        return MISSION_RULES
 
     # --- modes -----------------------------------------------------------------------------
     def mode_from_command(self, main: int, sub: int) -> Mode | None:

@@ -1,4 +1,5 @@
-"""The station's states and the operator's commands between them, as one table.
+"""The station's states and the operator's commands between them, as one table; and the
+operator's signals (Ctrl-C, SIGTERM: `install_signal_handlers`).
 
 `TRANSITIONS[(state, command)]` is the state the station is in once it accepted the command,
 or a `Refusal` (why not, one line). Two rules are not the state's alone and are checked
@@ -14,8 +15,12 @@ them (HOLDING, LANDING).
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import enum
+import signal
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 
 class StationState(enum.Enum):
@@ -90,3 +95,33 @@ def decide(state: StationState, command: OperatorCommand, *, started: bool,
     if command is OperatorCommand.LAND and end_decided:
         return _MISSION_OVER.text(state)
     return outcome
+
+
+class Interruptible(Protocol):
+    """What a signal acts on: `gcs.station.runner.MissionRunner`."""
+
+    signalled: bool
+
+    @property
+    def abort_requested(self) -> str | None: ...
+    @property
+    def linking_started(self) -> bool: ...
+
+    def request_abort(self, reason: str) -> None: ...
+
+
+def install_signal_handlers(runner: Interruptible, task: asyncio.Task[Any]) -> None:
+    """Ctrl-C or SIGTERM: abort to HOLD at the next tick (never leave vehicles in OFFBOARD
+    without setpoints); a second signal cancels at once (the runner still sends HOLD)."""
+    loop = asyncio.get_running_loop()
+
+    def on_signal(signame: str) -> None:
+        runner.signalled = True
+        if runner.abort_requested is None and runner.linking_started:
+            runner.request_abort(f"{signame} from the operator")
+        else:
+            task.cancel()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, on_signal, sig.name)

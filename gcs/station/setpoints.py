@@ -1,4 +1,5 @@
-"""What the station sends a vehicle to fly: a horizontal velocity at the mission's altitude.
+"""The common frame both ways: the vehicles' positions in it, and what the station sends a
+vehicle to fly, a horizontal velocity at the mission's altitude.
 
 Every setpoint is SET_POSITION_TARGET_LOCAL_NED in the vehicle's own local frame; the
 mission's positions are in the common frame (gcs.station.frame), fixed at preflight. PX4
@@ -33,6 +34,19 @@ class Setpoints:
         """The vehicle's latest local position in the common frame (north, east, down m)."""
         assert t.local_fix is not None
         return self.frame.to_common(t.vehicle_id, t.local_fix)
+
+    def read_positions(self, fleet: list[VehicleTrack], now: float, stale_s: float,
+                       into: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Every mission vehicle's latest position (common frame, north and east) into the
+        rows of `into` (a lost one keeps its last); which are fresh enough (`stale_s`) to
+        steer by."""
+        fresh = np.zeros(len(fleet), dtype=bool)
+        for k, t in enumerate(fleet):
+            if t.lost or t.local_fix is None:
+                continue
+            into[k] = self.common_ned(t)[:2]
+            fresh[k] = now - t.local_fix.received_s <= stale_s
+        return fresh
 
     def altitude_of(self, t: VehicleTrack) -> float:
         """Its height above the common frame's reference (m)."""

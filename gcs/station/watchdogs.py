@@ -29,6 +29,9 @@ import math
 import time
 from typing import TYPE_CHECKING, Protocol
 
+import numpy as np
+from numpy.typing import NDArray
+
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.events import (
     Failsafe,
@@ -187,18 +190,28 @@ class VehicleWatch:
         rejoined, self._rejoin_pending = sorted(self._rejoin_pending), set()
         return rejoined
 
-    def hold_stale(self, t: VehicleTrack) -> None:
-        """Telemetry too old to steer by: hold it where it is (said once until fresh)."""
-        assert self._setpoints is not None
-        if t.vehicle_id not in self.held:
-            self.held.add(t.vehicle_id)
-            self.mission.record(VehicleHeld(
-                self._now(), vehicle=t.vehicle_id,
-                reason=f"telemetry older than {self.cfg.stale_s:g} s"))
-        self._setpoints.hold(t)
-
-    def fresh_again(self, t: VehicleTrack) -> None:
-        self.held.discard(t.vehicle_id)
+    def steer(self, vel_cmd_ne_m_s: NDArray[np.float64], fresh: NDArray[np.bool_]) -> None:
+        """The guidance's velocity (m/s, a row a vehicle) to each vehicle steered by fresh
+        telemetry; a hold to the others (stale: said once until fresh again) and to a lost
+        one coming back (re-engaging)."""
+        setpoints = self._setpoints
+        assert setpoints is not None
+        for k, t in enumerate(self.fleet):
+            if t.lost:
+                if self.reengaging(t):  # coming back: hold it there
+                    setpoints.hold(t)
+                continue
+            if not fresh[k]:
+                if t.vehicle_id not in self.held:
+                    self.held.add(t.vehicle_id)
+                    self.mission.record(VehicleHeld(
+                        self._now(), vehicle=t.vehicle_id,
+                        reason=f"telemetry older than {self.cfg.stale_s:g} s"))
+                setpoints.hold(t)
+                continue
+            self.held.discard(t.vehicle_id)
+            v = vel_cmd_ne_m_s[k]
+            setpoints.velocity(t, (float(v[0]), float(v[1])))
 
     # --- lost and found ---------------------------------------------------------------------
     def leave(self, t: VehicleTrack, now: float, reason: str) -> None:

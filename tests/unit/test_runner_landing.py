@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from gcs.station.runner import LAND_DESCENT_M_S, LAND_MARGIN_S, landing_timeout_s
+from gcs.station.flight import LAND_DESCENT_M_S, LAND_MARGIN_S, landing_timeout_s
 
 
 def test_the_landing_timeout_is_the_descent_and_a_margin() -> None:

@@ -1,0 +1,91 @@
+"""What a MAVLink mission is asked to do (`RunConfig`), what it gives back (`RunResult`), and
+how it fails (`MissionError`): the runner's contract with `link-gcs` and its edges."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gcs.guidance import GuidanceParams
+from gcs.link.urls import Endpoint
+from gcs.mission import LinkingController, MissionEvent
+from gcs.mission.controller import TickSample
+from gcs.station.station import Station
+from gcs.station.watchdogs import FailsafePolicy
+
+
+class MissionError(Exception):
+    """The mission cannot go on; the message is one line naming the vehicle and the reason."""
+
+
+def first_ten(items: Iterable[str]) -> str:
+    """'a, b, ...' naming at most ten, then how many more ('' for none)."""
+    names = list(items)
+    more = f" and {len(names) - 10} more" if len(names) > 10 else ""
+    return ", ".join(names[:10]) + more
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    count: int
+    endpoints: tuple[Endpoint, ...]
+    out_dir: Path
+    speed: float = 1.0
+    rate_hz: float = 20.0
+    altitude_m: float = 10.0
+    land: bool = False
+    signing_key: bytes | None = None
+    guidance: GuidanceParams = field(default_factory=lambda: GuidanceParams(speed_limit_m_s=5.0))
+    preflight_timeout_s: float = 60.0
+    takeoff_timeout_s: float = 60.0
+    phase_timeout_s: float = 300.0
+    lost_timeout_s: float = 3.0
+    stale_s: float = 0.5
+    position_rate_hz: float = 25.0
+    progress_every_s: float = 5.0
+    wait_for_start: bool = False  # `link-gcs serve`: fly only after a start command
+    on_failsafe: FailsafePolicy = FailsafePolicy.REENGAGE
+    failsafe_tries: int = 3
+    rejoin: bool = True  # a lost vehicle that comes back healthy rejoins at the next phase
+    fleet_silence_abort_wall_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        if self.count < 1:
+            raise ValueError(f"--count must be at least 1, got {self.count}")
+        for name in ("speed", "rate_hz", "altitude_m", "preflight_timeout_s", "phase_timeout_s",
+                     "lost_timeout_s", "stale_s", "takeoff_timeout_s",
+                     "fleet_silence_abort_wall_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name.replace('_', '-')} must be a positive number, got {value}")
+        if self.failsafe_tries < 1:
+            raise ValueError(f"failsafe tries must be at least 1, got {self.failsafe_tries}")
+
+
+@dataclass
+class RunResult:
+    controller: LinkingController | None
+    events: list[MissionEvent]
+    samples: list[TickSample]
+    total_time_s: float
+    meta: dict[str, Any]
+    error: str | None = None
+    interrupted: bool = False
+
+
+def station_meta(station: Station) -> dict[str, Any]:
+    """summary.json's `clock` and `mavlink`: the station's clock and its links' counters."""
+    stats, links, clock = station.links.stats, station.links, station.clock
+    return {
+        "clock": {"follows_vehicles": clock.follows_vehicles, "jumps_refused": clock.jumps,
+                  "rebased": clock.rebased},
+        "mavlink": {"messages_in": stats.messages_in, "messages_out": stats.messages_out,
+                    "dropped": stats.dropped, "dropped_by_reason": stats.dropped_by_reason,
+                    "duplicate_sources": {station.name(k): [f"{a}:{p}" for a, p in v]
+                                          for k, v in links.conflicts.items()},
+                    "peers": links.peer_count, "peers_forgotten": links.peers_forgotten,
+                    "receive_buffer_bytes": links.rcvbuf_bytes},
+    }

@@ -216,6 +216,12 @@ class World:
         g = self._geo[row]
         return float(g[0]), float(g[1]), float(g[2])
 
+    def ned_of(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
+        """The world NED position (m) of a latitude, longitude and altitude AMSL."""
+        lat0, lon0, alt0 = self.cfg.home
+        n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt_m, lat0, lon0, alt0)
+        return float(n), float(e), float(d)
+
     # --- the vehicle model's parameters --------------------------------------------------------
     def model_param(self, field_name: str) -> float:
         return float(getattr(self.fleet.params, field_name))

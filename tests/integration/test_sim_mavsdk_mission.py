@@ -1,5 +1,6 @@
 """MAVSDK 4.x's mission, mission_raw and geofence plugins against link-sim (PX4 personality):
-upload, download and clear of the mission, fence and rally lists over UDP.
+upload, download and clear of the mission, fence and rally lists over UDP; a mission flown to
+its end and the return after it; a QGroundControl plan imported and uploaded.
 
 As in test_sim_mavsdk.py, MAVSDK listens on its own port (bound first) and the fleet's API link
 sends there; --speed 5 keeps the vehicle's protocol timers (250 ms retries, simulated) well
@@ -8,7 +9,10 @@ above MAVSDK's wall-clock replies.
 
 from __future__ import annotations
 
+import json
+
 import pytest
+from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.geofence import (
     Circle,
     FenceType,
@@ -17,7 +21,10 @@ from mavsdk.asyncio.plugins.geofence import (
     Point,
     Polygon,
 )
+from mavsdk.asyncio.plugins.mission import MissionAsync, MissionPlan
+from mavsdk.asyncio.plugins.mission import MissionItem as PlanItem
 from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
+from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 from tests.integration.sim_fixtures import SimProcess
 from tests.integration.test_sim_mavsdk import listen_udp, mavsdk, until
@@ -75,4 +82,70 @@ async def test_mission_fence_and_rally_round_trip_through_mavsdk() -> None:
             await until(emptied, 5, "mission cleared")
             await fence.clear_geofence()
             assert (await fence.download_geofence()).polygons == []
+            sim.stop()
+
+
+async def test_a_mission_flown_to_its_end_then_the_return_mavsdk_appends() -> None:
+    async with mavsdk() as m:
+        port = await listen_udp(m)
+        with SimProcess("--speed", "8", count=1, api_base=port) as sim:
+            system = await m.first_autopilot(timeout_s=10)
+            assert system is not None
+            mission, act, tel = MissionAsync(system), ActionAsync(system), TelemetryAsync(system)
+            await until(tel.health_all_ok, 10, "health")
+            here = await tel.position()  # the fleet's seeded layout put it somewhere
+            legs = [PlanItem(here.latitude_deg + dn / 111_200.0, here.longitude_deg, 6.0, 5.0,
+                             False, acceptance_radius_m=1.5) for dn in (6.0, 14.0, 24.0)]
+            await mission.set_return_to_launch_after_mission(True)
+            await mission.upload_mission(MissionPlan(legs))
+            await act.arm()
+            await mission.start_mission()
+            currents: set[int] = set()
+
+            async def finished() -> bool:
+                progress = await mission.mission_progress()
+                currents.add(progress.current)
+                return bool(await mission.is_mission_finished())
+
+            await until(finished, 20, "the mission finished")
+            assert {0, 1, 2} <= currents
+            assert await until(lambda: _in_return(tel), 5, "Return after the mission")
+            lat = (await tel.position()).latitude_deg  # still climbing over the last waypoint
+            assert abs(lat - legs[-1].latitude_deg) * 111_200.0 < 3.0
+            sim.stop()
+
+
+async def _in_return(tel: TelemetryAsync) -> bool:
+    return bool(await tel.flight_mode() == FlightMode.RETURN_TO_LAUNCH)
+
+
+def qgc_plan() -> str:
+    item = {"type": "SimpleItem", "command": NAV_WAYPOINT, "frame": 3, "autoContinue": True,
+            "doJumpId": 1, "params": [0, 0, 0, None, LAT + 0.0002, LON, 12]}
+    return json.dumps({
+        "fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+        "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 5,
+                    "hoverSpeed": 5, "plannedHomePosition": [LAT, LON, 488], "items": [item]},
+        "geoFence": {"version": 2, "polygons": [], "circles": [
+            {"circle": {"center": [LAT, LON], "radius": 100}, "inclusion": True,
+             "version": 1}]},
+        "rallyPoints": {"version": 2, "points": [[LAT, LON + 0.0005, 20]]},
+    })
+
+
+async def test_an_imported_qgroundcontrol_plan_uploads_all_three_lists() -> None:
+    async with mavsdk() as m:
+        port = await listen_udp(m)
+        with SimProcess("--speed", "5", count=1, api_base=port) as sim:
+            system = await m.first_autopilot(timeout_s=10)
+            assert system is not None
+            raw = MissionRawAsync(system)
+            data = await raw.import_qgroundcontrol_mission_from_string(qgc_plan())
+            await raw.upload_mission(data.mission_items)
+            await raw.upload_geofence(data.geofence_items)
+            await raw.upload_rally_points(data.rally_items)
+            assert [i.z for i in await raw.download_mission()] == [12.0]
+            fence = await raw.download_geofence()
+            assert [(i.command, i.param1) for i in fence] == [(5003, 100.0)]
+            assert len(await raw.download_rallypoints()) == 1
             sim.stop()

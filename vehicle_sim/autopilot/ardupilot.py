@@ -11,6 +11,12 @@ leaves nothing and the vehicle stops where it is (as does any refused setpoint).
 the offset frames too (LOCAL_OFFSET_NED, BODY_OFFSET_NED; BODY_NED positions are offsets as
 well). A velocity or acceleration target lapses after GUID_TIMEOUT: the vehicle stops, still
 GUIDED. It disarms at touchdown in LAND and RTL, and DISARM_DELAY after landing otherwise.
+
+AUTO flies the mission (mission_flight.py) from item 1 (item 0 is home), waypoints within
+WPNAV_RADIUS (or the item's param2); armed on the ground it refuses AUTO unless the first item
+is a takeoff ("Auto: Missing Takeoff Cmd"); a NAV_RETURN_TO_LAUNCH item returns in AUTO; each
+item reached says "Reached command #N". MAV_CMD_MISSION_START needs armed motors. Fences are
+stored and returned, not enforced (FENCE_ENABLE is not simulated).
 """
 
 from __future__ import annotations
@@ -75,7 +81,7 @@ NAVS: dict[Mode, Nav] = {
     CopterMode.STABILIZE: Nav.MANUAL,
     CopterMode.ACRO: Nav.MANUAL,
     CopterMode.ALT_HOLD: Nav.MANUAL,
-    CopterMode.AUTO: Nav.HOLD,
+    CopterMode.AUTO: Nav.MISSION,
     CopterMode.GUIDED: Nav.GUIDED,
     CopterMode.LOITER: Nav.HOLD,
     CopterMode.RTL: Nav.RTL,
@@ -104,6 +110,10 @@ MISSION_RULES = MissionRules(
     nack_bad_sequence=True,
     hidden_items=1,
 )
+#: Mission commands with a position (the first of them must be a takeoff, on the ground).
+NAV_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_TAKEOFF,
+                          mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_LOITER_UNLIM,
+                          mavlink.MAV_CMD_NAV_LOITER_TIME, mavlink.MAV_CMD_NAV_LOITER_TO_ALT})
 
 
 def stop(ap: Autopilot) -> None:
@@ -141,6 +151,8 @@ class ArduCopter(Personality):
             ParamSpec("LAND_SPEED", INT16, 50, 30, 200, "Final landing speed (cm/s)"),
             ParamSpec("RTL_ALT", INT32, 1500, 200, 300000, "Return altitude (cm)"),
             ParamSpec("DISARM_DELAY", INT8, 10, 0, 127, "Auto-disarm on the ground (s)"),
+            ParamSpec("WPNAV_RADIUS", REAL32, 200.0, 5.0, 1000.0,
+                      "Waypoint radius (cm)"),
             ParamSpec("PSC_POSXY_P", REAL32, 1.0, 0.0, 2.0, "Horizontal position P gain (1/s)"),
             ParamSpec("ARMING_CHECK", INT32, 1, 0, 0x7FFFFFFF, "Pre-arm checks (stored only)"),
             *model_specs(),
@@ -169,7 +181,32 @@ class ArduCopter(Personality):
                     (0.0, 0.0, 0.0, 0.0), lat, lon, alt)
         return [home, *items[1:]]
 
+    def mission_acceptance(self, ap: Autopilot) -> tuple[float, float]:
+        radius = ap.params.get("WPNAV_RADIUS") / 100.0
+        return radius, radius
+
+    def mission_reached_text(self, seq: int) -> str | None:
+        return f"Reached command #{seq}"
+
+    def mission_return(self, ap: Autopilot) -> None:
+        ap.enter(NavState.RTL_CLIMB)  # a return flown in AUTO: the mode stays
+
+    def mission_start(self, ap: Autopilot, cmd: Command) -> Result:
+        """MAV_CMD_MISSION_START: AUTO, armed motors only."""
+        if not ap.armed or ap.request_mode(CopterMode.AUTO) is not Result.ACCEPTED:
+            return Result.FAILED
+        return Result.ACCEPTED
+
     # --- modes -----------------------------------------------------------------------------
+    def request_mode(self, ap: Autopilot, mode: Mode) -> Result:
+        if mode is CopterMode.AUTO and mode != ap.mode and ap.armed and ap.landed:
+            items = ap.mission.lists[MissionType.MISSION][1:]
+            first = next((i for i in items if i.command in NAV_COMMANDS), None)
+            if first is None or first.command != mavlink.MAV_CMD_NAV_TAKEOFF:
+                ap.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Auto: Missing Takeoff Cmd")
+                return Result.FAILED
+        return super().request_mode(ap, mode)
+
     def mode_from_command(self, main: int, sub: int) -> Mode | None:
         return CopterMode.from_number(main)
 
@@ -256,7 +293,8 @@ class ArduCopter(Personality):
             stop(ap)
 
     def auto_disarm(self, ap: Autopilot, on_ground_s: float) -> str | None:
-        if ap.nav in (Nav.LAND, Nav.RTL) and ap.took_off_since_arming:
+        landing = ap.nav in (Nav.LAND, Nav.RTL) or ap.nav_state is NavState.MISSION_LAND
+        if landing and ap.took_off_since_arming:
             return "Disarming motors"  # at touchdown
         if ap.nav is Nav.TAKEOFF:
             return None

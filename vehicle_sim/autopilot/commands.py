@@ -131,6 +131,10 @@ def _set_mission_current(ap: Autopilot, cmd: Command) -> Result:
     return Result.ACCEPTED if ap.mission.set_current_checked(int(seq)) else Result.DENIED
 
 
+def _mission_start(ap: Autopilot, cmd: Command) -> Result:
+    return ap.personality.mission_start(ap, cmd)
+
+
 # --- message intervals and requests -------------------------------------------------------
 def _set_message_interval(ap: Autopilot, cmd: Command) -> Result:
     msg_id, interval_us = cmd.params[0], cmd.params[1]
@@ -200,6 +204,7 @@ HANDLERS: Mapping[int, Handler] = {
     mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _request_capabilities,
     mavlink.MAV_CMD_DO_FLIGHTTERMINATION: _flight_termination,
     mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
+    mavlink.MAV_CMD_MISSION_START: _mission_start,
     MAV_CMD_LATCH: _latch,
 }
 

@@ -79,6 +79,9 @@ class PositionController:
         self.down_sp_m: float | None = None  # the smoothed altitude target
         self.yaw_sp_rad = 0.0
         self.takeoff_down_m = 0.0
+        #: The horizontal speed (m/s) of a hold target flown to (a mission item, a
+        #: reposition); None: the speed limit.
+        self.hold_speed_m_s: float | None = None
         self._model_param = model_param
 
     # --- targets ---------------------------------------------------------------------------
@@ -88,6 +91,13 @@ class PositionController:
         self.hold_down_m = s.pos_ned_m[2]
         self.down_sp_m = s.pos_ned_m[2]
         self.yaw_sp_rad = s.att_rad[2]
+        self.hold_speed_m_s = None
+
+    def fly_to(self, ne_m: tuple[float, float], down_m: float, speed_m_s: float) -> None:
+        """Hold a target elsewhere: fly there at that horizontal speed (at most the limit)."""
+        self.hold_ne_m = ne_m
+        self.hold_down_m = down_m
+        self.hold_speed_m_s = speed_m_s
 
     def stopping_point(self, s: VehicleState) -> tuple[float, float]:
         """Where the vehicle can stop, braking at BRAKE_FRACTION of the velocity loop limit."""
@@ -129,15 +139,15 @@ class PositionController:
         """One step of an armed vehicle in `state`; the event that ends its phase, if any."""
         self.control.motors_on = True
         event: NavEvent | None = None
-        if state is NavState.TAKEOFF:
+        if state in (NavState.TAKEOFF, NavState.MISSION_TAKEOFF):
             event = self._takeoff(dt, s, limits)
-        elif state is NavState.LAND:
+        elif state in (NavState.LAND, NavState.MISSION_LAND):
             self._land(s, limits, landed)
         elif state.nav is Nav.RTL:
             event = self._rtl(state, dt, s, limits, landed, home)
         elif state is NavState.OFFBOARD or (state is NavState.GUIDED and setpoint is not None):
             self._setpoint(dt, s, limits, setpoint, boot, landed)
-        elif landed:
+        elif landed and not self._target_above(s):
             self._ground_idle(s)
         else:
             self._hold(dt, s, limits)
@@ -191,12 +201,19 @@ class PositionController:
         self.hold_down_m = s.pos_ned_m[2]
         self.down_sp_m = s.pos_ned_m[2]
 
+    def _target_above(self, s: VehicleState) -> bool:
+        """Whether the hold target is in the air above (a vehicle on the ground takes off)."""
+        return self.hold_down_m is not None and self.hold_down_m < s.pos_ned_m[2] - 0.05
+
     def _hold(self, dt: float, s: VehicleState, lim: FlightLimits) -> None:
         if self.hold_ne_m is None:
             self.hold_ne_m = (s.pos_ned_m[0], s.pos_ned_m[1])
         if self.hold_down_m is None:
             self.hold_down_m = s.pos_ned_m[2]
-        self._toward(s, self.hold_ne_m, lim.xy_m_s, lim.xy_gain)
+        vmax = lim.xy_m_s
+        if self.hold_speed_m_s is not None:
+            vmax = min(self.hold_speed_m_s, vmax)
+        self._toward(s, self.hold_ne_m, vmax, lim.xy_gain)
         self._altitude_toward(s, self.hold_down_m, lim.up_m_s, lim.down_m_s, dt)
 
     def _takeoff(self, dt: float, s: VehicleState, lim: FlightLimits) -> NavEvent | None:

@@ -37,7 +37,10 @@ from vehicle_sim.autopilot.controller import (
     PositionController,
     VehicleState,
 )
+from vehicle_sim.autopilot.geofence import Fence
 from vehicle_sim.autopilot.mission import MissionProtocol
+from vehicle_sim.autopilot.mission_flight import MissionRunner
+from vehicle_sim.autopilot.mission_items import MissionType
 from vehicle_sim.autopilot.navigation import ENTRY, Nav, NavEvent, NavState
 from vehicle_sim.autopilot.params import ParamStore
 from vehicle_sim.autopilot.personality import Mode, Personality
@@ -72,6 +75,9 @@ class WorldAccess(Protocol):
                       action: LatchAction) -> tuple[bool, str]: ...
 
     def geodetic(self, row: int) -> tuple[float, float, float]: ...
+
+    def ned_of(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
+        ...
 
     def model_param(self, field_name: str) -> float: ...
 
@@ -114,6 +120,12 @@ class Autopilot:
         self.mission = MissionProtocol(self.sysid, config.channel_count, p.mission_rules(),
                                        self.send, self.statustext)
         self.mission.download_view = lambda kind, items: p.mission_download(self, kind, items)
+        self.mission.on_change = self._mission_changed
+        self.mission_runner = MissionRunner(self)
+        self.mission.on_set_current = lambda _seq: self.mission_runner.jumped()
+        self.mission.running_state = self._mission_state
+        self.fence = Fence()
+        self.fence_breached = False
         self.boot = config.boot_pos_ned_m
         self.home_geodetic = config.home_geodetic
         self.home_ned_m = config.boot_pos_ned_m
@@ -243,6 +255,29 @@ class Autopilot:
         """Enter a navigation state, holding where the vehicle can stop."""
         self.nav_state = state
         self.controller.capture(self.state)
+        if state.nav is Nav.MISSION:
+            self.mission_runner.enter()
+
+    def enter_phase(self, state: NavState) -> None:
+        """Go on to another phase of the behaviour flown, with the targets it has set."""
+        self.nav_state = state
+
+    # --- missions and the geofence ------------------------------------------------------------
+    def _mission_changed(self, kind: MissionType) -> None:
+        if kind is MissionType.MISSION:
+            self.mission_runner.changed()
+        elif kind is MissionType.FENCE:
+            self.fence = Fence.of(self.mission.lists[kind], self.world.ned_of)
+            self.fence_breached = False
+
+    def _mission_state(self) -> int:
+        """MISSION_CURRENT.mission_state of a started mission: flown, paused (Hold), else
+        unknown (as PX4)."""
+        if self.nav is Nav.MISSION:
+            return int(mavlink.MISSION_STATE_ACTIVE)
+        if self.nav is Nav.HOLD:
+            return int(mavlink.MISSION_STATE_PAUSED)
+        return int(mavlink.MISSION_STATE_UNKNOWN)
 
     def _on_nav_event(self, event: NavEvent) -> None:
         """A phase is done: the personality's transition table says what follows."""
@@ -283,8 +318,12 @@ class Autopilot:
         self.state = state
         self._update_landed(t_s, state)
         self.personality.failsafes(self, t_s)
+        if self.armed:
+            self.personality.fence_check(self)
         self._auto_disarm(t_s)
         if self.armed:
+            if self.nav is Nav.MISSION:
+                self.mission_runner.step(t_s)
             event = self.controller.fly(self.nav_state, dt, state, self.limits, self.landed,
                                         self.setpoint, self.boot, self.home_ned_m)
             if event is not None:
@@ -315,7 +354,7 @@ class Autopilot:
             elif t_s - self.ground_since_s >= LAND_DETECT_S:
                 self.landed = True
                 self.ground_since_s = t_s
-                if self.nav in (Nav.LAND, Nav.RTL):
+                if self.nav in (Nav.LAND, Nav.RTL) or self.nav_state is NavState.MISSION_LAND:
                     self.statustext(mavlink.MAV_SEVERITY_INFO, self.personality.text_touchdown)
         else:
             self.ground_since_s = None

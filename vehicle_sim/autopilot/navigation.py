@@ -1,8 +1,9 @@
 """The navigator's states and their transitions.
 
 A flight mode flies one behaviour (`Nav`; each personality maps its modes onto these), and the
-navigator is in one state (`NavState`) of that behaviour: Return has three phases, the others
-one. Entering a behaviour (a mode change, arming) starts it in its `ENTRY` state; the position
+navigator is in one state (`NavState`) of that behaviour: Return has three phases, a mission
+three (takeoff, fly, land: mission_flight.py walks them item by item), the others one.
+Entering a behaviour (a mode change, arming) starts it in its `ENTRY` state; the position
 controller reports a `NavEvent` when a phase is done, and the personality's transition table
 (`TRANSITIONS` plus its own rows, e.g. what follows a takeoff) says which state comes next.
 """
@@ -23,6 +24,7 @@ class Nav(Enum):
     OFFBOARD = "offboard"  # follow SET_POSITION_TARGET_LOCAL_NED (PX4 offboard)
     GUIDED = "guided"  # follow setpoints the ArduPilot way (GUIDED)
     MANUAL = "manual"  # a stick mode with no sticks: hold altitude, zero horizontal speed
+    MISSION = "mission"  # fly the mission list (PX4 Mission, ArduCopter AUTO): mission_flight.py
 
 
 class NavState(Enum):
@@ -37,6 +39,9 @@ class NavState(Enum):
     OFFBOARD = (Nav.OFFBOARD, "follow")
     GUIDED = (Nav.GUIDED, "follow")  # or hold, without a setpoint
     MANUAL = (Nav.MANUAL, "hold")
+    MISSION_TAKEOFF = (Nav.MISSION, "takeoff")  # a takeoff item, or the climb before the first
+    MISSION_FLY = (Nav.MISSION, "fly")  # to the item's position (and hold there)
+    MISSION_LAND = (Nav.MISSION, "land")  # a land item's descent
 
     def __init__(self, nav: Nav, phase: str) -> None:
         self.nav = nav
@@ -59,6 +64,7 @@ ENTRY: Mapping[Nav, NavState] = {
     Nav.OFFBOARD: NavState.OFFBOARD,
     Nav.GUIDED: NavState.GUIDED,
     Nav.MANUAL: NavState.MANUAL,
+    Nav.MISSION: NavState.MISSION_FLY,
 }
 
 #: (state, event) -> next state, for every personality. A personality adds its own rows (where
@@ -69,6 +75,8 @@ TRANSITIONS: Mapping[tuple[NavState, NavEvent], NavState] = {
 }
 
 #: Behaviours whose HEARTBEAT base_mode says GUIDED (the others say MANUAL_INPUT).
-GUIDED_NAVS = frozenset({Nav.HOLD, Nav.TAKEOFF, Nav.LAND, Nav.RTL, Nav.OFFBOARD, Nav.GUIDED})
-#: States that EXTENDED_SYS_STATE reports as LANDING.
-LANDING_STATES = frozenset({NavState.LAND, NavState.RTL_LAND})
+GUIDED_NAVS = frozenset({Nav.HOLD, Nav.TAKEOFF, Nav.LAND, Nav.RTL, Nav.OFFBOARD, Nav.GUIDED,
+                         Nav.MISSION})
+#: States that EXTENDED_SYS_STATE reports as TAKEOFF and LANDING.
+TAKEOFF_STATES = frozenset({NavState.TAKEOFF, NavState.MISSION_TAKEOFF})
+LANDING_STATES = frozenset({NavState.LAND, NavState.RTL_LAND, NavState.MISSION_LAND})

@@ -161,6 +161,35 @@ class Personality(ABC):
         """The items a download returns (by default those stored)."""
         return items
 
+    def mission_acceptance(self, ap: Autopilot) -> tuple[float, float]:
+        """The default horizontal acceptance radius and the altitude acceptance (m)."""
+        return 2.0, 0.8
+
+    def mission_climb_down(self, ap: Autopilot, item_down_m: float) -> float:
+        """The altitude (world down, m) a vehicle on the ground climbs to before an item
+        whose altitude is `item_down_m`."""
+        return item_down_m
+
+    def mission_return(self, ap: Autopilot) -> None:
+        """A NAV_RETURN_TO_LAUNCH item: by default the return mode."""
+        ap.set_mode(self.rtl_mode)
+
+    def mission_reached_text(self, seq: int) -> str | None:
+        """A STATUSTEXT when an item is reached (by default none)."""
+        return None
+
+    def mission_finished_text(self, ap: Autopilot) -> str | None:
+        """A STATUSTEXT after the last item (by default none)."""
+        return None
+
+    @abstractmethod
+    def mission_start(self, ap: Autopilot, cmd: Command) -> Result:
+        """MAV_CMD_MISSION_START."""
+
+    def fence_check(self, ap: Autopilot) -> None:
+        """Checked every step while armed: a geofence breach and its action (default none)."""
+        return
+
     def guided_item(self, ap: Autopilot, msg: Any, channel: int) -> bool:
         """A MISSION_ITEM_INT with current = 2 or 3 (ArduPilot's "fly here" outside any
         transfer): True if handled; by default it is an ordinary (unexpected) item."""

@@ -1,8 +1,8 @@
 """The PX4 personality (v1.15 rules, as PX4 SITL without RC).
 
 Modes are PX4's (main, sub) pairs; it boots in Hold. Without manual control input (SITL here
-has no RC, COM_RC_IN_MODE = 4) the stick modes are refused, and so is Mission (no mission
-support); it arms in Hold, Takeoff, Ready, Mission and Offboard (with a setpoint stream).
+has no RC, COM_RC_IN_MODE = 4) the stick modes are refused, and Mission without a mission;
+it arms in Hold, Takeoff, Ready, Mission and Offboard (with a setpoint stream).
 NAV_TAKEOFF switches to Takeoff at any time (param7 is AMSL; NaN or not above home:
 MIS_TAKEOFF_ALT above home); a takeoff ends in Hold.
 
@@ -14,6 +14,12 @@ with a feed-forward; frames LOCAL_NED and BODY_NED (velocity and acceleration ro
 heading); FORCE is refused. When the stream stops for COM_OF_LOSS_T it fails safe per
 COM_OBL_RC_ACT. It auto-disarms COM_DISARM_LAND after a landing, COM_DISARM_PRFLT after
 arming without a takeoff.
+
+Missions (mission_flight.py): waypoints within NAV_ACC_RAD (or the item's param2) and
+NAV_MC_ALT_RAD; on the ground the vehicle first climbs to the item's altitude (at least
+MIS_TAKEOFF_ALT); a NAV_RETURN_TO_LAUNCH item switches to Return; MAV_CMD_MISSION_START
+switches to Mission and arms. Geofence: leaving the fence (an inclusion area, or into an
+exclusion area) while flying triggers GF_ACTION (default Hold).
 """
 
 from __future__ import annotations
@@ -30,7 +36,13 @@ from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
 from vehicle_sim.autopilot.mission import MissionRules
 from vehicle_sim.autopilot.mission_items import GLOBAL_FRAMES, MissionType, check_item
-from vehicle_sim.autopilot.navigation import TRANSITIONS, Nav, NavEvent, NavState
+from vehicle_sim.autopilot.navigation import (
+    LANDING_STATES,
+    TRANSITIONS,
+    Nav,
+    NavEvent,
+    NavState,
+)
 from vehicle_sim.autopilot.params import INT32, REAL32, ParamSpec, ParamStore, model_specs
 from vehicle_sim.autopilot.personality import Mode, Personality
 from vehicle_sim.autopilot.setpoint import (
@@ -72,7 +84,7 @@ NAVS: dict[Mode, Nav] = {
     PX4Mode.READY: Nav.HOLD,
     PX4Mode.TAKEOFF: Nav.TAKEOFF,
     PX4Mode.HOLD: Nav.HOLD,
-    PX4Mode.MISSION: Nav.HOLD,
+    PX4Mode.MISSION: Nav.MISSION,
     PX4Mode.RTL: Nav.RTL,
     PX4Mode.LAND: Nav.LAND,
 }
@@ -115,6 +127,25 @@ LOSS_FALLBACK: Mapping[OffboardLossAction, tuple[PX4Mode, str]] = {
     OffboardLossAction.RETURN: (PX4Mode.RTL, "Return"),
     OffboardLossAction.LAND: (PX4Mode.LAND, "Land"),
     OffboardLossAction.HOLD: (PX4Mode.HOLD, "Hold"),
+}
+
+
+class GeofenceAction(IntEnum):
+    """GF_ACTION: what a geofence breach does (PX4's numbering)."""
+
+    NONE = 0
+    WARNING = 1
+    HOLD = 2
+    RETURN = 3
+    TERMINATE = 4
+    LAND = 5
+
+
+#: The mode of each geofence action that switches one, and its STATUSTEXT name.
+FENCE_FALLBACK: Mapping[GeofenceAction, tuple[PX4Mode, str]] = {
+    GeofenceAction.HOLD: (PX4Mode.HOLD, "Hold"),
+    GeofenceAction.RETURN: (PX4Mode.RTL, "Return"),
+    GeofenceAction.LAND: (PX4Mode.LAND, "Land"),
 }
 
 
@@ -170,6 +201,13 @@ class PX4(Personality):
             ParamSpec("MPC_TKO_SPEED", REAL32, 1.5, 0.1, 5.0, "Takeoff climb speed (m/s)"),
             ParamSpec("MPC_LAND_SPEED", REAL32, 0.7, 0.1, 3.0, "Landing descent speed (m/s)"),
             ParamSpec("RTL_RETURN_ALT", REAL32, 60.0, 0.0, 150.0, "Return altitude (m)"),
+            ParamSpec("NAV_ACC_RAD", REAL32, 2.0, 0.05, 200.0,
+                      "Waypoint acceptance radius (m; a multicopter's default)"),
+            ParamSpec("NAV_MC_ALT_RAD", REAL32, 0.8, 0.05, 200.0,
+                      "Waypoint altitude acceptance (m)"),
+            ParamSpec("GF_ACTION", INT32, GeofenceAction.HOLD, 0, 5,
+                      "Geofence breach: 0 none, 1 warning, 2 Hold, 3 Return, 4 Terminate, "
+                      "5 Land"),
             *model_specs(),
         ]
 
@@ -211,8 +249,8 @@ class PX4(Personality):
             return "Switching to this mode is not possible: no manual control"
         if mode is PX4Mode.OFFBOARD and not offboard_signal_ok(ap):
             return "Switching to Offboard is currently not possible"
-        if mode is PX4Mode.MISSION:
-            return "Mission mode: no mission"
+        if mode is PX4Mode.MISSION and not ap.mission.lists[MissionType.MISSION]:
+            return "Switching to Mission is currently not possible"
         return None
 
     def arm_refusal(self, ap: Autopilot) -> str | None:
@@ -232,6 +270,58 @@ class PX4(Personality):
         ap.controller.takeoff_down_m = ap.home_ned_m[2] - rel
         ap.set_mode(PX4Mode.TAKEOFF)
         return Result.ACCEPTED
+
+    # --- missions and the geofence -----------------------------------------------------------
+    def mission_acceptance(self, ap: Autopilot) -> tuple[float, float]:
+        return ap.params.get("NAV_ACC_RAD"), ap.params.get("NAV_MC_ALT_RAD")
+
+    def mission_climb_down(self, ap: Autopilot, item_down_m: float) -> float:
+        return min(item_down_m, ap.home_ned_m[2] - ap.params.get("MIS_TAKEOFF_ALT"))
+
+    def mission_finished_text(self, ap: Autopilot) -> str | None:
+        return "Mission finished, landed" if ap.landed else "Mission finished, loitering"
+
+    def mission_start(self, ap: Autopilot, cmd: Command) -> Result:
+        """MAV_CMD_MISSION_START: param1 the first item; switch to Mission and arm."""
+        items = ap.mission.lists[MissionType.MISSION]
+        if not items:
+            ap.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Mission start denied! No valid mission")
+            return Result.UNSUPPORTED  # as PX4's commander answers it
+        first = cmd.params[0]
+        if math.isfinite(first) and 0 <= first < len(items):
+            ap.mission.set_current_checked(int(first))
+        if ap.request_mode(PX4Mode.MISSION) is not Result.ACCEPTED:
+            return Result.TEMPORARILY_REJECTED
+        if ap.arm(False) is not Result.ACCEPTED:
+            return Result.TEMPORARILY_REJECTED
+        return Result.ACCEPTED
+
+    def fence_check(self, ap: Autopilot) -> None:
+        """A breach (entering it, in flight) triggers GF_ACTION once; back inside re-arms it."""
+        if ap.fence.empty or ap.landed:
+            return
+        s = ap.state.pos_ned_m
+        inside = ap.fence.allows((s[0], s[1]))
+        if inside or ap.fence_breached:
+            ap.fence_breached = not inside
+            return
+        ap.fence_breached = True
+        action = GeofenceAction(int(ap.params.get("GF_ACTION")))
+        if action is GeofenceAction.NONE:
+            return
+        if action is GeofenceAction.TERMINATE:
+            ap.terminate("Failsafe: geofence breached, terminating")
+            return
+        fallback = FENCE_FALLBACK.get(action)
+        if fallback is None:
+            ap.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Geofence breached")
+            return
+        mode, name = fallback
+        if ap.nav_state in LANDING_STATES and mode is not PX4Mode.HOLD:
+            return  # already coming down
+        ap.statustext(mavlink.MAV_SEVERITY_CRITICAL,
+                      f"Failsafe: geofence breached, {name} activated")
+        ap.set_mode(mode)
 
     # --- setpoints -------------------------------------------------------------------------
     def parse_setpoint(self, raw: RawSetpoint, *, t_s: float, yaw_now_rad: float,
@@ -311,6 +401,7 @@ class PX4(Personality):
             limit = ap.params.get("COM_DISARM_PRFLT")
             text = "Disarmed by auto preflight disarming"
         nav = ap.nav
-        if nav is Nav.TAKEOFF or (nav is Nav.OFFBOARD and ap.controller.climb_asked(ap.state)):
+        if nav is Nav.TAKEOFF or (nav in (Nav.OFFBOARD, Nav.MISSION)
+                                  and ap.controller.climb_asked(ap.state)):
             return None
         return text if limit > 0 and on_ground_s >= limit else None

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.latch import LATCH_REPORT_NAME
-from vehicle_sim.autopilot.navigation import GUIDED_NAVS, LANDING_STATES, NavState
+from vehicle_sim.autopilot.navigation import GUIDED_NAVS, LANDING_STATES, TAKEOFF_STATES
 from vehicle_sim.codec import OutMsg
 
 if TYPE_CHECKING:
@@ -78,10 +78,10 @@ def base_mode(ap: Autopilot) -> int:
 def landed_state(ap: Autopilot) -> int:
     state = ap.nav_state
     if ap.landed:
-        if ap.armed and state is NavState.TAKEOFF:
+        if ap.armed and state in TAKEOFF_STATES:
             return int(M.MAV_LANDED_STATE_TAKEOFF)
         return int(M.MAV_LANDED_STATE_ON_GROUND)
-    if state is NavState.TAKEOFF:
+    if state in TAKEOFF_STATES:
         return int(M.MAV_LANDED_STATE_TAKEOFF)
     if state in LANDING_STATES:
         return int(M.MAV_LANDED_STATE_LANDING)

@@ -16,14 +16,15 @@ AUTO flies the mission (mission_flight.py) from item 1 (item 0 is home), waypoin
 WPNAV_RADIUS (or the item's param2); armed on the ground it refuses AUTO unless the first item
 is a takeoff ("Auto: Missing Takeoff Cmd"); a NAV_RETURN_TO_LAUNCH item returns in AUTO; each
 item reached says "Reached command #N". MAV_CMD_MISSION_START needs armed motors. Fences are
-stored and returned, not enforced (FENCE_ENABLE is not simulated).
+stored and returned, not enforced (FENCE_ENABLE is not simulated). DO_REPOSITION and a
+MISSION_ITEM_INT with current = 2 fly to a place in GUIDED (reposition.py).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -43,6 +44,7 @@ from vehicle_sim.autopilot.params import (
     model_specs,
 )
 from vehicle_sim.autopilot.personality import Mode, Personality
+from vehicle_sim.autopilot.reposition import guided_item, guided_reposition
 from vehicle_sim.autopilot.setpoint import (
     FORCE_SET,
     IGNORE_AX,
@@ -196,6 +198,12 @@ class ArduCopter(Personality):
         if not ap.armed or ap.request_mode(CopterMode.AUTO) is not Result.ACCEPTED:
             return Result.FAILED
         return Result.ACCEPTED
+
+    def reposition(self, ap: Autopilot, cmd: Command) -> Result:
+        return guided_reposition(ap, cmd, CopterMode.GUIDED)
+
+    def guided_item(self, ap: Autopilot, msg: Any, channel: int) -> bool:
+        return guided_item(ap, msg, channel, CopterMode.GUIDED)
 
     # --- modes -----------------------------------------------------------------------------
     def request_mode(self, ap: Autopilot, mode: Mode) -> Result:

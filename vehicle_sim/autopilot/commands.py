@@ -48,6 +48,7 @@ class Command:
     src_component: int
     channel: int
     is_int: bool = False
+    frame: int = -1  # COMMAND_INT's MAV_FRAME (a COMMAND_LONG has none)
 
 
 Handler = Callable[["Autopilot", Command], Result]
@@ -135,6 +136,11 @@ def _mission_start(ap: Autopilot, cmd: Command) -> Result:
     return ap.personality.mission_start(ap, cmd)
 
 
+# --- flying to a place ----------------------------------------------------------------------
+def _reposition(ap: Autopilot, cmd: Command) -> Result:
+    return ap.personality.reposition(ap, cmd)
+
+
 # --- message intervals and requests -------------------------------------------------------
 def _set_message_interval(ap: Autopilot, cmd: Command) -> Result:
     msg_id, interval_us = cmd.params[0], cmd.params[1]
@@ -205,6 +211,7 @@ HANDLERS: Mapping[int, Handler] = {
     mavlink.MAV_CMD_DO_FLIGHTTERMINATION: _flight_termination,
     mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
     mavlink.MAV_CMD_MISSION_START: _mission_start,
+    mavlink.MAV_CMD_DO_REPOSITION: _reposition,
     MAV_CMD_LATCH: _latch,
 }
 

@@ -8,6 +8,7 @@ addressed to another system (or component) are ignored, as are types without a h
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -21,6 +22,10 @@ from vehicle_sim.codec import OutMsg
 
 if TYPE_CHECKING:
     from vehicle_sim.autopilot.core import Autopilot
+
+#: COMMAND_INT x/y: INT32_MAX = not set; a float NaN's bit pattern sent as an int: refused.
+INT32_MAX = 0x7FFFFFFF
+NAN_AS_INT = 0x7FF80000
 
 
 def _for_me(ap: Autopilot, target_system: int, target_component: int) -> bool:
@@ -48,11 +53,18 @@ def _command_long(ap: Autopilot, msg: Any, channel: int) -> None:
 def _command_int(ap: Autopilot, msg: Any, channel: int) -> None:
     if not _for_me(ap, msg.target_system, msg.target_component):
         return
-    params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7,
-              msg.z)
+    if msg.x == msg.y == NAN_AS_INT:  # NaN sent as an integer: refused, as PX4 does
+        ap.send(channel, OutMsg(mavlink.MAVLink_command_ack_message, msg.command,
+                                mavlink.MAV_RESULT_DENIED, 0, 0, msg.get_srcSystem(),
+                                msg.get_srcComponent()))
+        return
+    unset = msg.x == msg.y == INT32_MAX  # MAVLink's "no position"
+    lat = math.nan if unset else msg.x * 1e-7
+    lon = math.nan if unset else msg.y * 1e-7
+    params = (msg.param1, msg.param2, msg.param3, msg.param4, lat, lon, msg.z)
     ap.run_command(
         Command(msg.command, params, msg.get_srcSystem(), msg.get_srcComponent(), channel,
-                is_int=True)
+                is_int=True, frame=msg.frame)
     )
 
 
@@ -172,7 +184,7 @@ def _mission(ap: Autopilot, msg: Any, channel: int) -> None:
 
 
 def _mission_item_int(ap: Autopilot, msg: Any, channel: int) -> None:
-    if msg.current in (2, 3) and ap.personality.guided_item(ap, msg, channel):
+    if msg.current == 2 and ap.personality.guided_item(ap, msg, channel):
         return  # ArduPilot's "fly here" (MAVProxy's `guided`), outside the protocol
     ap.mission.handle(msg, channel, ap.t_s)
 

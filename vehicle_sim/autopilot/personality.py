@@ -191,6 +191,11 @@ class Personality(ABC):
         return
 
     def guided_item(self, ap: Autopilot, msg: Any, channel: int) -> bool:
-        """A MISSION_ITEM_INT with current = 2 or 3 (ArduPilot's "fly here" outside any
-        transfer): True if handled; by default it is an ordinary (unexpected) item."""
+        """A MISSION_ITEM_INT with current = 2 (ArduPilot's "fly here" outside any transfer):
+        True if handled; by default it is an ordinary (unexpected) item."""
         return False
+
+    # --- flying to a place ---------------------------------------------------------------------
+    @abstractmethod
+    def reposition(self, ap: Autopilot, cmd: Command) -> Result:
+        """MAV_CMD_DO_REPOSITION (reposition.py)."""

@@ -45,6 +45,7 @@ from vehicle_sim.autopilot.navigation import (
 )
 from vehicle_sim.autopilot.params import INT32, REAL32, ParamSpec, ParamStore, model_specs
 from vehicle_sim.autopilot.personality import Mode, Personality
+from vehicle_sim.autopilot.reposition import px4_reposition
 from vehicle_sim.autopilot.setpoint import (
     FORCE_SET,
     IGNORE_AX,
@@ -322,6 +323,9 @@ class PX4(Personality):
         ap.statustext(mavlink.MAV_SEVERITY_CRITICAL,
                       f"Failsafe: geofence breached, {name} activated")
         ap.set_mode(mode)
+
+    def reposition(self, ap: Autopilot, cmd: Command) -> Result:
+        return px4_reposition(ap, cmd, PX4Mode.HOLD)
 
     # --- setpoints -------------------------------------------------------------------------
     def parse_setpoint(self, raw: RawSetpoint, *, t_s: float, yaw_now_rad: float,

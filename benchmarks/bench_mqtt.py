@@ -5,9 +5,9 @@ A 20 Hz asyncio loop stands for the station's guidance loop (it sleeps until eac
 `MissionRunner.fly_phases` does and records how late it wakes). Beside it, in the same event
 loop, the real `gcs.mqtt.bridge.MqttBridge` publishes to a private mosquitto on loopback:
 snapshots of a synthetic runner at 5 Hz (the same JSON shape and rounding as
-`MissionRunner.snapshot()`: every vehicle, the phase and its N/2 pairs) and one mission event
-a second (QoS 1). A subscriber in another process reads everything, so the broker really
-delivers. Prints a Markdown table.
+`gcs.mqtt.payloads.fleet_snapshot(runner)`: every vehicle, the phase and its N/2 pairs) and
+one mission event a second (QoS 1). A subscriber in another process reads everything, so the
+broker really delivers. Prints a Markdown table.
 
     .venv/bin/python benchmarks/bench_mqtt.py [--seconds 20]
 """
@@ -32,7 +32,8 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import machine
-from gcs.mission import EventKind, MissionEvent
+from gcs.mission import MissionEvent
+from gcs.mission.events import PairLinked
 from gcs.mqtt.bridge import MqttBridge
 from gcs.mqtt.config import MqttConfig
 from gcs.mqtt.payloads import encode_lenient, snapshot_payload
@@ -122,8 +123,8 @@ async def scenario(n: int, seconds: float, port: int | None) -> dict[str, Any]:
     bridge = MqttBridge(cfg, runner, n)
     async with bridge:
         def emit(k: int) -> None:
-            event = MissionEvent(k / TICK_HZ, EventKind.PAIR_LINKED,
-                                 {"pair": [[1], [2]], "distance_m": 0.05})
+            event: MissionEvent = PairLinked(k / TICK_HZ, phase=1, pair=[[1], [2]],
+                                             distance_m=0.05, by="distance")
             for listener in runner.listeners:
                 listener(event)
 

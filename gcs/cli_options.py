@@ -104,6 +104,14 @@ def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
                                    30))
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
     p.add_argument("--quiet", action="store_true", help="print only the final lines")
+    f = p.add_argument_group("a second ground station (docs/ground-station.md)")
+    f.add_argument("--forward", action="append", metavar="URL", default=None,
+                   help="send every vehicle's telemetry on to another ground station, "
+                   "repeatable: udpout://HOST:PORT (QGC listening there, say "
+                   "udpout://127.0.0.1:14551) or udpin://HOST:PORT (answer whoever speaks)")
+    f.add_argument("--forward-commands", action="store_true",
+                   help="also send what that ground station sends on to the vehicles "
+                   "(default: telemetry only, its commands are dropped and counted)")
     m = p.add_argument_group("MQTT (docs/mqtt.md)")
     m.add_argument("--mqtt", metavar="URL", default=None,
                    help="publish the fleet and take operator commands through a broker: "
@@ -193,6 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
 def check_run_options(args: argparse.Namespace) -> str | None:
     """What is wrong across the options of run, serve and link-demo (one line), or None:
     MQTT options without --mqtt, more vehicles than the networks have sysids."""
+    if getattr(args, "forward_commands", False) and not args.forward:
+        return "--forward-commands needs --forward URL"
     if args.mqtt is None:
         for flag in ("--mqtt-rate-hz", "--mqtt-password-file", "--mqtt-ca"):
             if getattr(args, flag[2:].replace("-", "_")) is not None:

@@ -53,6 +53,7 @@ def run_config_from(args: argparse.Namespace, endpoints: list[Endpoint], speed: 
             phase_timeout_s=args.phase_timeout_s, lost_timeout_s=args.lost_timeout_s,
             wait_for_start=wait_for_start, on_failsafe=FailsafePolicy(args.on_failsafe),
             rejoin=not args.no_rejoin, fleet_silence_abort_wall_s=args.fleet_silence_timeout_s,
+            forward=tuple(forward_endpoints_from(args)), forward_commands=args.forward_commands,
         )
     except ValueError as exc:
         raise UserError(str(exc)) from None
@@ -140,6 +141,14 @@ def endpoints_from(args: argparse.Namespace) -> list[Endpoint]:
         return [parse_url(u) for u in (args.connect or [DEFAULT_CONNECT])]
     except UrlError as exc:
         raise UserError(str(exc)) from None
+
+
+def forward_endpoints_from(args: argparse.Namespace) -> list[Endpoint]:
+    """One endpoint per --forward URL (none without); a bad URL is a UserError."""
+    try:
+        return [parse_url(u) for u in (getattr(args, "forward", None) or [])]
+    except UrlError as exc:
+        raise UserError(f"--forward: {exc}") from None
 
 
 def cmd_run(args: argparse.Namespace) -> int:

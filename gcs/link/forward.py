@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from gcs.link.codec import PeerCodec
+from gcs.link.transport import LinkError
 from gcs.link.urls import Endpoint, LinkMode
 
 Address = tuple[str, int]
@@ -94,7 +95,7 @@ class Forwarder:
         self._told = False
 
     async def open(self) -> None:
-        """Bind every forward endpoint (OSError with the endpoint named, one line)."""
+        """Bind every forward endpoint (LinkError naming the endpoint, one line)."""
         loop = asyncio.get_running_loop()
         for index, target in enumerate(self.targets):
             ep = target.endpoint
@@ -105,7 +106,7 @@ class Forwarder:
                     family=socket.AF_INET)
             except OSError as exc:
                 self.close()
-                raise OSError(f"cannot open --forward {ep}: {exc.strerror or exc}") from None
+                raise LinkError(f"cannot open --forward {ep}: {exc.strerror or exc}") from None
             target.transport = transport
 
     def close(self) -> None:

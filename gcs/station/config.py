@@ -51,6 +51,9 @@ class RunConfig:
     failsafe_tries: int = 3
     rejoin: bool = True  # a lost vehicle that comes back healthy rejoins at the next phase
     fleet_silence_abort_wall_s: float = 30.0
+    #: A second ground station that gets the fleet's traffic (gcs.link.forward).
+    forward: tuple[Endpoint, ...] = ()
+    forward_commands: bool = False  # and whose messages reach the vehicles
 
     def __post_init__(self) -> None:
         if self.count < 1:
@@ -87,5 +90,7 @@ def station_meta(station: Station) -> dict[str, Any]:
                     "duplicate_sources": {station.name(k): [f"{a}:{p}" for a, p in v]
                                           for k, v in links.conflicts.items()},
                     "peers": links.peer_count, "peers_forgotten": links.peers_forgotten,
-                    "receive_buffer_bytes": links.rcvbuf_bytes},
+                    "receive_buffer_bytes": links.rcvbuf_bytes,
+                    **({"forward": station.forwarder.stats.as_dict()}
+                       if station.forwarder is not None else {})},
     }

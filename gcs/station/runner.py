@@ -476,12 +476,18 @@ async def run_mission(
     try:
         async with contextlib.AsyncExitStack() as stack:
             station = await stack.enter_async_context(
-                Station(cfg.endpoints, cfg.speed, cfg.signing_key, tlog, cfg.lost_timeout_s)
+                Station(cfg.endpoints, cfg.speed, cfg.signing_key, tlog, cfg.lost_timeout_s,
+                        forward=cfg.forward, forward_commands=cfg.forward_commands,
+                        # said at once: a datagram callback runs outside lines_to's task
+                        on_forward_refused=say or log.warning)
             )
             for network, ep in enumerate(cfg.endpoints):
                 if ep.mode is LinkMode.LISTEN and ep.port == 0 and say is not None:
                     # Port 0: the OS chose it; say which, for whoever starts the vehicles.
                     say(f"listening on udp {ep.host}:{station.links.local_port(network)}")
+            if cfg.forward and say is not None:
+                what = "telemetry and commands" if cfg.forward_commands else "telemetry only"
+                say(f"forwarding to {', '.join(map(str, cfg.forward))} ({what})")
             runner = MissionRunner(cfg, station, on_event, say)
             for edge in edges:
                 await stack.enter_async_context(edge(runner))

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import asyncio
 import socket
+import threading
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -13,8 +15,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.link.urls import parse_url
 from gcs.station.station import Station
+from tests.integration.gcs_fixtures import Station as GcsStation
+from tests.integration.gcs_fixtures import fleet, read_summary
 
-pytestmark = [pytest.mark.integration, pytest.mark.asyncio]
+pytestmark = [pytest.mark.integration]
 
 
 def udp_socket() -> socket.socket:
@@ -58,6 +62,7 @@ def command_long(mav: Any, target: int) -> bytes:
         target, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0).pack(mav))
 
 
+@pytest.mark.asyncio
 @pytest.mark.parametrize("forward_commands", [False, True], ids=["telemetry", "commands"])
 async def test_vehicle_frames_reach_the_second_station_and_its_commands_only_when_asked(
         forward_commands: bool) -> None:
@@ -106,6 +111,7 @@ async def test_vehicle_frames_reach_the_second_station_and_its_commands_only_whe
     qgc.close()
 
 
+@pytest.mark.asyncio
 async def test_a_listening_forward_endpoint_answers_whoever_spoke_to_it() -> None:
     vehicle, qgc = udp_socket(), udp_socket()
     vehicle_mav, qgc_mav = mavlink.MAVLink(None, 2, 1), mavlink.MAVLink(None, 254, 190)
@@ -130,3 +136,55 @@ async def test_a_listening_forward_endpoint_answers_whoever_spoke_to_it() -> Non
         assert await recv(qgc) == beat
     vehicle.close()
     qgc.close()
+
+
+def test_link_gcs_forwards_a_real_fleet_to_a_second_station_and_drops_its_commands(
+        tmp_path: Path) -> None:
+    """`link-gcs run --forward udpout://...` with a link-sim fleet: the second station hears
+    both vehicles all mission long; its command is dropped, counted and said once."""
+    qgc = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    qgc.bind(("127.0.0.1", 0))
+    qgc.settimeout(0.2)
+    frames: list[tuple[bytes, tuple[str, int]]] = []
+    stop = threading.Event()
+
+    def listen() -> None:
+        sent_command = False
+        qgc_mav = mavlink.MAVLink(None, 254, 190)
+        while not stop.is_set():
+            try:
+                data, addr = qgc.recvfrom(65536)
+            except TimeoutError:
+                continue
+            frames.append((data, addr))
+            if not sent_command:  # answer the forwarder as QGC would: a command to sysid 1
+                qgc.sendto(command_long(qgc_mav, target=1), addr)
+                sent_command = True
+
+    listener = threading.Thread(target=listen, daemon=True)
+    listener.start()
+    out = tmp_path / "run"
+    try:
+        with forwarding_station(out, qgc.getsockname()[1]) as gcs, fleet(gcs, 2):
+            assert gcs.finish(120) == 0, gcs.transcript()
+    finally:
+        stop.set()
+        listener.join(timeout=5)
+        qgc.close()
+    summary = read_summary(out)
+    assert summary["linked"] is True
+    forward = summary["mavlink"]["forward"]
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    heard = [m for data, _ in frames for m in parser.parse_buffer(data) or []
+             if m.get_type() == "HEARTBEAT"]
+    assert {m.get_srcSystem() for m in heard} == {1, 2}
+    assert forward["frames_out"] >= len(frames) > 50, (forward, len(frames))
+    assert forward["dropped_commands_off"] >= 1 and forward["commands_forwarded"] == 0
+    said = [line for line in gcs.out + gcs.err if "--forward-commands" in line]
+    assert len(said) == 1 and "COMMAND_LONG" in said[0], gcs.transcript()
+    assert any("forwarding to udpout://127.0.0.1:" in line for line in gcs.out)
+
+
+def forwarding_station(out: Path, qgc_port: int) -> GcsStation:
+    return GcsStation(2, out, "--forward", f"udpout://127.0.0.1:{qgc_port}")

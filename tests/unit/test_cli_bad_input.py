@@ -184,6 +184,7 @@ def test_link_gcs_argparse_errors_are_one_line(
         (["run", "--count", "2", "--mqtt-rate-hz", "2"], ["--mqtt-rate-hz needs --mqtt URL"]),
         (["run", "--count", "2", "--mqtt-password-file", "pw"], ["--mqtt-password-file needs"]),
         (["serve", "--count", "2", "--mqtt-ca", "ca.pem"], ["--mqtt-ca needs --mqtt URL"]),
+        (["run", "--count", "2", "--forward-commands"], ["--forward-commands needs --forward"]),
     ],
 )
 def test_link_gcs_cross_option_errors(

@@ -72,6 +72,16 @@ def test_the_link_cli_refuses_an_ipv6_connect_url(capsys: pytest.CaptureFixture[
     assert status == 2 and len(err.splitlines()) == 1 and "IPv6 is not supported" in err
 
 
+def test_a_bad_forward_url_is_one_line_before_anything_binds(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import gcs.cli  # noqa: PLC0415
+
+    status = gcs.cli.main(["run", "--count", "1", "--forward", "tcp://127.0.0.1:14551"])
+    err = capsys.readouterr().err
+    assert status == 2 and len(err.splitlines()) == 1, err
+    assert "--forward" in err and "scheme 'tcp' is not supported" in err
+
+
 @pytest.mark.parametrize(("text", "lowest", "expected"), [
     ("x://h:1", 1, ("h", 1)),
     ("x://H.Example", 1, ("h.example", None)),  # urllib lower-cases the host

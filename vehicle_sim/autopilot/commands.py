@@ -141,6 +141,10 @@ def _reposition(ap: Autopilot, cmd: Command) -> Result:
     return ap.personality.reposition(ap, cmd)
 
 
+def _orbit(ap: Autopilot, cmd: Command) -> Result:
+    return ap.personality.orbit(ap, cmd)
+
+
 # --- message intervals and requests -------------------------------------------------------
 def _set_message_interval(ap: Autopilot, cmd: Command) -> Result:
     msg_id, interval_us = cmd.params[0], cmd.params[1]
@@ -212,6 +216,7 @@ HANDLERS: Mapping[int, Handler] = {
     mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
     mavlink.MAV_CMD_MISSION_START: _mission_start,
     mavlink.MAV_CMD_DO_REPOSITION: _reposition,
+    mavlink.MAV_CMD_DO_ORBIT: _orbit,
     MAV_CMD_LATCH: _latch,
 }
 

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from vehicle_sim.autopilot.navigation import Nav, NavEvent, NavState
+from vehicle_sim.autopilot.orbit import Orbit, orbit_step
 from vehicle_sim.autopilot.setpoint import Setpoint
 
 #: Fraction of the velocity loop's saturation used to brake onto a position target.
@@ -82,6 +83,7 @@ class PositionController:
         #: The horizontal speed (m/s) of a hold target flown to (a mission item, a
         #: reposition); None: the speed limit.
         self.hold_speed_m_s: float | None = None
+        self.orbit: Orbit | None = None  # the circle of PX4's Orbit (orbit.py)
         self._model_param = model_param
 
     # --- targets ---------------------------------------------------------------------------
@@ -147,6 +149,8 @@ class PositionController:
             event = self._rtl(state, dt, s, limits, landed, home)
         elif state is NavState.OFFBOARD or (state is NavState.GUIDED and setpoint is not None):
             self._setpoint(dt, s, limits, setpoint, boot, landed)
+        elif state is NavState.ORBIT and self.orbit is not None and not landed:
+            self._orbit(dt, s, limits, self.orbit)
         elif landed and not self._target_above(s):
             self._ground_idle(s)
         else:
@@ -215,6 +219,22 @@ class PositionController:
             vmax = min(self.hold_speed_m_s, vmax)
         self._toward(s, self.hold_ne_m, vmax, lim.xy_gain)
         self._altitude_toward(s, self.hold_down_m, lim.up_m_s, lim.down_m_s, dt)
+
+    def _orbit(self, dt: float, s: VehicleState, lim: FlightLimits, o: Orbit) -> None:
+        target, vel, yaw = orbit_step(o, s.pos_ned_m, lim.cruise_m_s, lim.xy_gain,
+                                      self.yaw_sp_rad)
+        if target is not None:
+            self._toward(s, target, lim.cruise_m_s, lim.xy_gain)
+        else:
+            vn, ve = vel
+            speed = math.hypot(vn, ve)
+            if speed > lim.xy_m_s > 0:
+                vn, ve = vn * lim.xy_m_s / speed, ve * lim.xy_m_s / speed
+            self.control.vel_ne_m_s[0], self.control.vel_ne_m_s[1] = vn, ve
+        self.yaw_sp_rad = yaw
+        self.hold_ne_m = (s.pos_ned_m[0], s.pos_ned_m[1])
+        self.hold_down_m = o.down_m
+        self._altitude_toward(s, o.down_m, lim.up_m_s, lim.down_m_s, dt)
 
     def _takeoff(self, dt: float, s: VehicleState, lim: FlightLimits) -> NavEvent | None:
         if self.hold_ne_m is None:

@@ -25,6 +25,7 @@ class Nav(Enum):
     GUIDED = "guided"  # follow setpoints the ArduPilot way (GUIDED)
     MANUAL = "manual"  # a stick mode with no sticks: hold altitude, zero horizontal speed
     MISSION = "mission"  # fly the mission list (PX4 Mission, ArduCopter AUTO): mission_flight.py
+    ORBIT = "orbit"  # circle a centre (PX4 Orbit): orbit.py
 
 
 class NavState(Enum):
@@ -42,6 +43,7 @@ class NavState(Enum):
     MISSION_TAKEOFF = (Nav.MISSION, "takeoff")  # a takeoff item, or the climb before the first
     MISSION_FLY = (Nav.MISSION, "fly")  # to the item's position (and hold there)
     MISSION_LAND = (Nav.MISSION, "land")  # a land item's descent
+    ORBIT = (Nav.ORBIT, "circle")  # (the approach to the circle included)
 
     def __init__(self, nav: Nav, phase: str) -> None:
         self.nav = nav
@@ -65,6 +67,7 @@ ENTRY: Mapping[Nav, NavState] = {
     Nav.GUIDED: NavState.GUIDED,
     Nav.MANUAL: NavState.MANUAL,
     Nav.MISSION: NavState.MISSION_FLY,
+    Nav.ORBIT: NavState.ORBIT,
 }
 
 #: (state, event) -> next state, for every personality. A personality adds its own rows (where
@@ -77,6 +80,8 @@ TRANSITIONS: Mapping[tuple[NavState, NavEvent], NavState] = {
 #: Behaviours whose HEARTBEAT base_mode says GUIDED (the others say MANUAL_INPUT).
 GUIDED_NAVS = frozenset({Nav.HOLD, Nav.TAKEOFF, Nav.LAND, Nav.RTL, Nav.OFFBOARD, Nav.GUIDED,
                          Nav.MISSION})
+#: Behaviours whose base_mode says both MANUAL_INPUT and GUIDED (PX4's Orbit).
+MANUAL_GUIDED_NAVS = frozenset({Nav.ORBIT})
 #: States that EXTENDED_SYS_STATE reports as TAKEOFF and LANDING.
 TAKEOFF_STATES = frozenset({NavState.TAKEOFF, NavState.MISSION_TAKEOFF})
 LANDING_STATES = frozenset({NavState.LAND, NavState.RTL_LAND, NavState.MISSION_LAND})

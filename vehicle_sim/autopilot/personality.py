@@ -31,6 +31,7 @@ from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
 from vehicle_sim.autopilot.mission import MissionRules
 from vehicle_sim.autopilot.mission_items import Item, MissionType
+from vehicle_sim.autopilot.modes import PX4SimMode
 from vehicle_sim.autopilot.navigation import Nav, NavEvent, NavState
 from vehicle_sim.autopilot.params import ParamSpec, ParamStore
 from vehicle_sim.autopilot.setpoint import RawSetpoint, Setpoint
@@ -39,8 +40,9 @@ from vehicle_sim.autopilot.streams import DEFAULT_INTERVALS_S
 if TYPE_CHECKING:
     from vehicle_sim.autopilot.core import Autopilot
 
-#: A flight mode of either firmware (the wire contract's enums, linkwire/modes.py).
-Mode = PX4Mode | CopterMode
+#: A flight mode of either firmware (the wire contract's enums, linkwire/modes.py, and the
+#: simulator's own PX4 Orbit, modes.py).
+Mode = PX4Mode | CopterMode | PX4SimMode
 
 
 class Personality(ABC):
@@ -102,7 +104,7 @@ class Personality(ABC):
 
     def custom_mode(self, mode: Mode) -> int:
         """HEARTBEAT custom_mode of a mode."""
-        return mode.custom_mode if isinstance(mode, PX4Mode) else int(mode)
+        return int(mode) if isinstance(mode, CopterMode) else mode.custom_mode
 
     @abstractmethod
     def mode_from_command(self, main: int, sub: int) -> Mode | None:
@@ -199,3 +201,7 @@ class Personality(ABC):
     @abstractmethod
     def reposition(self, ap: Autopilot, cmd: Command) -> Result:
         """MAV_CMD_DO_REPOSITION (reposition.py)."""
+
+    def orbit(self, ap: Autopilot, cmd: Command) -> Result:
+        """MAV_CMD_DO_ORBIT (orbit.py); by default not supported (ArduCopter has none)."""
+        return Result.UNSUPPORTED

@@ -18,7 +18,8 @@ arming without a takeoff.
 Missions (mission_flight.py): waypoints within NAV_ACC_RAD (or the item's param2) and
 NAV_MC_ALT_RAD; on the ground the vehicle first climbs to the item's altitude (at least
 MIS_TAKEOFF_ALT); a NAV_RETURN_TO_LAUNCH item switches to Return; MAV_CMD_MISSION_START
-switches to Mission and arms. Geofence: leaving the fence (an inclusion area, or into an
+switches to Mission and arms. MAV_CMD_DO_ORBIT switches to Orbit (orbit.py). Geofence:
+leaving the fence (an inclusion area, or into an
 exclusion area) while flying triggers GF_ACTION (default Hold).
 """
 
@@ -31,11 +32,12 @@ from typing import TYPE_CHECKING, ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from linkwire.modes import AutopilotKind, PX4Mode
+from linkwire.modes import AutopilotKind, PX4Mode, px4_main_sub
 from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
 from vehicle_sim.autopilot.mission import MissionRules
 from vehicle_sim.autopilot.mission_items import GLOBAL_FRAMES, MissionType, check_item
+from vehicle_sim.autopilot.modes import PX4SimMode
 from vehicle_sim.autopilot.navigation import (
     LANDING_STATES,
     TRANSITIONS,
@@ -43,6 +45,7 @@ from vehicle_sim.autopilot.navigation import (
     NavEvent,
     NavState,
 )
+from vehicle_sim.autopilot.orbit import default_orbit, px4_orbit
 from vehicle_sim.autopilot.params import INT32, REAL32, ParamSpec, ParamStore, model_specs
 from vehicle_sim.autopilot.personality import Mode, Personality
 from vehicle_sim.autopilot.reposition import px4_reposition
@@ -88,6 +91,7 @@ NAVS: dict[Mode, Nav] = {
     PX4Mode.MISSION: Nav.MISSION,
     PX4Mode.RTL: Nav.RTL,
     PX4Mode.LAND: Nav.LAND,
+    PX4SimMode.ORBIT: Nav.ORBIT,
 }
 #: Modes that need manual control input (refused: a SITL vehicle has no RC).
 MANUAL_MODES = frozenset(
@@ -206,6 +210,10 @@ class PX4(Personality):
                       "Waypoint acceptance radius (m; a multicopter's default)"),
             ParamSpec("NAV_MC_ALT_RAD", REAL32, 0.8, 0.05, 200.0,
                       "Waypoint altitude acceptance (m)"),
+            ParamSpec("MC_ORBIT_RAD_MAX", REAL32, 1000.0, 1.0, 10000.0, "Orbit radius limit (m)"),
+            ParamSpec("MC_ORBIT_YAW_MOD", INT32, 0, 0, 4,
+                      "Orbit yaw: 0 to the centre, 1 initial heading, 2 uncontrolled, "
+                      "3 tangent, 4 RC"),
             ParamSpec("GF_ACTION", INT32, GeofenceAction.HOLD, 0, 5,
                       "Geofence breach: 0 none, 1 warning, 2 Hold, 3 Return, 4 Terminate, "
                       "5 Land"),
@@ -228,10 +236,10 @@ class PX4(Personality):
 
     # --- modes -----------------------------------------------------------------------------
     def mode_from_command(self, main: int, sub: int) -> Mode | None:
-        return PX4Mode.from_main_sub(main, sub)
+        return PX4SimMode.from_main_sub(main, sub) or PX4Mode.from_main_sub(main, sub)
 
     def mode_from_custom(self, custom_mode: int) -> Mode | None:
-        return PX4Mode.from_custom_mode(custom_mode)
+        return self.mode_from_command(*px4_main_sub(custom_mode))
 
     def request_mode(self, ap: Autopilot, mode: Mode) -> Result:
         if mode == ap.mode and mode is not PX4Mode.TAKEOFF:  # Takeoff again: climb again
@@ -243,6 +251,8 @@ class PX4(Personality):
         if mode is PX4Mode.TAKEOFF:
             ap.controller.takeoff_down_m = ap.home_ned_m[2] - ap.params.get("MIS_TAKEOFF_ALT")
         ap.set_mode(mode)
+        if mode is PX4SimMode.ORBIT:
+            ap.controller.orbit = default_orbit(ap)
         return Result.ACCEPTED
 
     def _mode_refusal(self, ap: Autopilot, mode: Mode) -> str | None:
@@ -326,6 +336,9 @@ class PX4(Personality):
 
     def reposition(self, ap: Autopilot, cmd: Command) -> Result:
         return px4_reposition(ap, cmd, PX4Mode.HOLD)
+
+    def orbit(self, ap: Autopilot, cmd: Command) -> Result:
+        return px4_orbit(ap, cmd, PX4SimMode.ORBIT)
 
     # --- setpoints -------------------------------------------------------------------------
     def parse_setpoint(self, raw: RawSetpoint, *, t_s: float, yaw_now_rad: float,

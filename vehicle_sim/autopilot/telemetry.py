@@ -15,7 +15,12 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.latch import LATCH_REPORT_NAME
-from vehicle_sim.autopilot.navigation import GUIDED_NAVS, LANDING_STATES, TAKEOFF_STATES
+from vehicle_sim.autopilot.navigation import (
+    GUIDED_NAVS,
+    LANDING_STATES,
+    MANUAL_GUIDED_NAVS,
+    TAKEOFF_STATES,
+)
 from vehicle_sim.codec import OutMsg
 
 if TYPE_CHECKING:
@@ -66,7 +71,9 @@ def build(ap: Autopilot, mid: int) -> OutMsg:
 # --- status -------------------------------------------------------------------------------
 def base_mode(ap: Autopilot) -> int:
     flags = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-    if ap.nav in GUIDED_NAVS:
+    if ap.nav in MANUAL_GUIDED_NAVS:
+        flags |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
+    elif ap.nav in GUIDED_NAVS:
         flags |= ap.personality.guided_mode_flags
     else:
         flags |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED

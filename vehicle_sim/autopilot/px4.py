@@ -328,8 +328,8 @@ class PX4(Personality):
             ap.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Geofence breached")
             return
         mode, name = fallback
-        if ap.nav_state in LANDING_STATES and mode is not PX4Mode.HOLD:
-            return  # already coming down
+        if ap.nav in (Nav.RTL, Nav.LAND) or ap.nav_state in LANDING_STATES:
+            return  # already on its way down: a breach does not interrupt that
         ap.statustext(mavlink.MAV_SEVERITY_CRITICAL,
                       f"Failsafe: geofence breached, {name} activated")
         ap.set_mode(mode)

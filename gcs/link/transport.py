@@ -28,7 +28,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -36,7 +36,30 @@ from gcs.link.codec import GCS_SYSID, CodecStats, PeerCodec
 from gcs.link.tlog import TlogWriter
 from gcs.link.urls import Endpoint, LinkMode
 
-VehicleKey = tuple[int, int]  # (network index, sysid)
+#: A vehicle's mission id is its sysid plus this much per network index (docs/ground-station.md).
+VEHICLE_ID_NETWORK_STRIDE = 1000
+
+
+class VehicleKey(NamedTuple):
+    """Who a vehicle is on the station's links: its network (the index of its --connect URL)
+    and its MAVLink sysid. Two vehicles may share a sysid on different networks."""
+
+    network: int
+    sysid: int
+
+    @property
+    def vehicle_id(self) -> int:
+        """The vehicle's id in the mission, its events and files: the sysid on network 0 (a
+        PX4 SITL fleet's ids are its sysids), 1000 * network + sysid on the others."""
+        return self.network * VEHICLE_ID_NETWORK_STRIDE + self.sysid
+
+    @classmethod
+    def of_vehicle_id(cls, vehicle_id: int) -> VehicleKey:
+        """The key a mission id stands for (the inverse of `vehicle_id`)."""
+        network, sysid = divmod(vehicle_id, VEHICLE_ID_NETWORK_STRIDE)
+        return cls(network, sysid)
+
+
 Address = tuple[str, int]
 #: At most this many remote addresses keep a codec; beyond it the least recently heard address
 #: that is no vehicle's route is forgotten (a flood from many source ports stays bounded).
@@ -216,7 +239,7 @@ class MavlinkLinks:
             )
             if is_gcs or sysid == 0:
                 continue
-            key = (network, sysid)
+            key = VehicleKey(network, sysid)
             if not self._admit(key, address, msg):
                 continue
             if self.on_vehicle_frame is not None:

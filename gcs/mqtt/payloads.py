@@ -128,7 +128,7 @@ def _vehicle_snapshot(runner: MissionRunner, t: VehicleTrack) -> dict[str, Any]:
         vel = [round(f.vn_m_s, 3), round(f.ve_m_s, 3), round(f.vd_m_s, 3)]
     link = "lost" if t.lost else ("held" if t.vehicle_id in runner.fleet_watch.held else "ok")
     return {
-        "id": t.vehicle_id, "sysid": t.sysid, "network": t.key[0],
+        "id": t.vehicle_id, "sysid": t.sysid, "network": t.key.network,
         "autopilot": t.autopilot.value if t.autopilot else None,
         "pos_ned_m": pos, "vel_ned_m_s": vel, "mode": t.mode, "armed": t.armed,
         "link": link, "latch_group": t.latch_group_sysid,

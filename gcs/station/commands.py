@@ -96,7 +96,7 @@ class CommandClient:
         try:
             for confirmation in range(self.attempts):
                 msg = mavlink.MAVLink_command_long_message(
-                    key[1], 1, command, confirmation, *p
+                    key.sysid, 1, command, confirmation, *p
                 )
                 if not self._send(key, msg):
                     raise CommandError(

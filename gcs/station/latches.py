@@ -96,7 +96,7 @@ class LatchCoordinator:
             self._settle(pair)
             return
         ta, tb = self.fleet[by_id[va]], self.fleet[by_id[vb]]
-        if ta.key[0] != tb.key[0]:  # a sysid means nothing on the other network
+        if ta.key.network != tb.key.network:  # a sysid means nothing on the other network
             if action is LatchAction.ARM:
                 self.virtual.add(pair)
                 self.counts["virtual"] += 1

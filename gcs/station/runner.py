@@ -439,6 +439,10 @@ class MissionRunner:
             "rate_hz": self.cfg.rate_hz,
             "altitude_m": self.cfg.altitude_m,
             "signed": self.cfg.signing_key is not None,
+            # Who each mission id is: (network, sysid) and the URL of that network.
+            "vehicle_identities": {str(t.vehicle_id): {
+                "network": t.key.network, "sysid": t.sysid,
+                "connection": str(self.cfg.endpoints[t.key.network])} for t in self.fleet},
             "autopilots": {str(t.vehicle_id): t.autopilot.value if t.autopilot else None
                            for t in self.fleet},
             "lost_vehicles": [t.vehicle_id for t in self.fleet if t.lost],

@@ -21,7 +21,7 @@ from gcs.station.latches import LatchCoordinator
 from gcs.station.operator import StationState
 from gcs.station.preflight import conflict_text
 from gcs.station.station import Station
-from gcs.station.vehicles import VehicleTable, VehicleTrack
+from gcs.station.vehicles import VehicleTrack
 
 #: A vehicle's own collision report (link-sim's STATUSTEXT).
 COLLISION_TEXT = re.compile(r"Collision with vehicle (\d+) at ([0-9.]+) m")
@@ -68,12 +68,12 @@ class Sightings:
     def on_conflict(self, key: VehicleKey, kept: Address, other: Address) -> None:
         if self._in_fleet(key) and self.mission.state not in _REFUSING:
             text = conflict_text(self.station, key, kept, other)
-            self.record(DuplicateSysid(self._now(), vehicle=VehicleTable.vehicle_id_of(key),
+            self.record(DuplicateSysid(self._now(), vehicle=VehicleKey(*key).vehicle_id,
                                        kept=list(kept), other=list(other), reason=text))
 
     def on_route_change(self, key: VehicleKey, old: Address, new: Address) -> None:
         if self._in_fleet(key):
-            self.record(RouteChanged(self._now(), vehicle=VehicleTable.vehicle_id_of(key),
+            self.record(RouteChanged(self._now(), vehicle=VehicleKey(*key).vehicle_id,
                                      old=list(old), new=list(new)))
 
     def on_statustext(self, t: VehicleTrack, text: str) -> None:
@@ -81,7 +81,7 @@ class Sightings:
         m = COLLISION_TEXT.search(text)
         if m is None or t not in self.mission.fleet:
             return
-        other = VehicleTable.vehicle_id_of((t.key[0], int(m.group(1))))
+        other = VehicleKey(t.key.network, int(m.group(1))).vehicle_id
         pair = (min(t.vehicle_id, other), max(t.vehicle_id, other))
         now = self._now()
         new = now - self._collision_seen_s.get(pair, -math.inf) > COLLISION_DEDUP_S

@@ -172,13 +172,13 @@ class Station:
 
     def name(self, key: VehicleKey) -> str:
         track = self.table.vehicles.get(key)
-        return track.name if track else f"sysid {key[1]}"
+        return track.name if track else f"sysid {key.sysid}"
 
     def _forward_to_vehicles(self, target_sysid: int, frame: bytes) -> int:
         """A frame from the second ground station, on to the mission's vehicles with that
         sysid (0: all of them); how many it reached."""
         keys = [key for key in self.links.routes
-                if (target_sysid == 0 or key[1] == target_sysid)
+                if target_sysid in (0, key.sysid)
                 and (self.clock_keys is None or key in self.clock_keys)]
         return sum(self.links.send_frame(key, frame) for key in keys)
 

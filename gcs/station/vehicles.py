@@ -70,11 +70,11 @@ class VehicleTrack:
 
     @property
     def sysid(self) -> int:
-        return self.key[1]
+        return self.key.sysid
 
     @property
     def name(self) -> str:
-        net = f"network {self.key[0]} " if self.key[0] else ""
+        net = f"network {self.key.network} " if self.key.network else ""
         return f"vehicle {net}sysid {self.sysid}"
 
     @property
@@ -117,11 +117,6 @@ class VehicleTable:
             "STATUSTEXT": self._statustext,
         }
 
-    @staticmethod
-    def vehicle_id_of(key: VehicleKey) -> int:
-        """The id a vehicle has in the mission: its sysid, plus 1000 per network index."""
-        return key[0] * 1000 + key[1]
-
     def handle(self, key: VehicleKey, msg: Any) -> VehicleTrack | None:
         """Update the table from one message; returns the vehicle, or None if ignored."""
         now = self.now_s()
@@ -129,7 +124,7 @@ class VehicleTable:
         if track is None:
             if msg.get_type() != "HEARTBEAT" or msg.get_srcComponent() != 1:
                 return None  # a vehicle is discovered by its autopilot's heartbeat
-            track = VehicleTrack(key, self.vehicle_id_of(key))
+            track = VehicleTrack(VehicleKey(*key), VehicleKey(*key).vehicle_id)
             self.vehicles[key] = track
         track.last_message_s = now
         stamp = getattr(msg, "time_boot_ms", None)

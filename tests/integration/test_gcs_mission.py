@@ -269,6 +269,10 @@ def test_two_networks_fly_as_one_fleet_addressed_by_network_and_sysid(tmp_path: 
     summary = read_summary(out)
     assert summary["linked"] is True, summary.get("abort_reason")
     assert summary["vehicles"] == [1, 2, 3, 1001, 1002, 1003]
+    # ...and the files say who each id is: (network, sysid) and that network's URL
+    assert summary["vehicle_identities"]["1002"] == {
+        "network": 1, "sysid": 2, "connection": "udpin://127.0.0.1:0"}
+    assert summary["vehicle_identities"]["3"]["network"] == 0
     assert len(summary["phases"]) == 3
     # A sysid names a vehicle on its own network only: a pair whose closest members are on
     # different networks is flown as a virtual link, no latch command is sent across.

@@ -11,7 +11,7 @@ from pymavlink.dialects.v10 import ardupilotmega as mavlink1
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.link import transport
-from gcs.link.transport import MavlinkLinks
+from gcs.link.transport import MavlinkLinks, VehicleKey
 from gcs.link.urls import parse_url
 from gcs.station.station import MAX_JUMP_S, StationClock
 
@@ -118,3 +118,20 @@ def test_the_clock_refuses_a_jump_and_follows_each_vehicle_by_its_own_offset(
     wall[0] += 10.0  # nobody speaks for 10 s of wall time: the clock stops 0.5 s ahead
     assert clock.now_s() - t <= 0.5 + 1e-9
     assert MAX_JUMP_S > 0.5
+
+
+def test_a_vehicle_key_names_network_and_sysid_and_its_mission_id_round_trips() -> None:
+    key = VehicleKey(network=1, sysid=2)
+    assert key == (1, 2) and key.vehicle_id == 1002
+    assert VehicleKey(0, 7).vehicle_id == 7  # the first network's ids are its sysids
+    assert VehicleKey.of_vehicle_id(1002) == key
+    assert all(VehicleKey.of_vehicle_id(VehicleKey(n, s).vehicle_id) == (n, s)
+               for n in range(3) for s in (1, 254))
+
+
+def test_routes_are_keyed_by_vehicle_key() -> None:
+    lk, got, _ = links()
+    lk._on_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), A)
+    (key,) = lk.routes
+    assert isinstance(key, VehicleKey) and (key.network, key.sysid) == (0, 3)
+    assert got == [(key, "HEARTBEAT")]

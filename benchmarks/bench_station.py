@@ -16,7 +16,7 @@
    lag, held vehicles and collisions. Then diagnostic runs of the largest fleet with another
    receive buffer on the station's sockets (`--rcvbuf-mib`, default 0: the kernel's default
    instead of the station's 8 MiB request): a wrapper around `link-gcs` passes the size to
-   the transport's own parameter, `MavlinkLinks.open(rcvbuf_bytes=...)`, and every run checks
+   the transport's own parameter, `MavlinkTransport.open(rcvbuf_bytes=...)`, and every run checks
    what the sockets got (getsockopt SO_RCVBUF, from summary.json's
    `mavlink.receive_buffer_bytes`) against what Linux should grant (double the request,
    capped at net.core.rmem_max; net.core.rmem_default when nothing is asked).
@@ -77,13 +77,13 @@ def _exe(name: str) -> list[str]:
 
 #: `link-gcs` whose transport asks for another receive buffer, for the diagnostic rows only:
 #: argv[1] is the size in bytes, 0 for the kernel's default. It sets the transport's own
-#: parameter (`MavlinkLinks.open(rcvbuf_bytes=...)`; the station calls open() without one),
+#: parameter (`MavlinkTransport.open(rcvbuf_bytes=...)`; the station calls open() without one),
 #: so nothing in gcs/ overrides it afterwards.
 RCVBUF_WRAPPER = """
 import functools, sys
-from gcs.link.transport import MavlinkLinks
+from gcs.mavlink.transport import MavlinkTransport
 size = int(sys.argv.pop(1))
-MavlinkLinks.open = functools.partialmethod(MavlinkLinks.open, rcvbuf_bytes=size or None)
+MavlinkTransport.open = functools.partialmethod(MavlinkTransport.open, rcvbuf_bytes=size or None)
 from gcs.cli import main
 sys.exit(main(sys.argv[1:]))
 """
@@ -101,7 +101,7 @@ def expected_rcvbuf(asked: int | None) -> int | None:
     the station's own request, 0: none, the kernel's default)."""
     if asked == 0:
         return sysctl_net_core("rmem_default")
-    from gcs.link.transport import RECEIVE_BUFFER_BYTES  # noqa: PLC0415 - the station's default
+    from gcs.mavlink.transport import RECEIVE_BUFFER_BYTES  # noqa: PLC0415 - the station's default
 
     cap = sysctl_net_core("rmem_max")
     size = RECEIVE_BUFFER_BYTES if asked is None else asked

@@ -19,8 +19,8 @@ from typing import Any
 from gcs.cli_base import EXIT_FAILED, EXIT_INTERRUPTED, PROG, UserError, say, warn
 from gcs.cli_options import DEFAULT_CONNECT, guidance_from
 from gcs.cli_outdir import check_out, claim_out, default_out, report_outcome, write_outputs
-from gcs.link.transport import LinkError
-from gcs.link.urls import Endpoint, UrlError, parse_url
+from gcs.mavlink.transport import EndpointError
+from gcs.mavlink.urls import Endpoint, UrlError, parse_url
 from gcs.mqtt.bridge import MqttEdge, MqttRefusedError
 from gcs.mqtt.config import DEFAULT_RATE_HZ, MqttConfigError
 from gcs.mqtt.config import config_from_options as mqtt_config_from_options
@@ -106,7 +106,7 @@ def _fly_and_record(cfg: RunConfig, args: argparse.Namespace, *, extra_edges: Se
     try:
         result = asyncio.run(run_mission(cfg, progress_printer(args.quiet, say),
                                          None if args.quiet else say, edges=edges))
-    except (LinkError, MqttRefusedError) as exc:
+    except (EndpointError, MqttRefusedError) as exc:
         with contextlib.suppress(RunDirError):  # the record says why nothing flew
             recorder.summary(build_failed_summary([], [], str(exc),
                                                   {**start_meta, "error": str(exc)}))

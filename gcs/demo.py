@@ -1,7 +1,7 @@
 """`link-demo`: a simulated fleet and the ground station over real UDP on loopback, one command.
 
 Once the station listens on a loopback port the OS chose (port 0, read back), it starts
-`link-sim fleet` as a real subprocess (GCS links only) sending there, waits for its ready line,
+`link-sim fleet` as a real subprocess (GCS channels only) sending there, waits for its ready line,
 flies the linking mission with `link-gcs run`'s code against it, stops the fleet, writes the
 run directory with its figures and prints where they are.
 """
@@ -21,7 +21,7 @@ from collections.abc import AsyncIterator, Callable, Sequence
 from pathlib import Path
 
 from gcs import cli
-from gcs.link.urls import Endpoint, LinkMode
+from gcs.mavlink.urls import Endpoint, EndpointMode
 from gcs.sim import PositionsError, load_positions
 from gcs.station.runner import Edge, MissionRunner
 from linkwire.argtypes import OneLineParser, RangedInt, range_help
@@ -85,7 +85,7 @@ class Fleet:
         async def running(runner: MissionRunner) -> AsyncIterator[None]:
             try:
                 # The station bound port 0: the OS chose it, the fleet is told which.
-                port = runner.station.links.local_port(0)
+                port = runner.station.transport.local_port(0)
                 self.argv += ["--gcs-port", str(port)]
                 await self.start()
                 say(self.lines[-1])
@@ -150,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
         argv += ["--loss", f"{args.loss:g}"]
     if args.signing_key is not None:
         argv += ["--signing-key", str(args.signing_key)]
-    endpoint = Endpoint(LinkMode.LISTEN, "127.0.0.1", 0)  # the fleet starts once it listens
+    endpoint = Endpoint(EndpointMode.LISTEN, "127.0.0.1", 0)  # the fleet starts once it listens
     cfg = cli.run_config_from(args, [endpoint], args.speed, out)
     cli.claim_out(out, old_files)
     fleet = Fleet(argv)

@@ -13,7 +13,7 @@ import ipaddress
 import re
 from dataclasses import dataclass
 
-from gcs.link.urls import AddressError, split_host_port, split_url
+from gcs.mavlink.urls import AddressError, split_host_port, split_url
 
 DEFAULT_PREFIX = "link/fleet"
 _HOSTNAME = re.compile(r"^(?=.{1,253}$)([A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)"

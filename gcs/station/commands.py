@@ -20,7 +20,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.link.transport import VehicleKey
+from gcs.mavlink.transport import VehicleKey
 
 _RESULT_NAMES: dict[int, str] = {
     value: entry.name.removeprefix("MAV_RESULT_")

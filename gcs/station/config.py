@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs.guidance import GuidanceParams
-from gcs.link.urls import Endpoint
+from gcs.mavlink.urls import Endpoint
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
 from gcs.station.station import Station
@@ -51,7 +51,7 @@ class RunConfig:
     failsafe_tries: int = 3
     rejoin: bool = True  # a lost vehicle that comes back healthy rejoins at the next phase
     fleet_silence_abort_wall_s: float = 30.0
-    #: A second ground station that gets the fleet's traffic (gcs.link.forward).
+    #: A second ground station that gets the fleet's traffic (gcs.mavlink.forward).
     forward: tuple[Endpoint, ...] = ()
     forward_commands: bool = False  # and whose messages reach the vehicles
 
@@ -80,17 +80,17 @@ class RunResult:
 
 
 def station_meta(station: Station) -> dict[str, Any]:
-    """summary.json's `clock` and `mavlink`: the station's clock and its links' counters."""
-    stats, links, clock = station.links.stats, station.links, station.clock
+    """summary.json's `clock` and `mavlink`: the station's clock and its transport's counters."""
+    stats, transport, clock = station.transport.stats, station.transport, station.clock
     return {
         "clock": {"follows_vehicles": clock.follows_vehicles, "jumps_refused": clock.jumps,
                   "rebased": clock.rebased},
         "mavlink": {"messages_in": stats.messages_in, "messages_out": stats.messages_out,
                     "dropped": stats.dropped, "dropped_by_reason": stats.dropped_by_reason,
                     "duplicate_sources": {station.name(k): [f"{a}:{p}" for a, p in v]
-                                          for k, v in links.conflicts.items()},
-                    "peers": links.peer_count, "peers_forgotten": links.peers_forgotten,
-                    "receive_buffer_bytes": links.rcvbuf_bytes,
+                                          for k, v in transport.conflicts.items()},
+                    "peers": transport.peer_count, "peers_forgotten": transport.peers_forgotten,
+                    "receive_buffer_bytes": transport.rcvbuf_bytes,
                     **({"forward": station.forwarder.stats.as_dict()}
                        if station.forwarder is not None else {})},
     }

@@ -19,7 +19,7 @@ import asyncio
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.link.transport import Address, VehicleKey
+from gcs.mavlink.transport import Address, VehicleKey
 from gcs.station.commands import CommandError
 from gcs.station.config import MissionError, RunConfig, first_ten
 from gcs.station.frame import CommonFrame
@@ -40,11 +40,11 @@ def conflict_text(station: Station, key: VehicleKey, kept: Address, other: Addre
 def refuse_conflicts(station: Station, fleet: list[VehicleTrack], step: str) -> None:
     """Until the vehicles fly offboard, a duplicate sysid among the mission's vehicles fails
     the mission (airborne ones then HOLD); later it is reported (gcs.station.sightings)."""
-    links = station.links
+    transport = station.transport
     for t in fleet:
-        others = links.conflicts.get(t.key)
+        others = transport.conflicts.get(t.key)
         if others:
-            kept = links.routes.get(t.key, others[0])
+            kept = transport.routes.get(t.key, others[0])
             raise MissionError(f"{step}: " + conflict_text(station, t.key, kept, others[0]))
 
 

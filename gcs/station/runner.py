@@ -42,8 +42,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs.link.tlog import TlogWriter
-from gcs.link.urls import LinkMode
+from gcs.mavlink.tlog import TlogWriter
+from gcs.mavlink.urls import EndpointMode
 from gcs.mission import LinkingController, MissionEvent, MissionState
 from gcs.mission.controller import TickOutput, TickSample
 from gcs.mission.events import (
@@ -117,7 +117,7 @@ class MissionRunner:
         self.checks = Preflight(cfg, station)
         self.flight = Flight(cfg, station, self.record)
         #: The watchdogs (gcs.station.watchdogs): the station's loop and the fleet's silence,
-        #: each vehicle's link, failsafe and way back.
+        #: each vehicle's silence, failsafe and way back.
         self.station_watch = StationWatch(cfg, station, self)
         self.fleet_watch = VehicleWatch(cfg, station, self.station_watch, self)
         self.sightings = Sightings(station, self, self.record)
@@ -125,8 +125,8 @@ class MissionRunner:
         self._next_progress_s = 0.0
         self._last_pos: NDArray[np.float64] = np.empty((0, 2))
         station.table.on_statustext = self.sightings.on_statustext
-        station.links.on_conflict = self.sightings.on_conflict
-        station.links.on_route_change = self.sightings.on_route_change
+        station.transport.on_conflict = self.sightings.on_conflict
+        station.transport.on_route_change = self.sightings.on_route_change
 
     # --- events ---------------------------------------------------------------------------
     def now_s(self) -> float:
@@ -271,7 +271,7 @@ class MissionRunner:
                 or self._ends(now, self.station_watch.check_silence(now)) or not reached):
             return
         self._keep_pace(now)
-        self.fleet_watch.check_links(now)
+        self.fleet_watch.check_silent_vehicles(now)
         self.fleet_watch.check_failsafes(now)
         if self._ends(now, self.abort_requested):
             return
@@ -486,9 +486,9 @@ async def run_mission(
                         on_forward_refused=say or log.warning)
             )
             for network, ep in enumerate(cfg.endpoints):
-                if ep.mode is LinkMode.LISTEN and ep.port == 0 and say is not None:
+                if ep.mode is EndpointMode.LISTEN and ep.port == 0 and say is not None:
                     # Port 0: the OS chose it; say which, for whoever starts the vehicles.
-                    say(f"listening on udp {ep.host}:{station.links.local_port(network)}")
+                    say(f"listening on udp {ep.host}:{station.transport.local_port(network)}")
             if cfg.forward and say is not None:
                 what = "telemetry and commands" if cfg.forward_commands else "telemetry only"
                 say(f"forwarding to {', '.join(map(str, cfg.forward))} ({what})")

@@ -1,10 +1,10 @@
-"""What the links and the vehicles report mid-mission, beside the telemetry: a second source
+"""What the transport and the vehicles report mid-mission, beside the telemetry: a second source
 claiming a mission vehicle's sysid (DUPLICATE_SYSID), a silent vehicle's sysid heard from a new
 address (ROUTE_CHANGED), and a vehicle's own collision report (link-sim's STATUSTEXT
 "Collision with vehicle N at D m": COLLISION_REPORTED, unless the two were meant to meet).
 
 The station calls these from its receive path (`Station.table.on_statustext`,
-`Station.links.on_conflict`, `on_route_change`).
+`Station.transport.on_conflict`, `on_route_change`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import re
 from collections.abc import Callable
 from typing import Protocol
 
-from gcs.link.transport import Address, VehicleKey
+from gcs.mavlink.transport import Address, VehicleKey
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.events import CollisionReported, DuplicateSysid, RouteChanged
 from gcs.station.latches import LatchCoordinator
@@ -47,7 +47,7 @@ class Mission(Protocol):
 
 
 class Sightings:
-    """The mission's reports from the links and the vehicles; counts the collisions the
+    """The mission's reports from the transport and the vehicles; counts the collisions the
     vehicles reported and their contacts meant to happen (docking)."""
 
     def __init__(self, station: Station, mission: Mission,

@@ -1,5 +1,6 @@
-"""The ground station's connection to a fleet: links, the vehicle table, commands, its clock
-and its 1 Hz GCS heartbeat, with one method per MAVLink action the mission needs.
+"""The ground station's connection to a fleet: the MAVLink transport, the vehicle table,
+commands, its clock and its 1 Hz GCS heartbeat, with one method per MAVLink action the
+mission needs.
 
 Clock: simulated seconds = wall seconds since start x speed (`--speed`, the same factor the
 fleet runs at; 1 for real vehicles). Every vehicle is addressed by its own sysid: nothing is
@@ -17,10 +18,10 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.link.forward import Forwarder
-from gcs.link.tlog import TlogWriter
-from gcs.link.transport import MavlinkLinks, VehicleKey
-from gcs.link.urls import Endpoint
+from gcs.mavlink.forward import Forwarder
+from gcs.mavlink.tlog import TlogWriter
+from gcs.mavlink.transport import MavlinkTransport, VehicleKey
+from gcs.mavlink.urls import Endpoint
 from gcs.station.autopilots import MASK_VEL_ONLY, MASK_VEL_XY_POS_Z, ModeRequest, hold_mode
 from gcs.station.commands import CommandClient
 from gcs.station.vehicles import VehicleTable, VehicleTrack
@@ -121,7 +122,7 @@ class StationClock:
 
 
 class Station:
-    """Owns the links and knows every vehicle heard on them."""
+    """Owns the transport and knows every vehicle heard on it."""
 
     def __init__(
         self,
@@ -137,7 +138,7 @@ class Station:
     ) -> None:
         self.clock = StationClock(speed)
         self.table = VehicleTable(self.clock.now_s)
-        self.links = MavlinkLinks(endpoints, self._on_message, signing_key, tlog,
+        self.transport = MavlinkTransport(endpoints, self._on_message, signing_key, tlog,
                                   takeover_after_wall_s=max(min(lost_timeout_s, 1.0) / speed,
                                                             0.2))
         #: Whose stamps move the clock: None = every discovered vehicle; the runner narrows
@@ -146,7 +147,7 @@ class Station:
         #: Wall time (monotonic) of the last message from a vehicle that moves the clock.
         self.last_fleet_message_wall = time.monotonic()
         self.commands = CommandClient(
-            self.links.send,
+            self.transport.send,
             vehicle_name=self.name,
             last_statustext=lambda key: (
                 self.table.vehicles[key].last_statustext if key in self.table.vehicles else None
@@ -164,7 +165,7 @@ class Station:
                                        send_to_vehicles=self._forward_to_vehicles,
                                        on_refused=on_forward_refused)
             forwarder = self.forwarder
-            self.links.on_vehicle_frame = lambda _key, frame: forwarder.vehicle_frame(frame)
+            self.transport.on_vehicle_frame = lambda _key, frame: forwarder.vehicle_frame(frame)
         self.tlog = tlog
         if tlog is not None:  # the log's durations are the mission's (simulated) seconds
             started_unix_s = time.time()
@@ -177,18 +178,18 @@ class Station:
     def _forward_to_vehicles(self, target_sysid: int, frame: bytes) -> int:
         """A frame from the second ground station, on to the mission's vehicles with that
         sysid (0: all of them); how many it reached."""
-        keys = [key for key in self.links.routes
+        keys = [key for key in self.transport.routes
                 if target_sysid in (0, key.sysid)
                 and (self.clock_keys is None or key in self.clock_keys)]
-        return sum(self.links.send_frame(key, frame) for key in keys)
+        return sum(self.transport.send_frame(key, frame) for key in keys)
 
     async def __aenter__(self) -> Station:
-        await self.links.open()
+        await self.transport.open()
         if self.forwarder is not None:
             try:
                 await self.forwarder.open()
             except OSError:
-                self.links.close()
+                self.transport.close()
                 raise
         self._heartbeat_task = asyncio.create_task(self._heartbeats())
         return self
@@ -200,7 +201,7 @@ class Station:
                 await self._heartbeat_task
         if self.forwarder is not None:
             self.forwarder.close()
-        self.links.close()
+        self.transport.close()
 
     def _on_message(self, key: VehicleKey, msg: Any) -> None:
         track = self.table.handle(key, msg)
@@ -217,7 +218,7 @@ class Station:
     async def _heartbeats(self) -> None:
         """GCS HEARTBEAT at 1 Hz (wall), to every peer: vehicles learn where we are."""
         while True:
-            self.links.broadcast(
+            self.transport.broadcast(
                 mavlink.MAVLink_heartbeat_message(
                     mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                     mavlink.MAV_STATE_ACTIVE, 3,
@@ -294,4 +295,4 @@ class Station:
             time_boot_ms, track.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, mask,
             0.0, 0.0, z, vel_ne_m_s[0], vel_ne_m_s[1], vz, 0.0, 0.0, 0.0, 0.0, 0.0,
         )
-        return self.links.send(track.key, msg)
+        return self.transport.send(track.key, msg)

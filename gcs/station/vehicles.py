@@ -16,7 +16,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.link.transport import VehicleKey
+from gcs.mavlink.transport import VehicleKey
 from gcs.station.autopilots import is_hold, is_offboard, mode_name
 from linkwire.latch import LATCH_REPORT_NAME
 from linkwire.modes import AutopilotKind

@@ -16,7 +16,7 @@
 - telemetry older than `stale_s`: held (a hold setpoint) until it is fresh again.
 
 The runner calls them at every guidance tick, in this order: `StationWatch.check_stall`, then
-`check_silence`, then `VehicleWatch.check_links` and `check_failsafes`.
+`check_silence`, then `VehicleWatch.check_silent_vehicles` and `check_failsafes`.
 """
 
 from __future__ import annotations
@@ -225,7 +225,7 @@ class VehicleWatch:
         self.held.discard(t.vehicle_id)
         self.mission.record(self._controller.drop_vehicle(now, t.vehicle_id, reason))
 
-    def check_links(self, now: float) -> None:
+    def check_silent_vehicles(self, now: float) -> None:
         """Silent too long: out of the mission; heard again: maybe back in it."""
         if self.station_watch.fleet_silent:
             return  # everyone silent: a stall, see StationWatch.check_silence

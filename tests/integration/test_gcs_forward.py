@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.link.urls import parse_url
+from gcs.mavlink.urls import parse_url
 from gcs.station.station import Station
 from tests.integration.gcs_fixtures import Station as GcsStation
 from tests.integration.gcs_fixtures import fleet, read_summary
@@ -75,7 +75,7 @@ async def test_vehicle_frames_reach_the_second_station_and_its_commands_only_whe
                       forward=[parse_url(f"udpout://127.0.0.1:{qgc_port}")],
                       forward_commands=forward_commands, on_forward_refused=refused.append)
     async with station:
-        station_port = station.links.local_port(0)
+        station_port = station.transport.local_port(0)
         beat = heartbeat(vehicle_mav)
         vehicle.sendto(beat, ("127.0.0.1", station_port))
         # the second station gets the vehicle's frame byte for byte
@@ -120,7 +120,7 @@ async def test_a_listening_forward_endpoint_answers_whoever_spoke_to_it() -> Non
     async with station:
         assert station.forwarder is not None
         # nobody spoke to the forward endpoint yet: nothing to send to
-        vehicle.sendto(heartbeat(vehicle_mav), ("127.0.0.1", station.links.local_port(0)))
+        vehicle.sendto(heartbeat(vehicle_mav), ("127.0.0.1", station.transport.local_port(0)))
         for _ in range(50):
             if station.table.vehicles:
                 break
@@ -132,7 +132,7 @@ async def test_a_listening_forward_endpoint_answers_whoever_spoke_to_it() -> Non
                 break
             await asyncio.sleep(0.02)
         beat = heartbeat(vehicle_mav)
-        vehicle.sendto(beat, ("127.0.0.1", station.links.local_port(0)))
+        vehicle.sendto(beat, ("127.0.0.1", station.transport.local_port(0)))
         assert await recv(qgc) == beat
     vehicle.close()
     qgc.close()

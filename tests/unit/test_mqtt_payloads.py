@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from gcs.guidance import GuidanceParams
-from gcs.link.urls import Endpoint, LinkMode
+from gcs.mavlink.urls import Endpoint, EndpointMode
 from gcs.mission import EventKind, LinkingController
 from gcs.mission.events import PairLinked
 from gcs.mqtt.commands import (
@@ -336,8 +336,8 @@ def test_the_fleet_snapshot_reads_the_controllers_public_distances(tmp_path: Pat
     position yet."""
     clock = SimpleNamespace(now_s=lambda: 2.5)
     station: Any = SimpleNamespace(clock=clock, table=SimpleNamespace(),
-                                   links=SimpleNamespace())
-    runner = MissionRunner(RunConfig(count=2, endpoints=(Endpoint(LinkMode.LISTEN, "h", 0),),
+                                   transport=SimpleNamespace())
+    runner = MissionRunner(RunConfig(count=2, endpoints=(Endpoint(EndpointMode.LISTEN, "h", 0),),
                                      out_dir=tmp_path), station)
     ctrl = runner.controller = LinkingController([1, 2], GuidanceParams())
     ctrl.tick(1.0, np.array([[0.0, 0.0], [3.0, 4.0]]))

@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from gcs.link.urls import Endpoint, LinkMode
+from gcs.mavlink.urls import Endpoint, EndpointMode
 from gcs.report.console import lines_to
 from gcs.station.runner import RunConfig
 from gcs.station.watchdogs import StationWatch
@@ -59,7 +59,7 @@ def test_the_fleet_silence_line_is_a_warning_record(tmp_path: Path,
     mission: Any = SimpleNamespace(record=emitted.append, request_abort=emitted.append)
     station: Any = SimpleNamespace(last_fleet_message_wall=time.monotonic() - 5.0,
                                    clock=SimpleNamespace(now_s=lambda: 12.25))
-    cfg = RunConfig(count=1, endpoints=(Endpoint(LinkMode.LISTEN, "h", 0),), out_dir=tmp_path)
+    cfg = RunConfig(count=1, endpoints=(Endpoint(EndpointMode.LISTEN, "h", 0),), out_dir=tmp_path)
     said: list[str] = []
     with caplog.at_level(logging.INFO, logger="gcs"), lines_to("gcs.station",
                                                                say=said.append,

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from gcs.guidance import GuidanceParams
-from gcs.link.urls import Endpoint, LinkMode
+from gcs.mavlink.urls import Endpoint, EndpointMode
 from gcs.mission import LinkingController
 from gcs.report.rundir import build_summary
 from gcs.station.runner import MissionRunner, RunConfig, StationState
@@ -29,8 +29,8 @@ def linking_runner(tmp_path: Path, phase_timeout_s: float = 300.0) -> tuple[
     """A runner in LINKING over a fake station (no sockets): phase 1 started at t = 1 s."""
     clock = FakeClock()
     station: Any = SimpleNamespace(clock=clock, table=SimpleNamespace(),
-                                   links=SimpleNamespace())
-    cfg = RunConfig(count=2, endpoints=(Endpoint(LinkMode.LISTEN, "127.0.0.1", 0),),
+                                   transport=SimpleNamespace())
+    cfg = RunConfig(count=2, endpoints=(Endpoint(EndpointMode.LISTEN, "127.0.0.1", 0),),
                     out_dir=tmp_path, phase_timeout_s=phase_timeout_s)
     runner = MissionRunner(cfg, station)
     runner.controller = LinkingController([1, 2], GuidanceParams(), phase_timeout_s)

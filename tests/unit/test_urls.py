@@ -1,14 +1,14 @@
-"""Connection URLs (gcs.link.urls) and broker URLs (gcs.mqtt.urls): one host/port reading
+"""Connection URLs (gcs.mavlink.urls) and broker URLs (gcs.mqtt.urls): one host/port reading
 (`split_host_port`, over urllib.parse) for both, one-line errors naming the URL."""
 
 from __future__ import annotations
 
 import pytest
 
-from gcs.link.urls import (
+from gcs.mavlink.urls import (
     AddressError,
     Endpoint,
-    LinkMode,
+    EndpointMode,
     UrlError,
     parse_url,
     split_host_port,
@@ -18,11 +18,11 @@ from gcs.mqtt.urls import MqttUrlError, parse_broker_url
 
 
 @pytest.mark.parametrize(("text", "expected"), [
-    ("udpin://0.0.0.0:14550", Endpoint(LinkMode.LISTEN, "0.0.0.0", 14550)),
-    ("udp://:14550", Endpoint(LinkMode.LISTEN, "0.0.0.0", 14550)),
-    ("udpin://127.0.0.1:0", Endpoint(LinkMode.LISTEN, "127.0.0.1", 0)),
-    ("udpout://localhost:14540", Endpoint(LinkMode.SEND, "127.0.0.1", 14540)),
-    ("UDPOUT://10.0.0.2:65535", Endpoint(LinkMode.SEND, "10.0.0.2", 65535)),
+    ("udpin://0.0.0.0:14550", Endpoint(EndpointMode.LISTEN, "0.0.0.0", 14550)),
+    ("udp://:14550", Endpoint(EndpointMode.LISTEN, "0.0.0.0", 14550)),
+    ("udpin://127.0.0.1:0", Endpoint(EndpointMode.LISTEN, "127.0.0.1", 0)),
+    ("udpout://localhost:14540", Endpoint(EndpointMode.SEND, "127.0.0.1", 14540)),
+    ("UDPOUT://10.0.0.2:65535", Endpoint(EndpointMode.SEND, "10.0.0.2", 65535)),
 ])
 def test_connection_urls(text: str, expected: Endpoint) -> None:
     assert parse_url(text) == expected
@@ -60,8 +60,8 @@ def test_ipv6_hosts_are_refused_in_one_line(text: str) -> None:
     with pytest.raises(UrlError) as err:
         parse_url(text)
     message = str(err.value)
-    assert message == (f"connection URL {text!r}: IPv6 is not supported (the links are IPv4 "
-                       "only): use an IPv4 address such as 127.0.0.1")
+    assert message == (f"connection URL {text!r}: IPv6 is not supported (the station's "
+                       "sockets are IPv4 only): use an IPv4 address such as 127.0.0.1")
 
 
 def test_the_link_cli_refuses_an_ipv6_connect_url(capsys: pytest.CaptureFixture[str]) -> None:

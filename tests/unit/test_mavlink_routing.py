@@ -10,9 +10,9 @@ import pytest
 from pymavlink.dialects.v10 import ardupilotmega as mavlink1
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.link import transport
-from gcs.link.transport import MavlinkLinks, VehicleKey
-from gcs.link.urls import parse_url
+from gcs.mavlink import transport
+from gcs.mavlink.transport import MavlinkTransport, VehicleKey
+from gcs.mavlink.urls import parse_url
 from gcs.station.station import MAX_JUMP_S, StationClock
 
 A, B = ("127.0.0.1", 5001), ("127.0.0.1", 5002)
@@ -23,10 +23,10 @@ def heartbeat(mav: Any) -> bytes:
         mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 3, 3).pack(mav))
 
 
-def links() -> tuple[MavlinkLinks, list[tuple[Any, str]], list[Any]]:
+def links() -> tuple[MavlinkTransport, list[tuple[Any, str]], list[Any]]:
     got: list[tuple[Any, str]] = []
     conflicts: list[Any] = []
-    lk = MavlinkLinks([parse_url("udpin://127.0.0.1:0")],
+    lk = MavlinkTransport([parse_url("udpin://127.0.0.1:0")],
                       lambda key, msg: got.append((key, msg.get_type())))
     lk.on_conflict = lambda key, kept, other: conflicts.append((key, kept, other))
     return lk, got, conflicts
@@ -71,7 +71,7 @@ def test_telemetry_before_a_heartbeat_and_mavlink1_are_dropped_and_counted() -> 
 
 
 def test_unsigned_and_wrongly_signed_frames_are_told_apart() -> None:
-    lk = MavlinkLinks([parse_url("udpin://127.0.0.1:0")], lambda key, msg: None,
+    lk = MavlinkTransport([parse_url("udpin://127.0.0.1:0")], lambda key, msg: None,
                       signing_key=b"k" * 32)
     lk._on_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), A)
     forger = mavlink.MAVLink(None, 3, 1)

@@ -1,4 +1,4 @@
-"""The transport's receive buffer is a real parameter (`MavlinkLinks.open(rcvbuf_bytes=...)`):
+"""The transport's receive buffer is a real parameter (`MavlinkTransport.open(rcvbuf_bytes=...)`):
 what is asked is what the socket gets, as getsockopt reports it (Linux: double the grant,
 capped at net.core.rmem_max), and None leaves the kernel's default. Loopback, port 0."""
 
@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from gcs.link.transport import RECEIVE_BUFFER_BYTES, MavlinkLinks
-from gcs.link.urls import parse_url
+from gcs.mavlink.transport import RECEIVE_BUFFER_BYTES, MavlinkTransport
+from gcs.mavlink.urls import parse_url
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="Linux's SO_RCVBUF accounting")
 
@@ -26,7 +26,7 @@ def opened(rcvbuf: int | str | None) -> tuple[list[int], int]:
     the transport's readings and an independent getsockopt of the first socket."""
 
     async def go() -> tuple[list[int], int]:
-        links = MavlinkLinks([parse_url("udpin://127.0.0.1:0"), parse_url("udpout://127.0.0.1:9")],
+        links = MavlinkTransport([parse_url("udpin://127.0.0.1:0"), parse_url("udpout://127.0.0.1:9")],
                              lambda _key, _msg: None)
         if rcvbuf == "default":
             await links.open()

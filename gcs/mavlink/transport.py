@@ -32,16 +32,16 @@ from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.link.codec import GCS_SYSID, CodecStats, PeerCodec
-from gcs.link.tlog import TlogWriter
-from gcs.link.urls import Endpoint, LinkMode
+from gcs.mavlink.codec import GCS_SYSID, CodecStats, PeerCodec
+from gcs.mavlink.tlog import TlogWriter
+from gcs.mavlink.urls import Endpoint, EndpointMode
 
 #: A vehicle's mission id is its sysid plus this much per network index (docs/ground-station.md).
 VEHICLE_ID_NETWORK_STRIDE = 1000
 
 
 class VehicleKey(NamedTuple):
-    """Who a vehicle is on the station's links: its network (the index of its --connect URL)
+    """Who a vehicle is on the station's transport: its network (the index of its --connect URL)
     and its MAVLink sysid. Two vehicles may share a sysid on different networks."""
 
     network: int
@@ -68,7 +68,7 @@ MAX_PEERS = 1024
 DEFAULT_TAKEOVER_AFTER_WALL_S = 3.0
 
 
-class LinkError(OSError):
+class EndpointError(OSError):
     """An endpoint that cannot be opened; the message is one line."""
 
 
@@ -80,7 +80,7 @@ class _Peer:
 
 
 class _Protocol(asyncio.DatagramProtocol):
-    def __init__(self, owner: MavlinkLinks, network: int) -> None:
+    def __init__(self, owner: MavlinkTransport, network: int) -> None:
         self.owner = owner
         self.network = network
 
@@ -113,8 +113,8 @@ def _set_receive_buffer(transport: asyncio.BaseTransport, size: int | None) -> i
     return int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
 
 
-class MavlinkLinks:
-    """The ground station's MAVLink links: open them, send by vehicle key, hear everything."""
+class MavlinkTransport:
+    """The ground station's MAVLink endpoints: open them, send by vehicle key, hear everything."""
 
     def __init__(
         self,
@@ -140,7 +140,7 @@ class MavlinkLinks:
         self.conflicts: dict[VehicleKey, list[Address]] = {}
         self.on_conflict: Callable[[VehicleKey, Address, Address], None] | None = None
         self.on_route_change: Callable[[VehicleKey, Address, Address], None] | None = None
-        #: Told every admitted vehicle frame, as received (the forwarder, gcs.link.forward).
+        #: Told every admitted vehicle frame, as received (the forwarder, gcs.mavlink.forward).
         self.on_vehicle_frame: Callable[[VehicleKey, bytes], None] | None = None
         self.send_errors = 0
         self.peers_forgotten = 0
@@ -150,7 +150,7 @@ class MavlinkLinks:
         self.rcvbuf_bytes: list[int] = []
 
     async def open(self, rcvbuf_bytes: int | None = RECEIVE_BUFFER_BYTES) -> None:
-        """Bind or connect every endpoint (LinkError, one line, if one cannot be opened), each
+        """Bind or connect every endpoint (EndpointError, one line, if one cannot be opened), each
         socket asking for a receive buffer of rcvbuf_bytes (None: the kernel's default); what
         each got is in `rcvbuf_bytes`, as getsockopt reports it."""
         if rcvbuf_bytes is not None and not 0 < rcvbuf_bytes < 2**31:
@@ -158,18 +158,18 @@ class MavlinkLinks:
         loop = asyncio.get_running_loop()
         for network, ep in enumerate(self.endpoints):
             protocol = _Protocol(self, network)
-            local = (ep.host, ep.port) if ep.mode is LinkMode.LISTEN else ("0.0.0.0", 0)
+            local = (ep.host, ep.port) if ep.mode is EndpointMode.LISTEN else ("0.0.0.0", 0)
             try:
                 transport, _ = await loop.create_datagram_endpoint(
                     functools.partial(_same, protocol), local_addr=local, family=socket.AF_INET
                 )
                 self.rcvbuf_bytes.append(_set_receive_buffer(transport, rcvbuf_bytes))
-                if ep.mode is LinkMode.SEND:
+                if ep.mode is EndpointMode.SEND:
                     self._fixed.add((network, (ep.host, ep.port)))
                     self._peer(network, (ep.host, ep.port))
             except OSError as exc:
                 self.close()
-                raise LinkError(f"cannot open {ep}: {exc.strerror or exc}") from None
+                raise EndpointError(f"cannot open {ep}: {exc.strerror or exc}") from None
             self._transports.append(transport)
 
     def close(self) -> None:

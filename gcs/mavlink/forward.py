@@ -23,9 +23,9 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
-from gcs.link.codec import PeerCodec
-from gcs.link.transport import LinkError
-from gcs.link.urls import Endpoint, LinkMode
+from gcs.mavlink.codec import PeerCodec
+from gcs.mavlink.transport import EndpointError
+from gcs.mavlink.urls import Endpoint, EndpointMode
 
 Address = tuple[str, int]
 VehicleKey = tuple[int, int]
@@ -86,7 +86,7 @@ class Forwarder:
         """`send_to_vehicles(target_sysid, frame)` sends a frame on to the mission vehicles
         with that sysid (0: all) and returns how many it reached; `on_refused` is told once,
         in one line, that the second ground station's commands are being dropped."""
-        self.targets = [_Target(ep, peer=(ep.host, ep.port) if ep.mode is LinkMode.SEND
+        self.targets = [_Target(ep, peer=(ep.host, ep.port) if ep.mode is EndpointMode.SEND
                                 else None) for ep in endpoints]
         self.forward_commands = forward_commands
         self.send_to_vehicles = send_to_vehicles
@@ -95,18 +95,18 @@ class Forwarder:
         self._told = False
 
     async def open(self) -> None:
-        """Bind every forward endpoint (LinkError naming the endpoint, one line)."""
+        """Bind every forward endpoint (EndpointError naming the endpoint, one line)."""
         loop = asyncio.get_running_loop()
         for index, target in enumerate(self.targets):
             ep = target.endpoint
-            local = (ep.host, ep.port) if ep.mode is LinkMode.LISTEN else ("0.0.0.0", 0)
+            local = (ep.host, ep.port) if ep.mode is EndpointMode.LISTEN else ("0.0.0.0", 0)
             try:
                 transport, _ = await loop.create_datagram_endpoint(
                     functools.partial(_same, _Protocol(self, index)), local_addr=local,
                     family=socket.AF_INET)
             except OSError as exc:
                 self.close()
-                raise LinkError(f"cannot open --forward {ep}: {exc.strerror or exc}") from None
+                raise EndpointError(f"cannot open --forward {ep}: {exc.strerror or exc}") from None
             target.transport = transport
 
     def close(self) -> None:
@@ -133,7 +133,7 @@ class Forwarder:
 
     def _on_datagram(self, index: int, data: bytes, address: Address) -> None:
         target = self.targets[index]
-        if target.endpoint.mode is LinkMode.LISTEN:
+        if target.endpoint.mode is EndpointMode.LISTEN:
             target.peer = address  # a udpin endpoint answers whoever spoke last
         messages = target.codec.parse(data)
         if not messages:

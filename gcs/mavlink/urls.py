@@ -2,7 +2,7 @@
 
 `udp://[HOST]:PORT` is accepted as MAVSDK 1.x wrote a listening port (the same as udpin). Each
 URL is one network: vehicles are addressed by (network index, sysid), so several networks may
-reuse sysids. The links are IPv4 sockets (gcs.link.transport), so a host is an IPv4 address
+reuse sysids. The endpoints are IPv4 sockets (gcs.mavlink.transport), so a host is an IPv4 address
 or `localhost`; an IPv6 host is refused in one line.
 
 `split_host_port` is the one reading of a URL's host and port (urllib.parse does the
@@ -66,14 +66,14 @@ def split_host_port(parts: SplitResult, *, lowest_port: int = 1) -> tuple[str, i
     return host, port
 
 
-class LinkMode(enum.Enum):
+class EndpointMode(enum.Enum):
     LISTEN = "udpin"
     SEND = "udpout"
 
 
 @dataclass(frozen=True)
 class Endpoint:
-    mode: LinkMode
+    mode: EndpointMode
     host: str
     port: int
 
@@ -81,7 +81,7 @@ class Endpoint:
         return f"{self.mode.value}://{self.host}:{self.port}"
 
 
-_MODES = {"udpin": LinkMode.LISTEN, "udp": LinkMode.LISTEN, "udpout": LinkMode.SEND}
+_MODES = {"udpin": EndpointMode.LISTEN, "udp": EndpointMode.LISTEN, "udpout": EndpointMode.SEND}
 
 
 def parse_url(text: str) -> Endpoint:
@@ -96,7 +96,7 @@ def parse_url(text: str) -> Endpoint:
             raise UrlError(f"connection URL {text!r}: scheme {parts.scheme!r} is not supported "
                            "here (udpin:// or udpout://)")
         # udpin://HOST:0: the OS chooses the port
-        host, port = split_host_port(parts, lowest_port=0 if mode is LinkMode.LISTEN else 1)
+        host, port = split_host_port(parts, lowest_port=0 if mode is EndpointMode.LISTEN else 1)
     except AddressError as exc:
         raise UrlError(f"connection URL {text!r}: {exc}") from None
     if parts.username is not None:
@@ -105,7 +105,7 @@ def parse_url(text: str) -> Endpoint:
         raise UrlError(f"connection URL {text!r}: nothing may follow HOST:PORT")
     if port is None:
         raise UrlError(f"connection URL {text!r} lacks a port")
-    host = host or ("0.0.0.0" if mode is LinkMode.LISTEN else "")
+    host = host or ("0.0.0.0" if mode is EndpointMode.LISTEN else "")
     if not host:
         raise UrlError(f"connection URL {text!r}: udpout needs a host to send to")
     if host == "localhost":
@@ -115,6 +115,6 @@ def parse_url(text: str) -> Endpoint:
     except ValueError:
         raise UrlError(f"connection URL {text!r}: {host!r} is not an IP address") from None
     if address.version == 6:
-        raise UrlError(f"connection URL {text!r}: IPv6 is not supported (the links are IPv4 "
-                       "only): use an IPv4 address such as 127.0.0.1")
+        raise UrlError(f"connection URL {text!r}: IPv6 is not supported (the station's "
+                       "sockets are IPv4 only): use an IPv4 address such as 127.0.0.1")
     return Endpoint(mode, host, port)

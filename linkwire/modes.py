@@ -45,12 +45,18 @@ def px4_main_sub(custom_mode: int) -> tuple[int, int]:
     return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
 
 
+#: PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT (pymavlink has no name for it): PX4 reports its Orbit
+#: (NAVIGATION_STATE_ORBIT, entered by MAV_CMD_DO_ORBIT) as POSCTL with this sub mode.
+SUB_MODE_POSCTL_ORBIT = 1
+
+
 class PX4Mode(Enum):
     """PX4 custom modes as (main mode, sub mode); HOLD is AUTO.LOITER."""
 
     MANUAL = (mavutil.PX4_CUSTOM_MAIN_MODE_MANUAL, 0)
     ALTCTL = (mavutil.PX4_CUSTOM_MAIN_MODE_ALTCTL, 0)
     POSCTL = (mavutil.PX4_CUSTOM_MAIN_MODE_POSCTL, 0)
+    ORBIT = (mavutil.PX4_CUSTOM_MAIN_MODE_POSCTL, SUB_MODE_POSCTL_ORBIT)
     ACRO = (mavutil.PX4_CUSTOM_MAIN_MODE_ACRO, 0)
     STABILIZED = (mavutil.PX4_CUSTOM_MAIN_MODE_STABILIZED, 0)
     OFFBOARD = (mavutil.PX4_CUSTOM_MAIN_MODE_OFFBOARD, 0)
@@ -76,15 +82,13 @@ class PX4Mode(Enum):
 
     @classmethod
     def from_main_sub(cls, main: int, sub: int) -> PX4Mode | None:
-        """The mode DO_SET_MODE asks for; AUTO without a sub mode means Hold (as PX4)."""
-        if main == mavutil.PX4_CUSTOM_MAIN_MODE_AUTO and sub == 0:
+        """The mode of a (main, sub) pair: AUTO without a sub mode means Hold (as PX4), and
+        outside AUTO an unknown sub mode is the main mode itself."""
+        auto = main == mavutil.PX4_CUSTOM_MAIN_MODE_AUTO
+        if auto and sub == 0:
             return cls.HOLD
-        if main != mavutil.PX4_CUSTOM_MAIN_MODE_AUTO:
-            sub = 0
-        for mode in cls:
-            if mode.value == (main, sub):
-                return mode
-        return None
+        by_value = {mode.value: mode for mode in cls}
+        return by_value.get((main, sub)) or (None if auto else by_value.get((main, 0)))
 
     @classmethod
     def from_custom_mode(cls, custom_mode: int) -> PX4Mode | None:

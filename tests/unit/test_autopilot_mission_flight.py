@@ -177,7 +177,7 @@ def test_a_waypoint_hold_time_is_waited() -> None:
     upload(g, [held, wp(1, 10.0, 6.0)])
     start_px4(g)
     ap = g.autopilot(1)
-    fly(g, lambda: ap.mission_runner.arrived_s is not None, 30, "at waypoint 0")
+    fly(g, lambda: ap.mission_navigator.arrived_s is not None, 30, "at waypoint 0")
     arrived = g.world.time_s
     fly(g, lambda: 0 in reached(g), 10, "waypoint 0 done")
     assert 3.8 < g.world.time_s - arrived < 4.6

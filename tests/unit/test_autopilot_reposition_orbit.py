@@ -19,7 +19,6 @@ from tests.unit.test_autopilot_reposition import (
     pos,
     px4_up,
 )
-from vehicle_sim.autopilot.modes import PX4SimMode
 from vehicle_sim.loopback import LoopbackGcs
 
 M = mavlink
@@ -132,7 +131,7 @@ def test_orbit_by_mode_change_leaves_by_mode_change_and_refuses_arming() -> None
     g = px4_up()
     assert g.set_mode_px4(1, 3, 1) == ACCEPTED  # DO_SET_MODE POSCTL/ORBIT: 1 m, 1 m/s
     ap = g.autopilot(1)
-    assert ap.mode is PX4SimMode.ORBIT and ap.controller.orbit is not None
+    assert ap.mode is PX4Mode.ORBIT and ap.controller.orbit is not None
     assert ap.controller.orbit.radius_m == 1.0
     g.run(5.0)
     assert g.set_mode_px4(1, PX4Mode.HOLD.main, PX4Mode.HOLD.sub) == ACCEPTED

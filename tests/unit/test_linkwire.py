@@ -14,7 +14,7 @@ from linkwire.signing import SIGNING_EPOCH_UNIX_S, load_signing_key, signing_tim
 PX4_NAME_IN_PYMAVLINK = {"HOLD": "LOITER"}
 
 
-@pytest.mark.parametrize("mode", [m for m in PX4Mode if m is not PX4Mode.READY],
+@pytest.mark.parametrize("mode", [m for m in PX4Mode if m not in (PX4Mode.READY, PX4Mode.ORBIT)],
                          ids=lambda m: m.name)
 def test_px4_modes_match_pymavlink(mode: PX4Mode) -> None:
     _flags, main, sub = mavutil.px4_map[PX4_NAME_IN_PYMAVLINK.get(mode.name, mode.name)]
@@ -28,8 +28,12 @@ def test_px4_ready_and_auto_without_sub_mode() -> None:
                                    mavutil.PX4_CUSTOM_SUB_MODE_AUTO_READY)
     assert PX4Mode.from_main_sub(mavutil.PX4_CUSTOM_MAIN_MODE_AUTO, 0) is PX4Mode.HOLD
     assert PX4Mode.from_main_sub(99, 0) is None
-    # a sub mode means nothing outside AUTO
+    # outside AUTO an unknown sub mode is the main mode; POSCTL's sub mode 1 is Orbit
     assert PX4Mode.from_main_sub(PX4Mode.OFFBOARD.main, 3) is PX4Mode.OFFBOARD
+    assert PX4Mode.from_main_sub(mavutil.PX4_CUSTOM_MAIN_MODE_POSCTL, 1) is PX4Mode.ORBIT
+    assert PX4Mode.from_main_sub(mavutil.PX4_CUSTOM_MAIN_MODE_POSCTL, 7) is PX4Mode.POSCTL
+    assert PX4Mode.from_main_sub(mavutil.PX4_CUSTOM_MAIN_MODE_AUTO, 99) is None
+    assert PX4Mode.ORBIT.custom_mode == (3 << 16) | (1 << 24)
 
 
 @pytest.mark.parametrize("mode", list(CopterMode), ids=lambda m: m.name)

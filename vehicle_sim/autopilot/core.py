@@ -39,7 +39,7 @@ from vehicle_sim.autopilot.controller import (
 )
 from vehicle_sim.autopilot.geofence import Fence
 from vehicle_sim.autopilot.mission import MissionProtocol
-from vehicle_sim.autopilot.mission_flight import MissionRunner
+from vehicle_sim.autopilot.mission_flight import MissionNavigator
 from vehicle_sim.autopilot.mission_items import MissionType
 from vehicle_sim.autopilot.navigation import ENTRY, Nav, NavEvent, NavState
 from vehicle_sim.autopilot.params import ParamStore
@@ -121,8 +121,8 @@ class Autopilot:
                                        self.send, self.statustext)
         self.mission.download_view = lambda kind, items: p.mission_download(self, kind, items)
         self.mission.on_change = self._mission_changed
-        self.mission_runner = MissionRunner(self)
-        self.mission.on_set_current = lambda _seq: self.mission_runner.jumped()
+        self.mission_navigator = MissionNavigator(self)
+        self.mission.on_set_current = lambda _seq: self.mission_navigator.jumped()
         self.mission.running_state = self._mission_state
         self.fence = Fence()
         self.fence_breached = False
@@ -256,7 +256,7 @@ class Autopilot:
         self.nav_state = state
         self.controller.capture(self.state)
         if state.nav is Nav.MISSION:
-            self.mission_runner.enter()
+            self.mission_navigator.enter()
 
     def enter_phase(self, state: NavState) -> None:
         """Go on to another phase of the behaviour flown, with the targets it has set."""
@@ -265,7 +265,7 @@ class Autopilot:
     # --- missions and the geofence ------------------------------------------------------------
     def _mission_changed(self, kind: MissionType) -> None:
         if kind is MissionType.MISSION:
-            self.mission_runner.changed()
+            self.mission_navigator.changed()
         elif kind is MissionType.FENCE:
             self.fence = Fence.of(self.mission.lists[kind], self.world.ned_of)
             self.fence_breached = False
@@ -323,7 +323,7 @@ class Autopilot:
         self._auto_disarm(t_s)
         if self.armed:
             if self.nav is Nav.MISSION:
-                self.mission_runner.step(t_s)
+                self.mission_navigator.step(t_s)
             event = self.controller.fly(self.nav_state, dt, state, self.limits, self.landed,
                                         self.setpoint, self.boot, self.home_ned_m)
             if event is not None:

@@ -1,7 +1,7 @@
 """Flying the mission list: PX4's Mission mode, ArduCopter's AUTO (Nav.MISSION).
 
 The mission protocol (mission.py) keeps the items and where the mission stands (current item,
-last item reached, finished); the `MissionRunner` walks the items in the mission mode, one step
+last item reached, finished); the `MissionNavigator` walks the items in the mission mode, one step
 per autopilot step, and leaves a target for the position controller in one of the mission's
 navigation states (navigation.py): MISSION_TAKEOFF (a takeoff item, or the climb a vehicle on
 the ground makes before its first item), MISSION_FLY (to an item's position at the cruise
@@ -52,7 +52,7 @@ def valid_position(item: Item) -> bool:
             and abs(item.x) <= 90.0 and abs(item.y) <= 180.0)
 
 
-class MissionRunner:
+class MissionNavigator:
     """The mission mode's navigator of one vehicle."""
 
     def __init__(self, ap: Autopilot) -> None:

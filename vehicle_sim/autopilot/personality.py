@@ -31,7 +31,6 @@ from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
 from vehicle_sim.autopilot.mission import MissionRules
 from vehicle_sim.autopilot.mission_items import Item, MissionType
-from vehicle_sim.autopilot.modes import PX4SimMode
 from vehicle_sim.autopilot.navigation import Nav, NavEvent, NavState
 from vehicle_sim.autopilot.params import ParamSpec, ParamStore
 from vehicle_sim.autopilot.setpoint import RawSetpoint, Setpoint
@@ -42,7 +41,7 @@ if TYPE_CHECKING:
 
 #: A flight mode of either firmware (the wire contract's enums, linkwire/modes.py, and the
 #: simulator's own PX4 Orbit, modes.py).
-Mode = PX4Mode | CopterMode | PX4SimMode
+Mode = PX4Mode | CopterMode
 
 
 class Personality(ABC):

@@ -37,7 +37,6 @@ from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
 from vehicle_sim.autopilot.mission import MissionRules
 from vehicle_sim.autopilot.mission_items import GLOBAL_FRAMES, MissionType, check_item
-from vehicle_sim.autopilot.modes import PX4SimMode
 from vehicle_sim.autopilot.navigation import (
     LANDING_STATES,
     TRANSITIONS,
@@ -91,7 +90,7 @@ NAVS: dict[Mode, Nav] = {
     PX4Mode.MISSION: Nav.MISSION,
     PX4Mode.RTL: Nav.RTL,
     PX4Mode.LAND: Nav.LAND,
-    PX4SimMode.ORBIT: Nav.ORBIT,
+    PX4Mode.ORBIT: Nav.ORBIT,
 }
 #: Modes that need manual control input (refused: a SITL vehicle has no RC).
 MANUAL_MODES = frozenset(
@@ -236,7 +235,7 @@ class PX4(Personality):
 
     # --- modes -----------------------------------------------------------------------------
     def mode_from_command(self, main: int, sub: int) -> Mode | None:
-        return PX4SimMode.from_main_sub(main, sub) or PX4Mode.from_main_sub(main, sub)
+        return PX4Mode.from_main_sub(main, sub)
 
     def mode_from_custom(self, custom_mode: int) -> Mode | None:
         return self.mode_from_command(*px4_main_sub(custom_mode))
@@ -251,7 +250,7 @@ class PX4(Personality):
         if mode is PX4Mode.TAKEOFF:
             ap.controller.takeoff_down_m = ap.home_ned_m[2] - ap.params.get("MIS_TAKEOFF_ALT")
         ap.set_mode(mode)
-        if mode is PX4SimMode.ORBIT:
+        if mode is PX4Mode.ORBIT:
             ap.controller.orbit = default_orbit(ap)
         return Result.ACCEPTED
 
@@ -338,7 +337,7 @@ class PX4(Personality):
         return px4_reposition(ap, cmd, PX4Mode.HOLD)
 
     def orbit(self, ap: Autopilot, cmd: Command) -> Result:
-        return px4_orbit(ap, cmd, PX4SimMode.ORBIT)
+        return px4_orbit(ap, cmd, PX4Mode.ORBIT)
 
     # --- setpoints -------------------------------------------------------------------------
     def parse_setpoint(self, raw: RawSetpoint, *, t_s: float, yaw_now_rad: float,

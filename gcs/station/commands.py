@@ -82,8 +82,11 @@ class CommandClient:
         command: int,
         *params: float,
         accept: tuple[int, ...] = (mavlink.MAV_RESULT_ACCEPTED,),
+        attempts: int | None = None,
     ) -> int:
-        """Send until acknowledged; return the result if it is in `accept`, else raise."""
+        """Send until acknowledged (at most `attempts` tries, default the client's); return
+        the result if it is in `accept`, else raise."""
+        tries = self.attempts if attempts is None else attempts
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         loop = asyncio.get_running_loop()
         fut: asyncio.Future[int] = loop.create_future()
@@ -94,7 +97,7 @@ class CommandClient:
         self._pending[slot] = fut
         timeout_s, waited_s = self.attempt_timeout_s, 0.0
         try:
-            for confirmation in range(self.attempts):
+            for confirmation in range(tries):
                 msg = mavlink.MAVLink_command_long_message(
                     key.sysid, 1, command, confirmation, *p
                 )
@@ -112,7 +115,7 @@ class CommandClient:
             else:
                 raise CommandError(
                     f"{self._name(key)} did not acknowledge {command_name(command)} "
-                    f"({self.attempts} tries, {waited_s:.1f} s wall)"
+                    f"({tries} tries, {waited_s:.1f} s wall)"
                 )
         finally:
             if self._pending.get(slot) is fut:

@@ -3,8 +3,9 @@ frame they are flown in.
 
 - `wait_for_fleet`: the autopilots heard (compid 1 heartbeats), until `count` of them are, or
   the preflight timeout names who is missing;
-- `wait_until_ready`: the streams the mission uses asked for (SET_MESSAGE_INTERVAL), then each
-  vehicle must have a 3D fix, a home position, passing pre-arm checks and a position;
+- `wait_until_ready`: every message the mission reads asked for (gcs.station.streams: PX4
+  and ArduPilot each the way they honour), then each vehicle must have sent them, and have a
+  3D fix, a home position, passing pre-arm checks and a position; what never came is named;
 - `sample_origins`: each vehicle's local origin in the common frame (the first vehicle's home),
   averaged over ORIGIN_SAMPLES fixes.
 
@@ -17,17 +18,14 @@ from __future__ import annotations
 
 import asyncio
 
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
 from gcs.mavlink.transport import Address, VehicleKey
-from gcs.station.commands import CommandError
 from gcs.station.config import MissionError, RunConfig, first_ten
 from gcs.station.frame import CommonFrame
 from gcs.station.station import Station
+from gcs.station.streams import StreamRequests
 from gcs.station.vehicles import GPS_3D_FIX, GlobalFix, VehicleTrack
 
 ORIGIN_SAMPLES = 10
-HOME_POSITION_ID = mavlink.MAVLINK_MSG_ID_HOME_POSITION
 
 
 def conflict_text(station: Station, key: VehicleKey, kept: Address, other: Address) -> str:
@@ -54,7 +52,7 @@ class Preflight:
     def __init__(self, cfg: RunConfig, station: Station) -> None:
         self.cfg = cfg
         self.station = station
-        self._stream_problems: dict[int, str] = {}
+        self.streams = StreamRequests(station, cfg.position_rate_hz)
 
     async def wait_for_fleet(self) -> list[VehicleTrack]:
         """Every autopilot heard, in (network, sysid) order, once there are `count` of them."""
@@ -86,7 +84,7 @@ class Preflight:
         """Streams asked for, then every vehicle ready; the first vehicle's home (the common
         frame's reference)."""
         cfg, clock, st = self.cfg, self.station.clock, self.station
-        await asyncio.gather(*(self._request_streams(t) for t in fleet))
+        await asyncio.gather(*(self.streams.ask(t) for t in fleet))
         deadline = clock.now_s() + cfg.preflight_timeout_s
         while True:
             refuse_conflicts(st, fleet, "preflight")
@@ -96,10 +94,7 @@ class Preflight:
             if clock.now_s() > deadline:
                 raise MissionError(f"preflight: not ready after {cfg.preflight_timeout_s:g} s: "
                                    + "; ".join(problems[:6]))
-            missing_home = [t for t in fleet if t.home is None]
-            if missing_home:
-                await asyncio.gather(*(st.request_message(t.key, HOME_POSITION_ID)
-                                       for t in missing_home), return_exceptions=True)
+            await asyncio.gather(*(self.streams.reask_missing(t) for t in fleet))
             await clock.sleep(0.25)
         reference = fleet[0].home
         assert reference is not None
@@ -113,34 +108,17 @@ class Preflight:
                 frame.add_sample(t.vehicle_id, t.global_fix, t.local_fix)
             await self.station.clock.sleep(0.1)
 
-    async def _request_streams(self, t: VehicleTrack) -> None:
-        """Ask for what the mission uses, at the rates it needs, on this link: the precise
-        local position faster than the guidance rate, the rest slowly (a ground station's
-        receive path is the bottleneck of a large fleet: docs/performance.md)."""
-        st = self.station
-        rates = {
-            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.cfg.position_rate_hz,
-            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
-            mavlink.MAVLINK_MSG_ID_ATTITUDE: 2.0,
-            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
-        }
-        for msg_id, rate_hz in rates.items():
-            try:
-                await st.set_message_interval(t.key, msg_id, rate_hz)
-            except CommandError as exc:  # what arrives anyway decides; say it if not ready
-                self._stream_problems[t.vehicle_id] = str(exc)
-
     def _not_ready(self, t: VehicleTrack) -> str | None:
-        why = []
-        if t.gps_fix_type < GPS_3D_FIX:
+        """Why this vehicle may not take off yet: first the messages that never came (the
+        checks that read them cannot say anything), then the checks that failed."""
+        why = self.streams.never_came(t)
+        heard = t.heard_s
+        if "GPS_RAW_INT" in heard and t.gps_fix_type < GPS_3D_FIX:
             why.append("no 3D GPS fix")
-        if t.home is None:
-            why.append("no home position")
-        if not t.prearm_ok:
+        if "SYS_STATUS" in heard and not t.prearm_ok:
             text = t.last_statustext
             why.append("pre-arm checks failing" + (f" ({text})" if text else ""))
-        if t.global_fix is None or t.local_fix is None:
-            why.append("no position")
-        if why and t.vehicle_id in self._stream_problems:
-            why.append(f"streams not set: {self._stream_problems[t.vehicle_id]}")
+        if ("GLOBAL_POSITION_INT" in heard and "LOCAL_POSITION_NED" in heard
+                and (t.global_fix is None or t.local_fix is None)):
+            why.append("no valid position")
         return f"{t.name}: {', '.join(why)}" if why else None

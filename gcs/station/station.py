@@ -121,6 +121,10 @@ class StationClock:
         return True
 
 
+#: Results a stream request takes as an answer (what arrives then decides).
+_ANY_RESULT = tuple(range(256))
+
+
 class Station:
     """Owns the transport and knows every vehicle heard on it."""
 
@@ -227,17 +231,25 @@ class Station:
             await asyncio.sleep(1.0)
 
     # --- actions ------------------------------------------------------------------------------
-    async def set_message_interval(self, key: VehicleKey, msg_id: int, rate_hz: float) -> None:
-        await self.commands.send(
+    async def set_message_interval(self, key: VehicleKey, msg_id: int, rate_hz: float,
+                                   attempts: int | None = None) -> int:
+        """The MAV_RESULT (ACCEPTED, or a refusal such as UNSUPPORTED or DENIED: what
+        arrives decides); CommandError when never answered."""
+        return await self.commands.send(
             key, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz,
-            accept=(mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_UNSUPPORTED),
+            accept=_ANY_RESULT, attempts=attempts,
         )
 
-    async def request_message(self, key: VehicleKey, msg_id: int) -> None:
-        await self.commands.send(
-            key, mavlink.MAV_CMD_REQUEST_MESSAGE, msg_id,
-            accept=(mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_UNSUPPORTED),
+    async def request_message(self, key: VehicleKey, msg_id: int,
+                              attempts: int | None = None) -> int:
+        return await self.commands.send(
+            key, mavlink.MAV_CMD_REQUEST_MESSAGE, msg_id, accept=_ANY_RESULT, attempts=attempts,
         )
+
+    def request_data_stream(self, key: VehicleKey, stream_id: int, rate_hz: float) -> None:
+        """ArduPilot's legacy stream request (no answer comes): one group at a rate."""
+        self.transport.send(key, mavlink.MAVLink_request_data_stream_message(
+            key.sysid, 1, stream_id, max(1, min(round(rate_hz), 0xFFFF)), 1))
 
     async def set_mode(self, key: VehicleKey, mode: ModeRequest) -> None:
         await self.commands.send(

@@ -67,6 +67,8 @@ class VehicleTrack:
     #: The autopilot's latest time_boot_ms (s), and how often it went back (a reboot).
     boot_time_s: float | None = None
     reboots: int = 0
+    #: When each message type the table reads was last heard (station s): what never came.
+    heard_s: dict[str, float] = field(default_factory=dict)
 
     @property
     def sysid(self) -> int:
@@ -132,6 +134,7 @@ class VehicleTable:
             self._boot_time(track, int(stamp) / 1000.0)
         update = self._dispatch.get(msg.get_type())
         if update is not None:
+            track.heard_s[msg.get_type()] = now
             update(track, msg, now)
         return track
 

@@ -4,7 +4,7 @@ how it fails (`MissionError`): the runner's contract with `link-gcs` and its edg
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -14,6 +14,7 @@ from gcs.mavlink.urls import Endpoint
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
 from gcs.station.station import Station
+from gcs.station.vehicles import VehicleTrack
 from gcs.station.watchdogs import FailsafePolicy
 
 
@@ -77,6 +78,25 @@ class RunResult:
     meta: dict[str, Any]
     error: str | None = None
     interrupted: bool = False
+
+
+def config_meta(cfg: RunConfig, fleet: Sequence[VehicleTrack]) -> dict[str, Any]:
+    """summary.json's account of what the MAVLink run was asked and who flew it."""
+    return {
+        "backend": "mavlink",
+        "connections": [str(e) for e in cfg.endpoints],
+        "speed": cfg.speed,
+        "rate_hz": cfg.rate_hz,
+        "altitude_m": cfg.altitude_m,
+        "signed": cfg.signing_key is not None,
+        # Who each mission id is: (network, sysid) and the URL of that network.
+        "vehicle_identities": {str(t.vehicle_id): {
+            "network": t.key.network, "sysid": t.sysid,
+            "connection": str(cfg.endpoints[t.key.network])} for t in fleet},
+        "autopilots": {str(t.vehicle_id): t.autopilot.value if t.autopilot else None
+                       for t in fleet},
+        "on_failsafe": cfg.on_failsafe.value,
+    }
 
 
 def station_meta(station: Station) -> dict[str, Any]:

@@ -57,7 +57,7 @@ from gcs.mission.events import (
 from gcs.mission.verdict import judge, judge_run
 from gcs.report.console import lines_to, progress_line
 from gcs.station.commands import CommandError
-from gcs.station.config import MissionError, RunConfig, RunResult, station_meta
+from gcs.station.config import MissionError, RunConfig, RunResult, config_meta, station_meta
 from gcs.station.flight import Flight
 from gcs.station.frame import CommonFrame
 from gcs.station.latches import LatchCoordinator
@@ -433,22 +433,10 @@ class MissionRunner:
     def result(self, error: str | None) -> RunResult:
         """What happened so far, with summary.json's `meta` of the MAVLink run."""
         meta = {
-            "backend": "mavlink",
-            "connections": [str(e) for e in self.cfg.endpoints],
-            "speed": self.cfg.speed,
-            "rate_hz": self.cfg.rate_hz,
-            "altitude_m": self.cfg.altitude_m,
-            "signed": self.cfg.signing_key is not None,
-            # Who each mission id is: (network, sysid) and the URL of that network.
-            "vehicle_identities": {str(t.vehicle_id): {
-                "network": t.key.network, "sysid": t.sysid,
-                "connection": str(self.cfg.endpoints[t.key.network])} for t in self.fleet},
-            "autopilots": {str(t.vehicle_id): t.autopilot.value if t.autopilot else None
-                           for t in self.fleet},
+            **config_meta(self.cfg, self.fleet),
             "lost_vehicles": [t.vehicle_id for t in self.fleet if t.lost],
             "left_mission": {str(vid): why for vid, why
                              in sorted(self.fleet_watch.left_mission.items())},
-            "on_failsafe": self.cfg.on_failsafe.value,
             "failsafes": self.fleet_watch.failsafes,
             "station_stalls": self.station_watch.stalls,
             "end_unconfirmed": self.flight.end_unconfirmed,

@@ -11,8 +11,9 @@ layout redrawn while two are too close, at most MAX_REDRAWS times, then a one-li
 PositionsError instead of drawing on. `link-gcs simulate`, `link-demo` (gcs.sim.positions)
 and `link-sim` (vehicle_sim.positions) all use these, so a seed gives one layout everywhere.
 
-Reading a file (size, encoding, JSON) and counting its entries against the command's options
-stay with each program, whose messages name their own options.
+`read_positions_json` reads a positions file (at most MAX_FILE_BYTES of UTF-8 JSON, a
+non-empty array), each problem one line naming the file; counting its entries against the
+command's options stays with each program, whose messages name their own options.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -145,3 +147,35 @@ def draw_square(count: int, seed: int, square_m: float = START_SQUARE_M) -> Floa
         f"could not place {count} vehicles {MIN_START_SEPARATION_M} m apart in the "
         f"{square_m:g} m square in {MAX_REDRAWS} draws (seed {seed}); give --positions FILE"
     )
+
+
+def read_positions_json(path: Path) -> list[object]:
+    """A positions file's decoded JSON array (not yet checked as positions); PositionsError,
+    one line naming the file, when it is missing or unreadable, larger than MAX_FILE_BYTES,
+    not UTF-8, not JSON, or not a non-empty array."""
+    try:
+        with path.open("rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise PositionsError(f"positions file {path} not found") from None
+    except OSError as exc:
+        raise PositionsError(f"positions file {path} cannot be read: "
+                             f"{exc.strerror or exc}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise PositionsError(f"positions file {path} is larger than {MAX_FILE_BYTES >> 20} MiB "
+                             f"(at most {MAX_FILE_ENTRIES} pairs are read)")
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise PositionsError(f"positions file {path} is not UTF-8 text (byte "
+                             f"0x{raw[exc.start]:02x} at offset {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise PositionsError(f"positions file {path} is not valid JSON (line {exc.lineno}, "
+                             f"column {exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise PositionsError(f"positions file {path} is nested too deeply to be a list of "
+                             "pairs") from None
+    if not isinstance(data, list) or not data:
+        raise PositionsError(f"positions file {path} must hold a non-empty JSON array of "
+                             "[north_m, east_m] pairs")
+    return data

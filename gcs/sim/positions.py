@@ -3,13 +3,12 @@
 
 Vehicle k of the file (0-based) is vehicle id k+1. Every problem with a file is a
 `PositionsError` whose message names the file and the entry, ready for a one-line error. This
-module reads the file (size, UTF-8, JSON) and counts its entries against --count; what the
-positions may be, and the seeded draw, are linkwire's.
+module counts a file's entries against --count; reading it (size, UTF-8, JSON), what the
+positions may be, and the seeded draw are linkwire's.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from linkwire.positions import (
@@ -25,6 +24,7 @@ from linkwire.positions import (
     closest_pair,
     draw_square,
     positions_from_json,
+    read_positions_json,
 )
 from linkwire.positions import MAX_FILE_ENTRIES as MAX_FILE_VEHICLES
 
@@ -55,25 +55,6 @@ def random_positions(count: int, seed: int, square_m: float = START_SQUARE_M) ->
     return draw_square(count, seed, square_m)
 
 
-def _read_text(p: Path) -> str:
-    """The file's text: at most MAX_FILE_BYTES of UTF-8."""
-    try:
-        with p.open("rb") as f:
-            raw = f.read(MAX_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise PositionsError(f"positions file {p} not found") from None
-    except OSError as exc:
-        raise PositionsError(f"positions file {p} cannot be read: "
-                             f"{exc.strerror or exc}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise PositionsError(f"positions file {p} is larger than {MAX_FILE_BYTES >> 20} MiB "
-                             f"(at most {MAX_FILE_VEHICLES} pairs are read)")
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise PositionsError(f"positions file {p} is not UTF-8 text (byte "
-                             f"0x{raw[exc.start]:02x} at offset {exc.start})") from None
-
 
 def load_positions(
     path: str | Path, *, count: int | None = None, max_count: int = MAX_FILE_VEHICLES
@@ -81,19 +62,7 @@ def load_positions(
     """Read and validate a positions file: at most max_count pairs (exactly count when given),
     checked in that order before their values and spacing."""
     p = Path(path)
-    text = _read_text(p)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PositionsError(
-            f"positions file {p} is not valid JSON (line {exc.lineno}, column {exc.colno}: "
-            f"{exc.msg})"
-        ) from None
-    except RecursionError:
-        raise PositionsError(f"positions file {p} is nested too deeply to be a list of "
-                             "pairs") from None
-    if not isinstance(data, list) or not data:
-        raise PositionsError(f"positions file {p} must hold a non-empty JSON array of pairs")
+    data = read_positions_json(p)
     if len(data) > max_count:
         raise PositionsError(f"positions file {p} has {len(data)} entries, more than the "
                              f"{max_count} vehicles allowed")

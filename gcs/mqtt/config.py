@@ -31,19 +31,23 @@ class MqttConfigError(ValueError):
 class MqttConfig:
     url: BrokerUrl
     snapshot_rate_hz: float = DEFAULT_RATE_HZ
-    username: str | None = None
-    password: str | None = field(default=None, repr=False)
-    ca_file: Path | None = None
     #: Snapshots waiting for the broker; beyond it the oldest is dropped (docs/mqtt.md).
     snapshot_queue_len: int = 2
     #: Events and command results waiting; they are dropped only past this (never in a mission).
     reliable_queue_len: int = 100_000
+    username: str | None = None
+    password: str | None = field(default=None, repr=False)
+    #: Reconnecting after a lost broker: the first wait, doubled up to the max (wall seconds).
     backoff_initial_s: float = 0.25
     backoff_max_s: float = 2.0
     #: How long entering the edge waits for the first connection's outcome (wall seconds).
     first_connect_wait_s: float = 3.0
+    #: aiomqtt's timeout for each exchange with the broker: connect, publish (wall seconds).
     publish_timeout_s: float = 5.0
+    #: MQTT keep-alive (seconds): the broker drops the station after 1.5x this of silence.
     keepalive_s: int = 10
+    #: The CA certificate (PEM) that signed the broker's, for mqtts:// (--mqtt-ca).
+    ca_file: Path | None = None
 
     def __post_init__(self) -> None:
         rate = self.snapshot_rate_hz
@@ -107,6 +111,6 @@ def config_from_options(
         password = lines[0]
     if ca_file is not None and not ca_file.is_file():
         raise MqttConfigError(f"--mqtt-ca {ca_file}: no such file")
-    cfg = MqttConfig(url, rate_hz, username, password, ca_file)
+    cfg = MqttConfig(url, rate_hz, username=username, password=password, ca_file=ca_file)
     cfg.tls_context()  # a bad CA file is a one-line error now, not at the first connection
     return cfg

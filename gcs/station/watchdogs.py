@@ -3,7 +3,7 @@
 `StationWatch` watches the station and the fleet as a whole:
 - a guidance tick far later than its period on the wall clock is a stall of the station's own
   loop: silence before it is the station's, not the vehicles' (STATION_STALLED);
-- no mission vehicle heard at all is a stall of the link or of the fleet, not every vehicle
+- no mission vehicle heard at all is a stall of the network or of the fleet, not every vehicle
   lost (FLEET_SILENT, FLEET_HEARD); longer than `fleet_silence_abort_wall_s` ends the mission.
 
 `VehicleWatch` watches each vehicle of the mission:
@@ -114,7 +114,7 @@ class StationWatch:
             note="silence during the stall does not count against the vehicles"))
 
     def check_silence(self, now: float) -> str | None:
-        """No mission vehicle heard at all is a stall of the link or of the fleet, not every
+        """No mission vehicle heard at all is a stall of the network or of the fleet, not every
         vehicle lost; why the mission must abort when it lasted too long, else None."""
         cfg = self.cfg
         wall = time.monotonic()
@@ -127,9 +127,9 @@ class StationWatch:
                 self.mission.record(FleetSilent(self._now(),
                                                 silent_wall_s=round(silent_wall, 3)))
                 log.warning("[%7.1f s] no vehicle heard for %.1f s (wall): waiting for the "
-                            "link (nobody is dropped for it)", now, silent_wall)
+                            "fleet (nobody is dropped for it)", now, silent_wall)
             if silent_wall > cfg.fleet_silence_abort_wall_s:
-                return (f"no vehicle heard for {silent_wall:.0f} s (wall): the link to the "
+                return (f"no vehicle heard for {silent_wall:.0f} s (wall): the connection to the "
                         "fleet is down")
         elif self.fleet_silent:
             self.fleet_silent = False
@@ -139,7 +139,7 @@ class StationWatch:
 
 
 class VehicleWatch:
-    """Each mission vehicle's link, control mode and telemetry age; who left the mission and
+    """Each mission vehicle's silence, control mode and telemetry age; who left the mission and
     why, who comes back. `begin` at the first linking tick, `cancel` at the end."""
 
     def __init__(self, cfg: RunConfig, station: Station, station_watch: StationWatch,

@@ -351,7 +351,7 @@ def test_a_fleet_gone_silent_fails_and_the_unconfirmed_hold_is_named(tmp_path: P
     assert summary["linked"] is False and summary["outcome"] == "failed"
     assert summary["end_unconfirmed"] == [1, 2]
     reasons = " ".join(summary["reasons"])
-    assert "no vehicle heard for" in reasons and "link to the fleet is down" in reasons
+    assert "no vehicle heard for" in reasons and "connection to the fleet is down" in reasons
     assert "not confirmed by vehicle(s) 1, 2" in reasons
     assert "vehicle_lost" not in kinds(out)  # a silent fleet is a stall, not everyone lost
     assert any("HOLD not confirmed" in line for line in gcs.out), gcs.transcript()

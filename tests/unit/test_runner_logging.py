@@ -65,7 +65,7 @@ def test_the_fleet_silence_line_is_a_warning_record(tmp_path: Path,
                                                                say=said.append,
                                                                warn=said.append):
         assert StationWatch(cfg, station, mission).check_silence(12.25) is None
-    assert said == ["[   12.2 s] no vehicle heard for 5.0 s (wall): waiting for the link "
+    assert said == ["[   12.2 s] no vehicle heard for 5.0 s (wall): waiting for the fleet "
                     "(nobody is dropped for it)"]
     assert [e.to_json()["event"] for e in emitted] == ["fleet_silent"]
     [record] = [r for r in caplog.records if r.name == "gcs.station.watchdogs"]

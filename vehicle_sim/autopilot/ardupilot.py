@@ -10,7 +10,9 @@ the whole position, likewise velocity and acceleration, so a "velocity xy + posi
 leaves nothing and the vehicle stops where it is (as does any refused setpoint). It accepts
 the offset frames too (LOCAL_OFFSET_NED, BODY_OFFSET_NED; BODY_NED positions are offsets as
 well). A velocity or acceleration target lapses after GUID_TIMEOUT: the vehicle stops, still
-GUIDED. It disarms at touchdown in LAND and RTL, and DISARM_DELAY after landing otherwise.
+GUIDED. SET_ATTITUDE_TARGET is GUIDED's angle control (attitude.py): thrust as a climb rate
+unless GUID_OPTIONS says thrust; after GUID_TIMEOUT it levels. It disarms at touchdown in
+LAND and RTL, and DISARM_DELAY after landing otherwise.
 
 AUTO flies the mission (mission_flight.py) from item 1 (item 0 is home), waypoints within
 WPNAV_RADIUS (or the item's param2); armed on the ground it refuses AUTO unless the first item
@@ -29,6 +31,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.modes import AutopilotKind, CopterMode
+from vehicle_sim.autopilot.attitude import copter_attitude, level
 from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
 from vehicle_sim.autopilot.mission import MissionRules
@@ -157,6 +160,9 @@ class ArduCopter(Personality):
                       "Waypoint radius (cm)"),
             ParamSpec("PSC_POSXY_P", REAL32, 1.0, 0.0, 2.0, "Horizontal position P gain (1/s)"),
             ParamSpec("ARMING_CHECK", INT32, 1, 0, 0x7FFFFFFF, "Pre-arm checks (stored only)"),
+            ParamSpec("GUID_OPTIONS", INT32, 0, 0, 0xFF,
+                      "GUIDED options: bit 3 SET_ATTITUDE_TARGET thrust is thrust, not a "
+                      "climb rate (the other bits stored only)"),
             *model_specs(),
         ]
 
@@ -245,6 +251,9 @@ class ArduCopter(Personality):
     def setpoint_refused(self, ap: Autopilot) -> None:
         stop(ap)  # an unusable target stops the vehicle
 
+    def parse_attitude(self, ap: Autopilot, msg: Any) -> Setpoint:
+        return copter_attitude(msg, ap.t_s, ap.params)
+
     def parse_setpoint(self, raw: RawSetpoint, *, t_s: float, yaw_now_rad: float,
                        pos_now_local_m: tuple[float, float, float]) -> Setpoint:
         frame, mask, pos, vel, acc = raw.frame, raw.type_mask, raw.pos, raw.vel, raw.acc
@@ -289,8 +298,18 @@ class ArduCopter(Personality):
 
     # --- failsafes -------------------------------------------------------------------------
     def failsafes(self, ap: Autopilot, t_s: float) -> None:
-        """GUID_TIMEOUT: a velocity or acceleration target (without a position) lapses."""
+        """GUID_TIMEOUT: a velocity or acceleration target (without a position) lapses; an
+        attitude target levels, holding the altitude (mode_guided's angle_control_run)."""
         sp = ap.setpoint
+        if (
+            ap.mode is CopterMode.GUIDED
+            and sp is not None
+            and sp.attitude is not None
+            and t_s - ap.last_setpoint_s > ap.params.get("GUID_TIMEOUT")
+        ):
+            yaw = sp.attitude.euler_rad[2] if sp.attitude.euler_rad else ap.state.att_rad[2]
+            sp.attitude = level(yaw)
+            return
         if (
             ap.mode is CopterMode.GUIDED
             and sp is not None

@@ -4,7 +4,8 @@ It flies the navigator's state (navigation.py) with the personality's limits: a 
 position P loop with a square-root braking curve (braking at BRAKE_FRACTION of the velocity
 loop's u_max) and speed limits, feeding the paper's velocity loop (eq. 16); altitude targets
 ramped at the climb/descent limits, fed to the model's altitude hold. Velocity setpoints go
-straight to eq. 16; acceleration setpoints become velocity commands v + a / Kv. When a phase is
+straight to eq. 16; acceleration setpoints become velocity commands v + a / Kv; attitude
+targets (SET_ATTITUDE_TARGET) become the acceleration they mean (attitude.py). When a phase is
 done (takeoff or return altitude reached, over home) `fly` returns the NavEvent; what follows is
 the transition table's business.
 
@@ -18,6 +19,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from vehicle_sim.autopilot.attitude import AttitudeFlight
 from vehicle_sim.autopilot.navigation import Nav, NavEvent, NavState
 from vehicle_sim.autopilot.orbit import Orbit, orbit_step
 from vehicle_sim.autopilot.setpoint import Setpoint
@@ -84,6 +86,7 @@ class PositionController:
         #: reposition); None: the speed limit.
         self.hold_speed_m_s: float | None = None
         self.orbit: Orbit | None = None  # the circle of PX4's Orbit (orbit.py)
+        self.attitude = AttitudeFlight(model_param)  # SET_ATTITUDE_TARGET (attitude.py)
         self._model_param = model_param
 
     # --- targets ---------------------------------------------------------------------------
@@ -94,6 +97,7 @@ class PositionController:
         self.down_sp_m = s.pos_ned_m[2]
         self.yaw_sp_rad = s.att_rad[2]
         self.hold_speed_m_s = None
+        self.attitude.reset()
 
     def fly_to(self, ne_m: tuple[float, float], down_m: float, speed_m_s: float) -> None:
         """Hold a target elsewhere: fly there at that horizontal speed (at most the limit)."""
@@ -148,7 +152,11 @@ class PositionController:
         elif state.nav is Nav.RTL:
             event = self._rtl(state, dt, s, limits, landed, home)
         elif state is NavState.OFFBOARD or (state is NavState.GUIDED and setpoint is not None):
-            self._setpoint(dt, s, limits, setpoint, boot, landed)
+            if setpoint is not None and setpoint.attitude is not None:
+                self._attitude_target(dt, s, setpoint, landed)
+            else:
+                self.attitude.reset()
+                self._setpoint(dt, s, limits, setpoint, boot, landed)
         elif state is NavState.ORBIT and self.orbit is not None and not landed:
             self._orbit(dt, s, limits, self.orbit)
         elif landed and not self._target_above(s):
@@ -282,6 +290,15 @@ class PositionController:
             return None
         self._land(s, lim, landed)
         return None
+
+    def _attitude_target(self, dt: float, s: VehicleState, sp: Setpoint, landed: bool) -> None:
+        """An attitude and a thrust (or climb rate), flown as attitude.py explains; the hold
+        targets follow the vehicle, so that whatever comes next starts from here."""
+        assert sp.attitude is not None
+        self.yaw_sp_rad = self.attitude.fly(self.control, sp.attitude, s, dt, landed)
+        self.hold_ne_m = (s.pos_ned_m[0], s.pos_ned_m[1])
+        self.hold_down_m = s.pos_ned_m[2]
+        self.down_sp_m = s.pos_ned_m[2]
 
     def _setpoint(self, dt: float, s: VehicleState, lim: FlightLimits,  # noqa: PLR0917
                   sp: Setpoint | None, b: Vec3, landed: bool) -> None:

@@ -1,7 +1,8 @@
 """What an autopilot does with each message it receives, by message type.
 
 Commands go to commands.py, the mission protocol's messages to mission.py;
-SET_POSITION_TARGET_LOCAL_NED and SET_MODE are read by the personality's rules; parameters,
+SET_POSITION_TARGET_LOCAL_NED, SET_ATTITUDE_TARGET and SET_MODE are read by the
+personality's rules; parameters,
 stream rates, TIMESYNC and PING are answered the same way by every personality. Messages
 addressed to another system (or component) are ignored, as are types without a handler here.
 """
@@ -93,6 +94,25 @@ def _set_position_target_local_ned(ap: Autopilot, msg: Any, channel: int) -> Non
     try:
         sp = personality.parse_setpoint(raw, t_s=ap.t_s, yaw_now_rad=s.att_rad[2],
                                         pos_now_local_m=local)
+    except SetpointError:
+        ap.setpoint_rejects += 1
+        personality.setpoint_refused(ap)
+        return
+    ap.last_setpoint_s = ap.t_s
+    ap.setpoint = sp
+
+
+def _set_attitude_target(ap: Autopilot, msg: Any, channel: int) -> None:
+    """An attitude (or body-rate) and thrust target, read by the personality (attitude.py);
+    it feeds the same offboard signal as a position target, and the last one of either kind
+    is followed."""
+    if not _for_me(ap, msg.target_system, msg.target_component):
+        return
+    personality = ap.personality
+    if not personality.accepts_setpoints(ap):
+        return
+    try:
+        sp = personality.parse_attitude(ap, msg)
     except SetpointError:
         ap.setpoint_rejects += 1
         personality.setpoint_refused(ap)
@@ -197,6 +217,7 @@ HANDLERS: Mapping[str, Handler] = {
     "COMMAND_LONG": _command_long,
     "COMMAND_INT": _command_int,
     "SET_POSITION_TARGET_LOCAL_NED": _set_position_target_local_ned,
+    "SET_ATTITUDE_TARGET": _set_attitude_target,
     "SET_MODE": _set_mode,
     "PARAM_REQUEST_LIST": _param_request_list,
     "PARAM_REQUEST_READ": _param_request_read,

@@ -8,7 +8,8 @@ ardupilot.py), shared by every vehicle of a fleet:
 - modes: the boot mode, what each mode flies (`navs`), how DO_SET_MODE and SET_MODE name a
   mode, which modes it refuses and why, which it arms in, what NAV_TAKEOFF, NAV_LAND and
   NAV_RETURN_TO_LAUNCH do, where a takeoff ends (`transitions`);
-- setpoints: how SET_POSITION_TARGET_LOCAL_NED's type_mask and frame are read, in which modes;
+- setpoints: how SET_POSITION_TARGET_LOCAL_NED's type_mask and frame and SET_ATTITUDE_TARGET
+  are read, in which modes;
 - failsafes and auto-disarm (offboard loss, GUID_TIMEOUT, disarm after landing);
 - the mission protocol's rules (which items, how many, ArduPilot's home at seq 0);
 - speed limits and gains, from its own parameter names (`limits`);
@@ -138,6 +139,10 @@ class Personality(ABC):
     def parse_setpoint(self, raw: RawSetpoint, *, t_s: float, yaw_now_rad: float,
                        pos_now_local_m: tuple[float, float, float]) -> Setpoint:
         """Decode a setpoint by its type_mask and frame; SetpointError when refused."""
+
+    @abstractmethod
+    def parse_attitude(self, ap: Autopilot, msg: Any) -> Setpoint:
+        """Decode a SET_ATTITUDE_TARGET (attitude.py); SetpointError when refused."""
 
     def setpoint_refused(self, ap: Autopilot) -> None:
         """What a refused setpoint does to the vehicle (by default nothing)."""

@@ -12,8 +12,9 @@ and its "> 2 Hz" rule). Each axis group of a setpoint is read on its own: horizo
 velocity or acceleration (x and y together), the same for z, position + velocity as position
 with a feed-forward; frames LOCAL_NED and BODY_NED (velocity and acceleration rotated by the
 heading); FORCE is refused. When the stream stops for COM_OF_LOSS_T it fails safe per
-COM_OBL_RC_ACT. It auto-disarms COM_DISARM_LAND after a landing, COM_DISARM_PRFLT after
-arming without a takeoff.
+COM_OBL_RC_ACT. SET_ATTITUDE_TARGET (attitude.py) streams and is followed in Offboard the
+same way (attitude, body rates, collective thrust). It auto-disarms COM_DISARM_LAND after a
+landing, COM_DISARM_PRFLT after arming without a takeoff.
 
 Missions (mission_flight.py): waypoints within NAV_ACC_RAD (or the item's param2) and
 NAV_MC_ALT_RAD; on the ground the vehicle first climbs to the item's altitude (at least
@@ -28,11 +29,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from enum import IntEnum
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.modes import AutopilotKind, PX4Mode, px4_main_sub
+from vehicle_sim.autopilot.attitude import px4_attitude
 from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
 from vehicle_sim.autopilot.mission import MissionRules
@@ -388,6 +390,9 @@ class PX4(Personality):
             raise SetpointError("no axis is controlled")
         yaw_fields(sp, mask, raw.yaw, raw.yaw_rate)
         return sp
+
+    def parse_attitude(self, ap: Autopilot, msg: Any) -> Setpoint:
+        return px4_attitude(msg, ap.t_s)
 
     # --- failsafes -------------------------------------------------------------------------
     def failsafes(self, ap: Autopilot, t_s: float) -> None:

@@ -1,4 +1,5 @@
-"""SET_POSITION_TARGET_LOCAL_NED: the decoded setpoint and what every reading of it shares.
+"""SET_POSITION_TARGET_LOCAL_NED (and SET_ATTITUDE_TARGET, attitude.py): the decoded setpoint
+and what every reading of it shares.
 
 How a type_mask and a frame are read is a personality's rule (PX4 in px4.py: each axis group
 on its own; ArduCopter in ardupilot.py: all-or-nothing per group). Common to both: absurd
@@ -10,9 +11,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+if TYPE_CHECKING:
+    from vehicle_sim.autopilot.attitude import AttitudeTarget
 
 IGNORE_PX = mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE
 IGNORE_PY = mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
@@ -62,6 +66,8 @@ class Setpoint:
     yaw_rad: float | None = None
     yaw_rate_rad_s: float | None = None
     clamped: bool = False
+    #: A SET_ATTITUDE_TARGET (attitude.py) instead of the position/velocity fields.
+    attitude: AttitudeTarget | None = None
 
     @property
     def has_velocity_or_accel(self) -> bool:

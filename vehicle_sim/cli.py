@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import dataclasses
 import math
 import os
 import signal
@@ -28,6 +29,7 @@ from linkwire.argtypes import range_help as _help
 from linkwire.signing import load_signing_key
 from vehicle_sim.autopilot.registry import PERSONALITIES
 from vehicle_sim.dynamics import VehicleParams
+from vehicle_sim.estimator import PRESETS, EstimatorNoise
 from vehicle_sim.faults import FaultConfig
 from vehicle_sim.positions import fleet_positions
 from vehicle_sim.udp import ChannelPlan, FleetServer
@@ -54,6 +56,11 @@ COLLISION_RADIUS_M = RangedFloat(0.0, 10.0, "m")
 PERCENT = RangedFloat(0.0, 100.0, "%")
 LATENCY_MS = RangedFloat(0.0, 60_000.0, "ms")
 DURATION_S = RangedFloat(0.1, 86_400.0, "s")
+GNSS_NOISE_M = RangedFloat(0.0, 100.0, "m")
+GNSS_DRIFT_TAU_S = RangedFloat(0.1, 3600.0, "s")
+#: The --gnss-* options and the EstimatorNoise field each one sets.
+GNSS_OPTIONS = (("--gnss-noise-m", "gnss_noise_m"), ("--gnss-drift-m", "gnss_drift_m"),
+                ("--gnss-drift-tau-s", "gnss_drift_tau_s"))
 
 
 def _check_host(flag: str, host: str) -> None:
@@ -157,9 +164,36 @@ def build_parser() -> argparse.ArgumentParser:
                        help="apply the faults to these sysids only (default all)")
         p.add_argument("--fault-seed", type=SEED, default=None,
                        help=_help("seed of the fault generators", SEED, "--seed"))
+        p.add_argument("--estimator-noise", choices=list(PRESETS), default="off",
+                       help="GNSS/EKF estimation errors: the autopilot flies on an estimate "
+                       "that wanders from the truth; px4-sih = as PX4 SITL with SIH shows it, "
+                       "custom = only the --gnss-* values given (default off)")
+        p.add_argument("--gnss-noise-m", type=GNSS_NOISE_M, default=None, metavar="M",
+                       help=_help("white GNSS position noise per fix and axis, 1-sigma; "
+                                  "overrides the preset's", GNSS_NOISE_M, "the preset's"))
+        p.add_argument("--gnss-drift-m", type=GNSS_NOISE_M, default=None, metavar="M",
+                       help=_help("slow GNSS drift (Gauss-Markov) per axis, 1-sigma",
+                                  GNSS_NOISE_M, "the preset's"))
+        p.add_argument("--gnss-drift-tau-s", type=GNSS_DRIFT_TAU_S, default=None, metavar="S",
+                       help=_help("the drift's correlation time", GNSS_DRIFT_TAU_S,
+                                  "the preset's"))
         p.add_argument("--duration", type=DURATION_S, default=None, metavar="S",
                        help=_help("stop after S simulated seconds", DURATION_S, "until stopped"))
     return parser
+
+
+def _estimator(args: argparse.Namespace) -> EstimatorNoise | None:
+    """The estimator-noise model of the command line (None: off)."""
+    given = {field: getattr(args, flag[2:].replace("-", "_"))
+             for flag, field in GNSS_OPTIONS}
+    given = {field: value for field, value in given.items() if value is not None}
+    preset = PRESETS[args.estimator_noise]
+    if preset is None:
+        if given:
+            flag = next(f for f, field in GNSS_OPTIONS if field in given)
+            raise UsageError(f"{flag} needs --estimator-noise px4-sih or custom")
+        return None
+    return dataclasses.replace(preset, seed=args.seed, **given)
 
 
 def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
@@ -190,6 +224,7 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
             on_collision=CollisionAction(args.on_collision),
             vehicle=VehicleParams(),
             unix_epoch_at_start_s=time.time(),
+            estimator=_estimator(args),
         )
         faults = FaultConfig(
             loss_pct=args.loss,
@@ -249,6 +284,8 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
         ready += ", speed " + ("max" if math.isinf(args.speed) else f"{args.speed:g}x")
     if key is not None:
         ready += ", signing on"
+    if cfg.estimator is not None:
+        ready += f", estimator noise {args.estimator_noise}"
     return world, server, ready
 
 

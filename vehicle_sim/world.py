@@ -15,6 +15,11 @@ approach over each tick, so a fast pass is not missed), and the two rigid groups
 vehicle model; an "approach" latch only announces the mate (no engagement yet). Collisions: two
 vehicles of different rigid groups closer than the collision radius, unless a latch is armed,
 or an approach announced, between their groups.
+
+Estimator noise (estimator.py, `WorldConfig.estimator`, off by default): each autopilot is
+handed its *estimated* state (truth plus the estimator's horizontal errors) and flies on it; its
+telemetry and `geodetic(row)` are the estimate, and the velocity it commands is flown on its
+velocity estimate. The physics, latches and collisions use the truth (`fleet.pos_ned_m`).
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from linkwire.modes import AutopilotKind
 from vehicle_sim.autopilot.core import Autopilot, AutopilotConfig, VehicleState
 from vehicle_sim.autopilot.personality import Personality
 from vehicle_sim.dynamics import FleetCommand, QuadrotorFleet, VehicleParams
+from vehicle_sim.estimator import Estimator, EstimatorNoise, plus_horizontal
 
 FloatArray = NDArray[np.float64]
 
@@ -66,6 +72,9 @@ class WorldConfig:
     control_rate_hz: float = 50.0
     unix_epoch_at_start_s: float = 1.7e9
     channel_count: int = 2
+    #: GNSS/EKF estimation errors; None (or a model without noise): the autopilots see the
+    #: truth, exactly as before the model existed.
+    estimator: EstimatorNoise | None = None
 
     def __post_init__(self) -> None:
         if self.first_instance < 0:
@@ -133,14 +142,22 @@ class World:
         self.collisions = 0
         self.events: list[WorldEvent] = []
         self.ticks = 0
-        geo0 = self._geodetic_all(pos0)
+        est = cfg.estimator
+        #: The estimation errors (None: the autopilots see the truth).
+        self.estimator: Estimator | None = (
+            Estimator(est, [cfg.first_instance + k for k in range(n)])
+            if est is not None and est.active else None)
+        # The EKF's origin is where the estimate is at boot (as PX4's, at the first fix).
+        boot = (pos0 if self.estimator is None
+                else plus_horizontal(pos0, self.estimator.pos_error_m))
+        geo0 = self._geodetic_all(boot)
         self.autopilots = [
             Autopilot(
                 AutopilotConfig(
                     sysid=self.sysid(k),
                     row=k,
                     personality=cfg.personality,
-                    boot_pos_ned_m=(float(pos0[k, 0]), float(pos0[k, 1]), 0.0),
+                    boot_pos_ned_m=(float(boot[k, 0]), float(boot[k, 1]), 0.0),
                     home_geodetic=(float(geo0[k, 0]), float(geo0[k, 1]), float(geo0[k, 2])),
                     unix_epoch_at_start_s=cfg.unix_epoch_at_start_s,
                     channel_count=cfg.channel_count,
@@ -169,8 +186,15 @@ class World:
         """Step every autopilot once, then the vehicle model up to the next tick."""
         fleet = self.fleet
         t = fleet.time_s
-        pos = fleet.pos_ned_m.tolist()
-        vel = fleet.vel_ned_m_s.tolist()
+        est = self.estimator
+        if est is None:
+            pos = fleet.pos_ned_m.tolist()
+            vel = fleet.vel_ned_m_s.tolist()
+        else:
+            if est.advance(t):
+                self._geo = None  # the estimate moved since it was last converted
+            pos = plus_horizontal(fleet.pos_ned_m, est.pos_error_m).tolist()
+            vel = plus_horizontal(fleet.vel_ned_m_s, est.vel_error_m_s).tolist()
         att = fleet.att_rad.tolist()
         rates = fleet.rates_body_rad_s.tolist()
         ground = fleet.on_ground.tolist()
@@ -189,6 +213,9 @@ class World:
             yaw.append(c.yaw_rad)
             motors.append(c.motors_on)
         cmd.vel_ne_cmd_m_s = np.array(vel_cmd, dtype=np.float64)
+        if est is not None:
+            # The model's velocity loop tracks the true velocity; a vehicle tracks its estimate.
+            cmd.vel_ne_cmd_m_s -= est.vel_error_m_s
         cmd.down_cmd_m = np.array(down, dtype=np.float64)
         cmd.vel_d_cmd_m_s = np.array(vel_d, dtype=np.float64)
         cmd.yaw_cmd_rad = np.array(yaw, dtype=np.float64)
@@ -210,10 +237,29 @@ class World:
         return np.column_stack([lat, lon, alt])
 
     def geodetic(self, row: int) -> tuple[float, float, float]:
-        """(latitude deg, longitude deg, altitude m AMSL) of a vehicle now."""
+        """(latitude deg, longitude deg, altitude m AMSL) of a vehicle now, as its autopilot
+        estimates it (the truth when the estimator noise is off)."""
         if self._geo is None:
-            self._geo = self._geodetic_all(self.fleet.pos_ned_m)
+            self._geo = self._geodetic_all(self.estimated_pos_ned_m())
         g = self._geo[row]
+        return float(g[0]), float(g[1]), float(g[2])
+
+    def estimated_pos_ned_m(self) -> FloatArray:
+        """Every vehicle's estimated world-NED position now ((n, 3); the truth, the model's
+        own array, when the estimator noise is off)."""
+        est = self.estimator
+        if est is None:
+            return self.fleet.pos_ned_m
+        return plus_horizontal(self.fleet.pos_ned_m, est.pos_error_m)
+
+    def gnss_fix(self, row: int) -> tuple[float, float, float]:
+        """The vehicle's last GNSS fix (latitude, longitude, altitude AMSL): the truth plus the
+        fix's error (drift and white noise), for GPS_RAW_INT; the estimate when off."""
+        est = self.estimator
+        if est is None:
+            return self.geodetic(row)
+        pos = self.fleet.pos_ned_m[row:row + 1]
+        g = self._geodetic_all(plus_horizontal(pos, est.fix_error_m[row:row + 1]))[0]
         return float(g[0]), float(g[1]), float(g[2])
 
     def ned_of(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:

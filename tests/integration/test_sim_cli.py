@@ -29,7 +29,8 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
         (["fleet", "--count", "2", "--speed", "fast"], "--speed"),
         (["fleet", "--count", "2", "--home", "95,0,0"], "--home"),
         (["fleet", "--count", "2", "--loss", "150"], "--loss"),
-        (["fleet", "--count", "2", "--positions", "/nonexistent.json"], "cannot read"),
+        (["fleet", "--count", "2", "--positions", "/nonexistent.json"],
+         "positions file /nonexistent.json not found"),
         (["fleet", "--count", "2", "--signing-key", "/nonexistent.key"], "signing key"),
         (["fleet", "--count", "60"], "local port"),
         (["fleet"], "--count"),
@@ -43,7 +44,7 @@ def test_bad_arguments_give_one_line_and_status_2(args: list[str], needle: str) 
 
 
 def test_bad_positions_file_contents(tmp_path: Path) -> None:
-    for text, needle in [("{", "not JSON"), ("[[1, 2], [3]]", "entry 1"),
+    for text, needle in [("{", "is not valid JSON (line 1, column 2"), ("[[1, 2], [3]]", "entry 1"),
                          ("[[1, 2]]", "has 1 entries")]:
         path = tmp_path / "p.json"
         path.write_text(text)

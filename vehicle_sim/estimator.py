@@ -109,11 +109,12 @@ class EstimatorNoise:
 #: PX4 SITL with SIH as the linking mission sees it (docs/vehicle-sim.md, "Estimator noise",
 #: says where each number comes from): SIH's GNSS white noise (0.2 m, 0.06-0.077 m/s per fix,
 #: 8 Hz, PX4's sensor_gps_sim), EKF2's lag behind GNSS (2 s, a Kalman filter with EKF2's
-#: default noise settings), and a drift sized to the position wander reported over PX4 SITL
-#: (the white noise alone gives only ~4 cm).
+#: default noise settings), and a drift sized to what the mission shows over PX4 SITL (mate
+#: distances wandering 0.3-2 m, 4 vehicles linking in 122-197 s; the white noise alone gives
+#: only ~4 cm): 0.7 m, 5 s, an estimate error of ~0.6 m per axis, the 0.9 m eph SIH claims.
 PX4_SIH = EstimatorNoise(
     gnss_noise_m=0.2,
-    gnss_drift_m=0.5,
+    gnss_drift_m=0.7,
     gnss_drift_tau_s=5.0,
     gnss_vel_noise_m_s=0.07,
     fix_rate_hz=8.0,

@@ -124,8 +124,8 @@ def test_a_model_without_noise_is_inactive_and_bad_values_are_refused() -> None:
 
 def test_the_px4_sih_preset_predicts_the_documented_wander() -> None:
     """docs/vehicle-sim.md: SIH's white GNSS noise alone gives an estimate wander of ~3.5 cm
-    per axis through the EKF's lag; with the drift, ~0.42 m."""
+    per axis through the EKF's lag; with the drift, ~0.59 m."""
     white = dataclasses.replace(PX4_SIH, gnss_drift_m=0.0)
     assert white.predicted_position_std_m() == pytest.approx(0.035, abs=0.002)
-    assert PX4_SIH.predicted_position_std_m() == pytest.approx(0.42, abs=0.01)
+    assert PX4_SIH.predicted_position_std_m() == pytest.approx(0.59, abs=0.01)
     assert PX4_SIH.predicted_velocity_std_m_s() == pytest.approx(0.0124, abs=0.001)

@@ -61,8 +61,9 @@ def run(ap: Autopilot, handlers: Mapping[int, Handler], cmd: Command) -> None:
     ap.send(cmd.channel, OutMsg(mavlink.MAVLink_command_ack_message, cmd.command, int(result),
                                 0, 0, cmd.src_system, cmd.src_component))
     if ap.requested:
-        ap.outbox.extend(ap.requested)
-        ap.requested = []
+        requested, ap.requested = ap.requested, []
+        for channel, msg in requested:
+            ap.send(channel, msg)
 
 
 # --- arming, modes, termination -----------------------------------------------------------
@@ -145,6 +146,10 @@ def _orbit(ap: Autopilot, cmd: Command) -> Result:
     return ap.personality.orbit(ap, cmd)
 
 
+def _inject_failure(ap: Autopilot, cmd: Command) -> Result:
+    return ap.personality.inject_failure(ap, cmd)
+
+
 # --- message intervals and requests -------------------------------------------------------
 def _set_message_interval(ap: Autopilot, cmd: Command) -> Result:
     msg_id, interval_us = cmd.params[0], cmd.params[1]
@@ -217,6 +222,7 @@ HANDLERS: Mapping[int, Handler] = {
     mavlink.MAV_CMD_MISSION_START: _mission_start,
     mavlink.MAV_CMD_DO_REPOSITION: _reposition,
     mavlink.MAV_CMD_DO_ORBIT: _orbit,
+    mavlink.MAV_CMD_INJECT_FAILURE: _inject_failure,
     MAV_CMD_LATCH: _latch,
 }
 

@@ -37,6 +37,7 @@ from vehicle_sim.autopilot.controller import (
     PositionController,
     VehicleState,
 )
+from vehicle_sim.autopilot.failures import Failures, motors_stopped, restores_link
 from vehicle_sim.autopilot.geofence import Fence
 from vehicle_sim.autopilot.mission import MissionProtocol
 from vehicle_sim.autopilot.mission_flight import MissionNavigator
@@ -66,6 +67,8 @@ AIRBORNE_ALT_M = 0.3
 #: How long (s) on the ground, armed and not climbing, before a touchdown is detected.
 LAND_DETECT_S = 0.5
 BATTERY_DRAIN_PCT_S = 0.02  # while armed: 100 % lasts 83 minutes
+#: STATUSTEXT.text's length; longer texts go in chunks.
+STATUSTEXT_CHUNK = 50
 
 
 class WorldAccess(Protocol):
@@ -141,7 +144,9 @@ class Autopilot:
         self.setpoint_rejects = 0
         self.last_setpoint_s = -math.inf
         self.battery_pct = 100.0
+        self.failures = Failures()  # injected failures (failures.py) and their failsafe state
         self.latch_leader = self.sysid
+        self._statustext_id = 0  # the id of the last chunked STATUSTEXT
         self.comm_errors = 0  # set by the I/O adapter: datagrams/frames dropped on receive
         self.t_s = 0.0
         self.state = VehicleState(list(self.boot), [0.0, 0.0, 0.0], [0.0] * 3, [0.0] * 3, True)
@@ -175,6 +180,9 @@ class Autopilot:
     def handle(self, msg: Any, channel: int, t_s: float) -> None:
         """Process one message received on a channel."""
         self.t_s = t_s
+        if self.failures.link_off and not restores_link(self, msg):
+            self.failures.link_dropped += 1  # the MAVLink signal is failed: nothing is read
+            return
         handler = messages.HANDLERS.get(msg.get_type())
         if handler is not None:
             handler(self, msg, channel)
@@ -316,6 +324,8 @@ class Autopilot:
         self._last_step_s = t_s
         self.t_s = t_s
         self.state = state
+        if self.failures.link_cut_pending:  # after the COMMAND_ACK that cut it went out
+            self.failures.link_off, self.failures.link_cut_pending = True, False
         self._update_landed(t_s, state)
         self.personality.failsafes(self, t_s)
         if self.armed:
@@ -328,6 +338,8 @@ class Autopilot:
                                         self.setpoint, self.boot, self.home_ned_m)
             if event is not None:
                 self._on_nav_event(event)
+            if motors_stopped(self):  # a quadrotor short of a motor: no thrust, no torque
+                self.controller.control.motors_on = False
             self.battery_pct = max(self.battery_pct - BATTERY_DRAIN_PCT_S * dt, 0.0)
         else:
             self.controller.motors_off(state)
@@ -348,7 +360,7 @@ class Autopilot:
                 self.took_off_since_arming = True
                 self.ground_since_s = None
             return
-        if s.on_ground and not self.controller.climb_asked(s):
+        if s.on_ground and (not self.controller.climb_asked(s) or not self.control.motors_on):
             if self.ground_since_s is None:
                 self.ground_since_s = t_s
             elif t_s - self.ground_since_s >= LAND_DETECT_S:
@@ -370,12 +382,26 @@ class Autopilot:
     # Outputs
     # ==========================================================================================
     def send(self, channel: int, msg: OutMsg) -> None:
+        if self.failures.link_off:  # the MAVLink signal is failed: nothing leaves
+            self.failures.link_dropped += 1
+            return
         self.outbox.append((channel, msg))
 
     def statustext(self, severity: int, text: str) -> None:
-        """A STATUSTEXT on every channel (at most 50 characters, as MAVLink allows)."""
-        raw = text.encode("ascii", "replace")[:50]
-        self.send(ALL_CHANNELS, OutMsg(mavlink.MAVLink_statustext_message, severity, raw, 0, 0))
+        """A STATUSTEXT on every channel; a text longer than MAVLink's 50 characters goes in
+        chunks of one id (chunk_seq 0, 1, ...; the last one shorter), as PX4 sends it."""
+        raw = text.encode("ascii", "replace")
+        if len(raw) <= STATUSTEXT_CHUNK:
+            self.send(ALL_CHANNELS, OutMsg(mavlink.MAVLink_statustext_message, severity, raw,
+                                           0, 0))
+            return
+        self._statustext_id = self._statustext_id % 0xFFFF + 1
+        chunks = [raw[i:i + STATUSTEXT_CHUNK] for i in range(0, len(raw), STATUSTEXT_CHUNK)]
+        if len(chunks[-1]) == STATUSTEXT_CHUNK:
+            chunks.append(b"")  # the end of a text is a chunk with its terminator
+        for seq, chunk in enumerate(chunks):
+            self.send(ALL_CHANNELS, OutMsg(mavlink.MAVLink_statustext_message, severity, chunk,
+                                           self._statustext_id, seq))
 
     def emit_now(self, msg_id: int) -> None:
         """A telemetry message at once, on every channel (a change the GCS must see)."""

@@ -37,7 +37,9 @@ def _for_me(ap: Autopilot, target_system: int, target_component: int) -> bool:
 
 
 def _heartbeat(ap: Autopilot, msg: Any, channel: int) -> None:
-    pass  # a ground station's presence; no data-link-loss failsafe is simulated
+    """A ground station's presence (PX4's data-link-loss failsafe watches it)."""
+    if msg.type == mavlink.MAV_TYPE_GCS:
+        ap.failures.gcs_heartbeat_s = ap.t_s
 
 
 # --- commands and modes -------------------------------------------------------------------

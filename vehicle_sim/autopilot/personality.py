@@ -209,3 +209,9 @@ class Personality(ABC):
     def orbit(self, ap: Autopilot, cmd: Command) -> Result:
         """MAV_CMD_DO_ORBIT (orbit.py); by default not supported (ArduCopter has none)."""
         return Result.UNSUPPORTED
+
+    # --- failures --------------------------------------------------------------------------
+    def inject_failure(self, ap: Autopilot, cmd: Command) -> Result:
+        """MAV_CMD_INJECT_FAILURE (failures.py); by default not supported (ArduCopter's
+        faults are SIM_* parameters)."""
+        return Result.UNSUPPORTED

@@ -21,7 +21,9 @@ NAV_MC_ALT_RAD; on the ground the vehicle first climbs to the item's altitude (a
 MIS_TAKEOFF_ALT); a NAV_RETURN_TO_LAUNCH item switches to Return; MAV_CMD_MISSION_START
 switches to Mission and arms. MAV_CMD_DO_ORBIT switches to Orbit (orbit.py). Geofence:
 leaving the fence (an inclusion area, or into an
-exclusion area) while flying triggers GF_ACTION (default Hold).
+exclusion area) while flying triggers GF_ACTION (default Hold). MAV_CMD_INJECT_FAILURE
+(failures.py, with SYS_FAILURE_EN) and the failsafes it exercises (px4_failsafe.py): GPS loss,
+battery, GCS link loss (NAV_DLL_ACT).
 """
 
 from __future__ import annotations
@@ -34,9 +36,11 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.modes import AutopilotKind, PX4Mode, px4_main_sub
+from vehicle_sim.autopilot import px4_failsafe
 from vehicle_sim.autopilot.attitude import px4_attitude
 from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
+from vehicle_sim.autopilot.failures import px4_inject
 from vehicle_sim.autopilot.mission import MissionRules
 from vehicle_sim.autopilot.mission_items import GLOBAL_FRAMES, MissionType, check_item
 from vehicle_sim.autopilot.navigation import (
@@ -197,7 +201,9 @@ class PX4(Personality):
             ParamSpec("COM_RC_IN_MODE", INT32, RC_NOT_NEEDED, 0, 4,
                       "Manual control input: 4 = none needed (SITL here has no RC)"),
             ParamSpec("NAV_RCL_ACT", INT32, 0, 0, 6, "RC loss action (stored only)"),
-            ParamSpec("NAV_DLL_ACT", INT32, 0, 0, 6, "Data link loss action (stored only)"),
+            ParamSpec("NAV_DLL_ACT", INT32, 0, 0, 6,
+                      "GCS link loss action: 0 none, 1 Hold, 2 Return, 3 Land, 5 Terminate, "
+                      "6 Disarm"),
             ParamSpec("COM_RCL_EXCEPT", INT32, 4, 0, 7, "RC loss exceptions (stored only)"),
             ParamSpec("MPC_XY_VEL_MAX", REAL32, 12.0, 0.0, 20.0, "Horizontal speed limit (m/s)"),
             ParamSpec("MPC_XY_CRUISE", REAL32, 5.0, 0.0, 20.0, "Horizontal speed in auto modes"),
@@ -218,6 +224,7 @@ class PX4(Personality):
             ParamSpec("GF_ACTION", INT32, GeofenceAction.HOLD, 0, 5,
                       "Geofence breach: 0 none, 1 warning, 2 Hold, 3 Return, 4 Terminate, "
                       "5 Land"),
+            *px4_failsafe.param_specs(),
             *model_specs(),
         ]
 
@@ -263,9 +270,12 @@ class PX4(Personality):
             return "Switching to Offboard is currently not possible"
         if mode is PX4Mode.MISSION and not ap.mission.lists[MissionType.MISSION]:
             return "Switching to Mission is currently not possible"
-        return None
+        return px4_failsafe.mode_refusal(ap, mode)
 
     def arm_refusal(self, ap: Autopilot) -> str | None:
+        failure = px4_failsafe.arm_refusal(ap)
+        if failure is not None:
+            return failure
         if int(ap.params.get("COM_RC_IN_MODE")) != RC_NOT_NEEDED:
             return "Preflight Fail: No manual control input"
         if ap.mode is PX4Mode.OFFBOARD and not offboard_signal_ok(ap):
@@ -395,8 +405,13 @@ class PX4(Personality):
         return px4_attitude(msg, ap.t_s)
 
     # --- failsafes -------------------------------------------------------------------------
+    def inject_failure(self, ap: Autopilot, cmd: Command) -> Result:
+        return px4_inject(ap, cmd)
+
     def failsafes(self, ap: Autopilot, t_s: float) -> None:
-        """Offboard loss: no setpoint for COM_OF_LOSS_T in Offboard."""
+        """Position, battery and GCS link (px4_failsafe.py), then offboard loss: no setpoint
+        for COM_OF_LOSS_T in Offboard."""
+        px4_failsafe.check(ap)
         if ap.mode is not PX4Mode.OFFBOARD:
             return
         if t_s - ap.last_setpoint_s <= ap.params.get("COM_OF_LOSS_T"):

@@ -61,7 +61,7 @@ def stream(ap: Autopilot, t_s: float) -> None:
             m = cache.get(mid)
             if m is None:
                 m = cache[mid] = build(ap, mid)
-            ap.outbox.append((channel, m))
+            ap.send(channel, m)
 
 
 def build(ap: Autopilot, mid: int) -> OutMsg:
@@ -108,9 +108,11 @@ def _heartbeat(ap: Autopilot) -> OutMsg:
 
 def _sys_status(ap: Autopilot) -> OutMsg:
     health = SENSORS | (PREARM if ap.prearm_failure() is None else 0)
+    if ap.failures.gps_off:
+        health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
     volts = _battery_voltage_v(ap)
     return OutMsg(M.MAVLink_sys_status_message, SENSORS | PREARM, SENSORS | PREARM,
-                  health, 200, round(volts * 1000), -1, round(ap.battery_pct), 0,
+                  health, 200, round(volts * 1000), -1, round(_battery_pct(ap)), 0,
                   min(ap.comm_errors, UINT16_MAX), 0, 0, 0, 0, 0, 0, 0)
 
 
@@ -129,17 +131,22 @@ def _latch_report(ap: Autopilot) -> OutMsg:
                   LATCH_REPORT_NAME.encode("ascii"), ap.latch_leader)
 
 
+def _battery_pct(ap: Autopilot) -> float:
+    return ap.failures.reported_pct(ap.battery_pct)
+
+
 def _battery_voltage_v(ap: Autopilot) -> float:
-    return BATTERY_CELLS * (3.5 + (BATTERY_FULL_CELL_V - 3.5) * ap.battery_pct / 100.0)
+    return BATTERY_CELLS * (3.5 + (BATTERY_FULL_CELL_V - 3.5) * _battery_pct(ap) / 100.0)
 
 
 def _battery_status(ap: Autopilot) -> OutMsg:
     cell_mv = round(_battery_voltage_v(ap) / BATTERY_CELLS * 1000)
     cells = [cell_mv] * BATTERY_CELLS + [UINT16_MAX] * (10 - BATTERY_CELLS)
+    # PX4's battery warning (none, low, critical, emergency) is MAV_BATTERY_CHARGE_STATE - 1
+    charge_state = M.MAV_BATTERY_CHARGE_STATE_OK + min(ap.failures.battery_warning, 3)
     return OutMsg(M.MAVLink_battery_status_message, 0, M.MAV_BATTERY_FUNCTION_ALL,
                   M.MAV_BATTERY_TYPE_LIPO, 2500, cells, -1, -1, -1,
-                  round(ap.battery_pct), 0, M.MAV_BATTERY_CHARGE_STATE_OK,
-                  [0, 0, 0, 0], 0, 0)
+                  round(_battery_pct(ap)), 0, charge_state, [0, 0, 0, 0], 0, 0)
 
 
 def autopilot_version(ap: Autopilot) -> OutMsg:
@@ -167,6 +174,10 @@ def _local_position_ned(ap: Autopilot) -> OutMsg:
 
 
 def _gps_raw_int(ap: Autopilot) -> OutMsg:
+    if ap.failures.gps_off:  # an injected GPS failure: no receiver data, no fix
+        return OutMsg(M.MAVLink_gps_raw_int_message, int(ap.t_s * 1e6), M.GPS_FIX_TYPE_NO_GPS,
+                      0, 0, 0, UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX, 0, 0, 0, 0, 0,
+                      0, 0)
     lat, lon, alt = ap.world.geodetic(ap.row)
     v = ap.state.vel_ned_m_s
     ground_speed = math.hypot(v[0], v[1])

@@ -135,7 +135,7 @@ def test_gps_off_in_flight_descends_after_the_dead_reckoning_time() -> None:
     assert g.autopilot(1).mode is PX4Mode.LAND  # Descend, which PX4 reports as Land
     assert "Failsafe activated: Autopilot disengaged, switching to Descend" in texts(g)
     assert g.set_mode_px4(1, 4, 3) == DENIED  # Hold needs a position
-    assert "Switching to Hold is currently not available" in texts(g)
+    assert "Switching to Hold is currently not possible" in texts(g)
     g.run(20.0)
     assert not g.autopilot(1).armed  # landed and disarmed
 
@@ -290,6 +290,9 @@ def test_a_long_statustext_goes_in_chunks_of_one_id() -> None:
     g.command(1, INJECT, GPS, OFF, 0)
     assert g.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == DENIED
     chunks = [m for m in g.of_type("STATUSTEXT", 1) if m.id]
-    assert [m.chunk_seq for m in chunks] == [0, 1]
-    assert len({m.id for m in chunks}) == 1
-    assert texts(g)[-1] == "Arming denied: Resolve system health failures first"
+    ids = sorted({m.id for m in chunks})
+    assert len(ids) == 2  # two long texts, an id each, two chunks each
+    for i in ids:
+        assert [m.chunk_seq for m in chunks if m.id == i] == [0, 1]
+    assert texts(g)[-2:] == ["Navigation error: No valid global position estimate",
+                             "Arming denied: Resolve system health failures first"]

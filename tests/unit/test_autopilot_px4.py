@@ -372,3 +372,47 @@ def test_model_parameters_are_shared_by_the_world() -> None:
                                                 mavlink.MAV_PARAM_TYPE_REAL32))
     assert g.world.fleet.params.u_max_m_s2 == 3.0
     assert g.autopilot(2).params.get("LNK_U_MAX") == 3.0
+
+
+# --- what PX4 says (v1.15's texts) ------------------------------------------------------------
+def test_takeoff_without_altitude_says_it_uses_the_default() -> None:
+    g = make()
+    airborne(g)
+    assert "Using default takeoff altitude: 2.5 m" in g.statustexts(1)
+
+
+def test_takeoff_altitude_is_a_default_not_a_minimum() -> None:
+    """PX4 >= 1.14: a param7 above the vehicle but below MIS_TAKEOFF_ALT is flown to."""
+    g = make()
+    g.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    home_alt = g.autopilot(1).home_geodetic[2]
+    g.command(1, mavlink.MAV_CMD_NAV_TAKEOFF, math.nan, 0, 0, math.nan, math.nan, math.nan,
+              home_alt + 1.5)
+    g.run(6.0)
+    assert g.latest[(1, "LOCAL_POSITION_NED")].z == pytest.approx(-1.5, abs=0.1)
+    assert not any("takeoff altitude" in t for t in g.statustexts(1))
+
+
+def test_takeoff_below_the_vehicle_is_already_higher_and_does_not_climb() -> None:
+    g = make()
+    g.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    home_alt = g.autopilot(1).home_geodetic[2]
+    assert g.command(1, mavlink.MAV_CMD_NAV_TAKEOFF, math.nan, 0, 0, math.nan, math.nan,
+                     math.nan, home_alt - 5.0) == ACCEPTED
+    g.run(3.0)
+    assert "Already higher than takeoff altitude" in g.statustexts(1)
+    assert g.autopilot(1).landed
+
+
+def test_refused_arming_says_the_check_then_the_summary() -> None:
+    g = make()
+    assert g.set_mode_px4(1, AUTO, mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LAND) == ACCEPTED
+    assert g.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == DENIED
+    texts = g.statustexts(1)  # (the summary's 51 characters come in two chunks)
+    assert texts[-3:] == ["Mode not suitable for arming",
+                          "Arming denied: Resolve system health failures firs", "t"]
+    g.setpoint(1, VEL_YAW)
+    assert g.set_mode_px4(1, OFFBOARD) == ACCEPTED
+    g.run(0.6)  # the stream stopped: too old for arming, not yet lost (COM_OF_LOSS_T)
+    assert g.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == DENIED
+    assert "No offboard signal" in g.statustexts(1)

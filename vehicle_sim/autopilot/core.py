@@ -200,7 +200,8 @@ class Autopilot:
         # Forcing skips the pre-arm checks, never a flight termination (it lasts until reboot).
         reason = self.prearm_failure() if not force or self.terminated else None
         if reason is not None:
-            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, reason)
+            for line in reason.splitlines():  # e.g. a check's text, then the summary
+                self.statustext(mavlink.MAV_SEVERITY_CRITICAL, line)
             return self.personality.refused
         self.armed = True
         self.took_off_since_arming = False
@@ -214,7 +215,8 @@ class Autopilot:
         return Result.ACCEPTED
 
     def prearm_failure(self) -> str | None:
-        """Why the vehicle refuses to arm now, or None (also the SYS_STATUS pre-arm bit)."""
+        """Why the vehicle refuses to arm now (its STATUSTEXT lines), or None (also the
+        SYS_STATUS pre-arm bit)."""
         if self.terminated:
             return self.personality.text_terminated
         return self.personality.arm_refusal(self)

@@ -3,8 +3,8 @@
 Modes are PX4's (main, sub) pairs; it boots in Hold. Without manual control input (SITL here
 has no RC, COM_RC_IN_MODE = 4) the stick modes are refused, and Mission without a mission;
 it arms in Hold, Takeoff, Ready, Mission and Offboard (with a setpoint stream).
-NAV_TAKEOFF switches to Takeoff at any time (param7 is AMSL; NaN or not above home:
-MIS_TAKEOFF_ALT above home); a takeoff ends in Hold.
+NAV_TAKEOFF switches to Takeoff at any time (param7 is AMSL; NaN: MIS_TAKEOFF_ALT above the
+vehicle; below it: no climb, takeoff.py); a takeoff ends in Hold.
 
 Offboard: setpoints may stream in any mode; Offboard is entered (and armed in) only while they
 stream (the last one at most min(COM_OF_LOSS_T, 0.5 s) old: PX4's check within COM_OF_LOSS_T
@@ -74,6 +74,7 @@ from vehicle_sim.autopilot.setpoint import (
     rotate,
     yaw_fields,
 )
+from vehicle_sim.autopilot.takeoff import px4_takeoff_down_m
 
 if TYPE_CHECKING:
     from vehicle_sim.autopilot.core import Autopilot
@@ -257,7 +258,7 @@ class PX4(Personality):
             ap.statustext(mavlink.MAV_SEVERITY_CRITICAL, refusal)
             return Result.DENIED
         if mode is PX4Mode.TAKEOFF:
-            ap.controller.takeoff_down_m = ap.home_ned_m[2] - ap.params.get("MIS_TAKEOFF_ALT")
+            ap.controller.takeoff_down_m = px4_takeoff_down_m(ap, math.nan)
         ap.set_mode(mode)
         if mode is PX4Mode.ORBIT:
             ap.controller.orbit = default_orbit(ap)
@@ -279,17 +280,13 @@ class PX4(Personality):
         if int(ap.params.get("COM_RC_IN_MODE")) != RC_NOT_NEEDED:
             return "Preflight Fail: No manual control input"
         if ap.mode is PX4Mode.OFFBOARD and not offboard_signal_ok(ap):
-            return "Arming denied: offboard control signal lost"
+            return px4_failsafe.health_refusal("No offboard signal")
         if ap.mode not in ARMABLE:
-            return "Arming denied: not possible in this flight mode"
+            return px4_failsafe.health_refusal("Mode not suitable for arming")
         return None
 
     def takeoff(self, ap: Autopilot, cmd: Command) -> Result:
-        p7 = cmd.params[6]
-        rel = p7 - ap.home_geodetic[2] if math.isfinite(p7) else math.nan
-        if not (math.isfinite(rel) and rel > 0.0):
-            rel = ap.params.get("MIS_TAKEOFF_ALT")
-        ap.controller.takeoff_down_m = ap.home_ned_m[2] - rel
+        ap.controller.takeoff_down_m = px4_takeoff_down_m(ap, cmd.params[6])
         ap.set_mode(PX4Mode.TAKEOFF)
         return Result.ACCEPTED
 

@@ -7,6 +7,7 @@ As PX4 v1.15's commander and failsafe framework (src/modules/commander/failsafe)
   which PX4 reports as AUTO / LAND. link-sim flies it as Land (holding where it is: the
   simulated estimate does not drift). Offboard with an attitude target needs no position and
   goes on. Modes that need a position are refused meanwhile.
+- Arming: a failed check's text, then "Arming denied: Resolve system health failures first".
 - Battery: the warning (BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR of the state of charge)
   only worsens while armed; each new level while armed triggers COM_LOW_BAT_ACT (0 warning,
   1 Return, 2 Land, 3 Return at critical and Land at emergency), not for the level the
@@ -86,16 +87,21 @@ def battery_level(ap: Autopilot) -> int:
     return LOW if soc < p("BAT_LOW_THR") else NONE
 
 
+def health_refusal(check: str) -> str:
+    """A refused arming as PX4 says it: the failed check, then the commander's summary."""
+    return f"{check}\n{HEALTH_FAILURES}"
+
+
 def arm_refusal(ap: Autopilot) -> str | None:
-    """The STATUSTEXT of a refused arming: an emergency or critical battery first, as PX4's
-    battery check prints it; without GPS the commander's summary."""
+    """The STATUSTEXTs of an arming these failures refuse: an emergency or critical battery
+    (as PX4's battery check prints it), a GPS that is off."""
     level = max(battery_level(ap), ap.failures.battery_warning if ap.armed else NONE)
     if level >= EMERGENCY:
-        return "Emergency battery level"
+        return health_refusal("Emergency battery level")
     if level >= CRITICAL:
-        return "Critical battery"
+        return health_refusal("Critical battery")
     if ap.failures.gps_off:
-        return HEALTH_FAILURES
+        return health_refusal("Navigation error: No valid global position estimate")
     return None
 
 
@@ -103,7 +109,7 @@ def mode_refusal(ap: Autopilot, mode: Mode) -> str | None:
     """A mode that needs a position while there is none (Commander::printRejectMode)."""
     name = NEEDS_POSITION.get(mode)
     if name is not None and position_lost(ap):
-        return f"Switching to {name} is currently not available"
+        return f"Switching to {name} is currently not possible"
     return None
 
 

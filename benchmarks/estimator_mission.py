@@ -2,7 +2,7 @@
 how long it takes to link, phase by phase, as `link-gcs run` against a `link-sim fleet`, the
 way link-demo runs them (real processes, loopback UDP).
 
-    .venv/bin/python benchmarks/bench_estimator_mission.py [--counts 4 8] [--seeds 1 2 3]
+    .venv/bin/python benchmarks/estimator_mission.py [--counts 4 8] [--seeds 1 2 3]
         [--noise off px4-sih] [--no-latch] [--speed 10] [--out DIR] [--code DIR]
         [-- extra link-sim args]
 
@@ -12,8 +12,8 @@ latch (the default), a pair whose latch does not engage within 15 s is flown as 
 link (docs/ground-station.md); `--no-latch` makes every vehicle a stock PX4 (virtual links
 only), as over PX4 SITL. `--code DIR` runs the packages found in DIR (e.g. a `git archive
 HEAD gcs vehicle_sim linkwire` unpacked there): one code version while others edit the tree.
-Not part of `make bench` (benchmarks/run_all.py would run it: pass
-names to run_all.py to leave it out); 4 vehicles take ~20 s wall at --speed 10.
+Not a `bench_*` file, so `make bench` (benchmarks/run_all.py) leaves it
+out: the default campaign (4 vehicles, 3 seeds, off and px4-sih) takes ~3 min of wall time.
 """
 
 from __future__ import annotations

@@ -34,11 +34,15 @@ PERCENT = RangedFloat(0.0, 100.0, "%")
 K_GAIN = RangedFloat(0.0, 100.0, lo_open=True, name="K")
 DELTA_M = RangedFloat(0.001, 10.0, "m", name="delta")
 MAX_SPEED_M_S = RangedFloat(0.1, 50.0, "m/s")
+APPROACH_FLOOR_M_S = RangedFloat(0.01, 5.0, "m/s")
+POSITION_SIGMA_M = RangedFloat(0.001, 100.0, "m")
+PROXIMITY_SIGMAS = RangedFloat(0.1, 10.0)
 
 
 def _add_guidance_options(
     p: argparse.ArgumentParser, max_speed_default: float | None = None
-) -> None:
+) -> argparse._ArgumentGroup:
+    """The guidance options; returns the group of the estimate options (for --link-on)."""
     d = GuidanceParams()
     g = p.add_argument_group("guidance (paper Table 1 defaults)")
     for flag, name, what in (("--wa", "Wa", "attraction weight W_a"),
@@ -55,6 +59,20 @@ def _add_guidance_options(
                    help=range_help("clamp the commanded horizontal speed", MAX_SPEED_M_S,
                                    "off, as in the paper" if max_speed_default is None
                                    else f"{max_speed_default:g} m/s"))
+    e = p.add_argument_group("linking on estimated positions (docs/estimators.md; off by "
+                             "default: the paper's law)")
+    e.add_argument("--approach-floor-m-s", type=APPROACH_FLOOR_M_S, default=None,
+                   help=range_help("command at least this speed to an agent farther than delta "
+                                   "from its mate", APPROACH_FLOOR_M_S, "off"))
+    e.add_argument("--delta-from-noise", type=POSITION_SIGMA_M, default=None, metavar="SIGMA_M",
+                   help=range_help("each vehicle's position-estimate error, 1-sigma per axis: "
+                                   "a pair is declared close at max(delta, "
+                                   "--proximity-sigmas x sqrt(2) x SIGMA_M)", POSITION_SIGMA_M,
+                                   "off"))
+    e.add_argument("--proximity-sigmas", type=PROXIMITY_SIGMAS, default=None,
+                   help=range_help("sigmas of the pair's relative error for --delta-from-noise",
+                                   PROXIMITY_SIGMAS, 2))
+    return e
 
 
 def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
@@ -125,15 +143,25 @@ def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
                    help=f"the broker password: the file's first line (instead of {ENV_PASSWORD})")
     m.add_argument("--mqtt-ca", type=Path, default=None, metavar="FILE",
                    help="CA certificate (PEM) that signed the broker's, for mqtts://")
-    _add_guidance_options(p, max_speed_default=5.0)
+    e = _add_guidance_options(p, max_speed_default=5.0)
+    e.add_argument("--link-on", choices=["distance", "latch"], default="distance",
+                   help="what declares a pair linked: distance (default, the paper: within "
+                   "delta) or latch (within delta, or --delta-from-noise's distance, the "
+                   "pair's latch is armed; the pair links when the latch reports its capture, "
+                   "made on the true distance; vehicles without a latch link by distance)")
 
 
 def guidance_from(args: argparse.Namespace) -> GuidanceParams:
     """The guidance parameters of the options; a bad combination is a UserError."""
+    if args.proximity_sigmas is not None and args.delta_from_noise is None:
+        raise UserError("--proximity-sigmas needs --delta-from-noise SIGMA_M")
     try:
         return GuidanceParams(
             Wa=args.wa, Wr=args.wr, Wf=args.wf, K=args.k_gain, delta=args.delta_m,
             speed_limit_m_s=args.max_speed_m_s,
+            approach_floor_m_s=args.approach_floor_m_s, position_sigma_m=args.delta_from_noise,
+            proximity_sigmas=2.0 if args.proximity_sigmas is None else args.proximity_sigmas,
+            link_on=getattr(args, "link_on", "distance"),
         )
     except ValueError as exc:
         raise UserError(str(exc)) from None

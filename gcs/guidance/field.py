@@ -133,8 +133,17 @@ def potential_gradient(
 def velocity_command(
     positions: FloatArray, mates: NDArray[np.intp], params: GuidanceParams
 ) -> FloatArray:
-    """v_cmd = -K grad V (eq. 14), shape (n, 2), in m/s; clamped if speed_limit_m_s is set."""
+    """v_cmd = -K grad V (eq. 14), shape (n, 2), in m/s; raised to approach_floor_m_s for an
+    agent farther than delta from its mate if that is set, clamped if speed_limit_m_s is set."""
     v: FloatArray = -params.K * potential_gradient(positions, mates, params)
+    floor = params.approach_floor_m_s
+    if floor is not None and v.shape[0]:
+        r, m = _check(positions, mates)
+        offset = _mate_offsets(r, m)
+        far = (m >= 0) & (np.hypot(offset[:, 0], offset[:, 1]) > params.delta)
+        speed = np.linalg.norm(v, axis=1)
+        raise_to = far & (speed < floor) & (speed > 0)
+        v[raise_to] *= (floor / speed[raise_to])[:, None]
     limit = params.speed_limit_m_s
     if limit is not None:
         speed = np.linalg.norm(v, axis=1)

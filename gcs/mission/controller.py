@@ -81,7 +81,14 @@ class LinkingController:
         if phase_timeout_s <= 0:
             raise ValueError(f"phase timeout must be positive, got {phase_timeout_s}")
         self.params = params
-        self.plan = LinkingPlan(vehicle_ids, params.delta)
+        #: params.link_on: "distance" (the paper): a pair links within
+        #: params.link_distance_m (delta unless position_sigma_m is set). "latch": a pair
+        #: within that distance gets its latch request, and links only when the backend
+        #: reports the latch engaged (`latch_engaged`), which a physical latch does on the
+        #: true distance; a pair whose latch will not engage (`latch_settled` first: no
+        #: latch, a refusal) links by distance.
+        self.link_on = params.link_on
+        self.plan = LinkingPlan(vehicle_ids, params.link_distance_m)
         self.phase_timeout_s = float(phase_timeout_s)
         self.collision_radius_m = float(collision_radius_m)
         self.state = MissionState.READY
@@ -105,6 +112,10 @@ class LinkingController:
         #: two in, so that the latch can engage before the pair is flown as one agent.
         self.await_latches = False
         self._awaiting_latch: set[frozenset[Ensemble]] = set()
+        #: link_on "latch": pairs whose latch was requested, engaged, or will not engage.
+        self._latch_requested: set[frozenset[Ensemble]] = set()
+        self._latch_engaged: set[frozenset[Ensemble]] = set()
+        self._latch_absent: set[frozenset[Ensemble]] = set()
 
     @property
     def vehicle_ids(self) -> tuple[int, ...]:
@@ -154,7 +165,41 @@ class LinkingController:
     def latch_settled(self, a: Ensemble, b: Ensemble) -> None:
         """The backend's latch between these two agents engaged, or will not (no latch, a
         refusal, a timeout): their phase may complete."""
-        self._awaiting_latch.discard(frozenset((tuple(a), tuple(b))))
+        key = frozenset((tuple(a), tuple(b)))
+        self._awaiting_latch.discard(key)
+        if key not in self._latch_engaged:
+            self._latch_absent.add(key)  # link_on "latch": this pair links by distance
+
+    def latch_engaged(self, a: Ensemble, b: Ensemble) -> None:
+        """The backend's latch between these two agents engaged (a physical capture, on the
+        true distance): with link_on "latch" the pair links at the next tick."""
+        key = frozenset((tuple(a), tuple(b)))
+        self._latch_engaged.add(key)
+        self._latch_absent.discard(key)
+
+    def _link_on_latch(self, t_s: float, phase: Phase, distances: FloatArray,
+                       out: TickOutput) -> None:
+        """link_on "latch": request the latch of a pair within the link distance; link a pair
+        whose latch engaged, or, without a latch, one within the link distance."""
+        plan = self.plan
+        for k, pair in enumerate(phase.pairs):
+            if pair in plan.linked:
+                continue
+            a, b = phase.agents[pair[0]], phase.agents[pair[1]]
+            key, d = frozenset((a, b)), float(distances[k])
+            by = None
+            if key in self._latch_engaged:
+                by = "latch"
+            elif d <= plan.delta_m:
+                if key in self._latch_absent:
+                    by = "distance"
+                elif key not in self._latch_requested:
+                    self._latch_requested.add(key)
+                    out.latch_requests.append((a, b))
+            if by is not None:
+                plan.mark_linked(pair)
+                out.events.append(PairLinked(t_s, phase=phase.index, pair=[list(a), list(b)],
+                                             distance_m=d, by=by))
 
     def _latch_pending(self) -> bool:
         """Whether a pair of the current phase still waits for its latch."""
@@ -196,7 +241,9 @@ class LinkingController:
         while plan.phase is not None:
             phase = plan.phase
             distances = plan.pair_distances(agent_pos)
-            for pair in plan.update(agent_pos):
+            if self.link_on == "latch":
+                self._link_on_latch(t_s, phase, distances, out)
+            for pair in (plan.update(agent_pos) if self.link_on == "distance" else ()):
                 a, b = phase.agents[pair[0]], phase.agents[pair[1]]
                 out.latch_requests.append((a, b))
                 if self.await_latches:

@@ -151,11 +151,15 @@ class LatchCoordinator:
                 self.counts["physical"] += 1
                 self.record(LatchEngaged(self._now(), pair=[list(pair[0]), list(pair[1])],
                                          vehicles=[ta.vehicle_id, tb.vehicle_id]))
+                self.controller.latch_engaged(*pair)
                 self._settle(pair)
 
     def expire(self, now: float) -> None:
         """A latch armed LATCH_ENGAGE_TIMEOUT_S ago and still open: give up waiting (the
-        pair stays `unengaged`, and the verdict says so)."""
+        pair stays `unengaged`, and the verdict says so). With link_on "latch" nobody gives
+        up: the pair links on its capture or the phase times out."""
+        if self.controller.link_on == "latch":
+            return
         for pair, since in list(self.armed_at_s.items()):
             if pair in self.engaged or pair in self.given_up:
                 continue

@@ -289,6 +289,12 @@ class Gcs:
         self.send(sysid, mavlink.MAVLink_set_position_target_local_ned_message(
             0, sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, type_mask, *pos, *vel, 0, 0, 0, yaw, 0))
 
+    def request_streams(self, sysid: int, rate_hz: int, stream_id: int = 0) -> None:
+        """The legacy REQUEST_DATA_STREAM (stream_id 0: all of them), as MAVProxy asks an
+        ArduPilot vehicle, which streams nothing but HEARTBEAT until asked."""
+        self.send(sysid, mavlink.MAVLink_request_data_stream_message(sysid, 1, stream_id,
+                                                                     rate_hz, 1))
+
     def set_mode_px4(self, sysid: int, main: int, sub: int = 0) -> int | None:
         return self.command(sysid, mavlink.MAV_CMD_DO_SET_MODE,
                             mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)

@@ -1,7 +1,11 @@
-"""The ArduCopter personality over real UDP: GUIDED, arm, NAV_TAKEOFF (relative altitude),
-velocity with mask 3527, GUID_TIMEOUT stop, LAND and disarm."""
+"""The ArduCopter personality over real UDP: HEARTBEAT only until asked for streams, the EKF
+ready some simulated seconds after boot (fix 6, 10 satellites, the pre-arm bit), then GUIDED,
+arm, NAV_TAKEOFF (relative altitude), velocity with mask 3527, GUID_TIMEOUT stop, LAND and
+disarm."""
 
 from __future__ import annotations
+
+import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -17,6 +21,16 @@ def test_ardupilot_guided_flow() -> None:
         assert "ArduCopter" in sim.ready_line
         hb = g.wait_msg(1, "HEARTBEAT")
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        deadline = time.monotonic() + 0.5  # 5 s simulated: HEARTBEAT only (and the LATCH)
+        while time.monotonic() < deadline:
+            g.pump()
+        assert {kind for _s, kind in g.latest} <= {"HEARTBEAT", "NAMED_VALUE_INT", "STATUSTEXT"}
+        g.request_streams(1, 10)
+        gps = g.wait_msg(1, "GPS_RAW_INT", lambda m: m.fix_type == 6, 10)
+        assert gps.satellites_visible == 10
+        g.wait_msg(1, "SYS_STATUS", lambda m: m.onboard_control_sensors_health
+                   & mavlink.MAV_SYS_STATUS_PREARM_CHECK, 10)
+        assert any(t == "EKF3 IMU0 is using GPS" for _s, t in g.statustexts)
         assert g.command(1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5) == (
             mavlink.MAV_RESULT_FAILED)
         mode_flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED

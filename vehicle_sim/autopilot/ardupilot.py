@@ -1,4 +1,12 @@
-"""The ArduCopter personality (4.5 rules).
+"""The ArduCopter personality (4.5 rules), as ArduCopter SITL boots and streams.
+
+It streams nothing but HEARTBEAT on a channel until a ground station asks (SRn_* rates,
+REQUEST_DATA_STREAM, SET_MESSAGE_INTERVAL: ardupilot_streams.py), and its EKF and GPS take
+USING_GPS_S simulated seconds after boot to be ready (its AP_NavEKF3 STATUSTEXTs on the way;
+"PreArm: ..." refusals until then; GPS_RAW_INT fix 6, 10 satellites, as SITL's GPS).
+`ArduCopterPreset` is the same firmware with PX4-like streams preset and ready at boot: the
+in-process default of AutopilotKind.ARDUPILOT (registry.py), for runs that neither ask for
+streams nor wait for an EKF.
 
 Modes are ArduCopter's mode numbers; it boots in STABILIZE and arms in the modes of
 `ARMABLE` (AUTO, RTL and LAND refuse: "Mode not armable"); every mode it knows is accepted.
@@ -24,6 +32,7 @@ MISSION_ITEM_INT with current = 2 fly to a place in GUIDED (reposition.py).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -31,6 +40,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.modes import AutopilotKind, CopterMode
+from vehicle_sim.autopilot import ardupilot_streams, readiness
 from vehicle_sim.autopilot.attitude import copter_attitude, level
 from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
@@ -68,10 +78,37 @@ from vehicle_sim.autopilot.setpoint import (
     rotate,
     yaw_fields,
 )
+from vehicle_sim.autopilot.streams import DEFAULT_INTERVALS_S
 
 if TYPE_CHECKING:
     from vehicle_sim.autopilot.core import Autopilot
 
+#: ArduCopter SITL's boot, simulated s: EKF3 starts (two IMUs, two lanes), aligns its tilt and
+#: yaw, the GPS gets its fix and the EKF its origin, and after ten seconds of good GPS it uses
+#: it (AP_NavEKF3's texts); the pre-arm checks pass from then on.
+EKF_START_S, GPS_FIX_S, USING_GPS_S = 1.0, 5.0, 16.0
+BOOT_TEXTS: tuple[tuple[float, str], ...] = (
+    (EKF_START_S, "EKF3 IMU0 initialised"),
+    (EKF_START_S, "EKF3 IMU1 initialised"),
+    (EKF_START_S, "AHRS: EKF3 active"),
+    (2.0, "EKF3 IMU0 tilt alignment complete"),
+    (2.0, "EKF3 IMU1 tilt alignment complete"),
+    (3.0, "EKF3 IMU0 MAG0 initial yaw alignment complete"),
+    (3.0, "EKF3 IMU1 MAG0 initial yaw alignment complete"),
+    (GPS_FIX_S + 1.0, "EKF3 IMU0 origin set"),
+    (GPS_FIX_S + 1.0, "EKF3 IMU1 origin set"),
+    (GPS_FIX_S + 1.0, "Field Elevation Set: {field_elevation_m:.0f}m"),
+    (USING_GPS_S, "EKF3 IMU0 is using GPS"),
+    (USING_GPS_S, "EKF3 IMU1 is using GPS"),
+)
+#: What a Copter channel streams before a ground station asks: HEARTBEAT (and the project's
+#: LATCH report, which is no ArduPilot message).
+SILENT_INTERVALS_S: dict[int, float] = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT: 1.0,
+}
+#: The channels whose SRn_* rates exist (SR0_ GCS link, SR1_ API link).
+STREAM_CHANNELS = 2
 #: Above this altitude (m) LAND descends at WPNAV_SPEED_DN, below it at LAND_SPEED.
 LAND_HIGH_ALT_M = 10.0
 FRAMES = frozenset(
@@ -114,6 +151,7 @@ MISSION_RULES = MissionRules(
     check=lambda kind, item: check_item(kind, item, GLOBAL_FRAMES),
     nack_bad_sequence=True,
     hidden_items=1,
+    periodic_current=False,
 )
 #: Mission commands with a position (the first of them must be a takeoff, on the ground).
 NAV_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_TAKEOFF,
@@ -142,6 +180,12 @@ class ArduCopter(Personality):
         (NavState.TAKEOFF, NavEvent.ALTITUDE_REACHED): NavState.GUIDED,
     }
     refused = Result.FAILED
+    stream_intervals_s: ClassVar[Mapping[int, float]] = SILENT_INTERVALS_S
+    boot_texts = BOOT_TEXTS
+    gps_fix_s = GPS_FIX_S
+    position_ready_s = USING_GPS_S
+    gps_fix_type = mavlink.GPS_FIX_TYPE_RTK_FIXED  # SITL's GPS: 6, 10 satellites
+    gps_satellites = 10
     text_armed = "Arming motors"
     text_disarmed = "Disarming motors"
 
@@ -163,6 +207,7 @@ class ArduCopter(Personality):
             ParamSpec("GUID_OPTIONS", INT32, 0, 0, 0xFF,
                       "GUIDED options: bit 3 SET_ATTITUDE_TARGET thrust is thrust, not a "
                       "climb rate (the other bits stored only)"),
+            *ardupilot_streams.param_specs(STREAM_CHANNELS),
             *model_specs(),
         ]
 
@@ -228,7 +273,22 @@ class ArduCopter(Personality):
         return CopterMode.from_number(custom_mode)
 
     def arm_refusal(self, ap: Autopilot) -> str | None:
+        """The EKF and GPS first (AP_Arming's "PreArm: " checks), then the mode."""
+        if ap.t_s + 1e-9 < EKF_START_S <= self.position_ready_s:
+            return "PreArm: AHRS: EKF3 not started"
+        if not readiness.gps_fixed(ap):
+            return "PreArm: AHRS: Waiting for 3D fix"
+        if not readiness.position_ready(ap):
+            return "PreArm: Need Position Estimate"
         return None if ap.mode in ARMABLE else "Arm: Mode not armable"
+
+    # --- streams -----------------------------------------------------------------------------
+    def request_data_stream(self, ap: Autopilot, channel: int, stream_id: int, rate_hz: float,
+                            start: bool) -> None:
+        ardupilot_streams.request_data_stream(ap, channel, stream_id, rate_hz, start)
+
+    def param_changed(self, ap: Autopilot, name: str) -> None:
+        ardupilot_streams.param_changed(ap, name)
 
     def takeoff(self, ap: Autopilot, cmd: Command) -> Result:
         if ap.mode is not CopterMode.GUIDED or not ap.armed:
@@ -327,3 +387,21 @@ class ArduCopter(Personality):
             return None
         limit = ap.params.get("DISARM_DELAY")
         return "Disarming motors (auto disarm)" if limit > 0 and on_ground_s >= limit else None
+
+
+class ArduCopterPreset(ArduCopter):
+    """ArduCopter with streams preset (the simulator's usual ones) and its EKF ready at boot."""
+
+    stream_intervals_s: ClassVar[Mapping[int, float]] = DEFAULT_INTERVALS_S
+    boot_texts = ()
+    gps_fix_s = 0.0
+    position_ready_s = 0.0
+    gps_fix_type = mavlink.GPS_FIX_TYPE_3D_FIX
+    gps_satellites = 12
+
+    def mission_rules(self) -> MissionRules:
+        return PRESET_MISSION_RULES
+
+
+#: The preset's mission rules: MISSION_CURRENT at 1 Hz unasked, like its other streams.
+PRESET_MISSION_RULES = dataclasses.replace(MISSION_RULES, periodic_current=True)

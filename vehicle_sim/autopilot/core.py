@@ -29,7 +29,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.latch import LatchAction
 from linkwire.modes import AutopilotKind
-from vehicle_sim.autopilot import commands, messages, telemetry
+from vehicle_sim.autopilot import commands, messages, readiness, telemetry
 from vehicle_sim.autopilot.commands import Command, Result
 from vehicle_sim.autopilot.controller import (
     Control,
@@ -145,6 +145,7 @@ class Autopilot:
         self.last_setpoint_s = -math.inf
         self.battery_pct = 100.0
         self.failures = Failures()  # injected failures (failures.py) and their failsafe state
+        self.readiness = readiness.Readiness()  # the boot's progress (readiness.py)
         self.latch_leader = self.sysid
         self._statustext_id = 0  # the id of the last chunked STATUSTEXT
         self.comm_errors = 0  # set by the I/O adapter: datagrams/frames dropped on receive
@@ -328,6 +329,7 @@ class Autopilot:
         self.state = state
         if self.failures.link_cut_pending:  # after the COMMAND_ACK that cut it went out
             self.failures.link_off, self.failures.link_cut_pending = True, False
+        readiness.step(self)
         self._update_landed(t_s, state)
         self.personality.failsafes(self, t_s)
         if self.armed:

@@ -17,7 +17,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.commands import Command
 from vehicle_sim.autopilot.setpoint import RawSetpoint, SetpointError
-from vehicle_sim.autopilot.streams import DATA_STREAM_GROUPS
 from vehicle_sim.channels import ALL_CHANNELS
 from vehicle_sim.codec import OutMsg
 
@@ -160,6 +159,7 @@ def _param_set(ap: Autopilot, msg: Any, channel: int) -> None:
         ap.send(channel, ap.params.value_message(index))
         return
     ap.send(ALL_CHANNELS, ap.params.value_message(index))
+    ap.personality.param_changed(ap, name)
 
 
 def _param_name(raw: Any) -> str:
@@ -172,19 +172,8 @@ def _param_name(raw: Any) -> str:
 def _request_data_stream(ap: Autopilot, msg: Any, channel: int) -> None:
     if msg.target_system not in (0, ap.sysid):
         return
-    rate = msg.req_message_rate
-    groups = (
-        list(DATA_STREAM_GROUPS)
-        if msg.req_stream_id == mavlink.MAV_DATA_STREAM_ALL
-        else [msg.req_stream_id]
-    )
-    streams = ap.channel_streams(channel)
-    for g in groups:
-        for mid in DATA_STREAM_GROUPS.get(g, ()):
-            if not msg.start_stop or rate <= 0:
-                streams.set_interval(mid, -1.0 if not msg.start_stop else None, ap.t_s)
-            else:
-                streams.set_interval(mid, 1.0 / rate, ap.t_s)
+    ap.personality.request_data_stream(ap, channel, int(msg.req_stream_id),
+                                       float(msg.req_message_rate), bool(msg.start_stop))
 
 
 def _timesync(ap: Autopilot, msg: Any, channel: int) -> None:

@@ -78,6 +78,9 @@ class MissionRules:
     #: Items before the first one flown (ArduPilot's home at seq 0), left out of
     #: MISSION_CURRENT.total.
     hidden_items: int = 0
+    #: MISSION_CURRENT at 1 Hz on every channel (PX4); False: only on a change, its rate
+    #: being a telemetry stream's (ArduPilot's SRn_EXT_STAT).
+    periodic_current: bool = True
 
 
 @dataclass
@@ -170,7 +173,7 @@ class MissionProtocol:
                   and t_s - tr.last_recv_s > self.rules.timeout_s + 1e-9):
                 self._text(M.MAV_SEVERITY_CRITICAL, "Operation timeout")
                 self._idle(channel)
-        if t_s + 1e-9 >= self._next_current_s:
+        if self.rules.periodic_current and t_s + 1e-9 >= self._next_current_s:
             self._next_current_s = (math.floor(t_s + 1e-9) + 1.0)
             self.send_current()
             if self._reached_repeats > 0 and self.progress.reached_seq >= 0:

@@ -35,7 +35,7 @@ from vehicle_sim.autopilot.mission_items import Item, MissionType
 from vehicle_sim.autopilot.navigation import Nav, NavEvent, NavState
 from vehicle_sim.autopilot.params import ParamSpec, ParamStore
 from vehicle_sim.autopilot.setpoint import RawSetpoint, Setpoint
-from vehicle_sim.autopilot.streams import DEFAULT_INTERVALS_S
+from vehicle_sim.autopilot.streams import DATA_STREAM_GROUPS, DEFAULT_INTERVALS_S
 
 if TYPE_CHECKING:
     from vehicle_sim.autopilot.core import Autopilot
@@ -75,6 +75,13 @@ class Personality(ABC):
     guided_mode_flags: ClassVar[int] = mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
     #: The MAV_RESULT of a command it understood and refuses (arming now, an unknown mode).
     refused: ClassVar[Result] = Result.DENIED
+    #: The boot (readiness.py): its STATUSTEXTs (simulated s after boot, text), when the GPS
+    #: has its fix and the estimator a position; GPS_RAW_INT's fix type and satellites.
+    boot_texts: ClassVar[tuple[tuple[float, str], ...]] = ()
+    gps_fix_s: ClassVar[float] = 0.0
+    position_ready_s: ClassVar[float] = 0.0
+    gps_fix_type: ClassVar[int] = mavlink.GPS_FIX_TYPE_3D_FIX
+    gps_satellites: ClassVar[int] = 12
     #: STATUSTEXT wording.
     text_armed: ClassVar[str]
     text_disarmed: ClassVar[str]
@@ -209,6 +216,25 @@ class Personality(ABC):
     def orbit(self, ap: Autopilot, cmd: Command) -> Result:
         """MAV_CMD_DO_ORBIT (orbit.py); by default not supported (ArduCopter has none)."""
         return Result.UNSUPPORTED
+
+    # --- streams and parameters ------------------------------------------------------------
+    def request_data_stream(self, ap: Autopilot, channel: int, stream_id: int, rate_hz: float,
+                            start: bool) -> None:
+        """The legacy REQUEST_DATA_STREAM: by default its groups (streams.py) on that channel
+        at that rate (0 or stop: off)."""
+        groups = (list(DATA_STREAM_GROUPS) if stream_id == mavlink.MAV_DATA_STREAM_ALL
+                  else [stream_id])
+        streams = ap.channel_streams(channel)
+        for g in groups:
+            for mid in DATA_STREAM_GROUPS.get(g, ()):
+                if not start or rate_hz <= 0:
+                    streams.set_interval(mid, -1.0 if not start else None, ap.t_s)
+                else:
+                    streams.set_interval(mid, 1.0 / rate_hz, ap.t_s)
+
+    def param_changed(self, ap: Autopilot, name: str) -> None:
+        """After an accepted PARAM_SET (by default nothing more)."""
+        return
 
     # --- failures --------------------------------------------------------------------------
     def inject_failure(self, ap: Autopilot, cmd: Command) -> Result:

@@ -10,15 +10,18 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from linkwire.modes import AutopilotKind
-from vehicle_sim.autopilot.ardupilot import ArduCopter
+from vehicle_sim.autopilot.ardupilot import ArduCopter, ArduCopterPreset
 from vehicle_sim.autopilot.personality import Personality
 from vehicle_sim.autopilot.px4 import PX4
 
 PERSONALITIES: Mapping[str, Personality] = {p.name: p for p in (PX4(), ArduCopter())}
-#: The personality an AutopilotKind stands for.
+#: The personality an AutopilotKind stands for in-process (a WorldConfig given a kind): for
+#: ArduCopter the preset one (streams on, ready at boot), as runs and tests that talk to the
+#: autopilot without asking for streams expect; `link-sim --autopilot ardupilot` is ArduCopter
+#: SITL's behaviour.
 DEFAULTS: Mapping[AutopilotKind, Personality] = {
     AutopilotKind.PX4: PERSONALITIES["px4"],
-    AutopilotKind.ARDUPILOT: PERSONALITIES["ardupilot"],
+    AutopilotKind.ARDUPILOT: ArduCopterPreset(),
 }
 
 

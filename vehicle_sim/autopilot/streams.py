@@ -32,6 +32,7 @@ OPTIONAL_STREAMS: frozenset[int] = frozenset(
     {
         mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
         mavlink.MAVLINK_MSG_ID_VFR_HUD,
+        mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,  # ArduCopter's EXT_STAT (PX4: mission.py's 1 Hz)
     }
 )
 

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.latch import LATCH_REPORT_NAME
+from vehicle_sim.autopilot import readiness
 from vehicle_sim.autopilot.navigation import (
     GUIDED_NAVS,
     LANDING_STATES,
@@ -108,7 +109,7 @@ def _heartbeat(ap: Autopilot) -> OutMsg:
 
 def _sys_status(ap: Autopilot) -> OutMsg:
     health = SENSORS | (PREARM if ap.prearm_failure() is None else 0)
-    if ap.failures.gps_off:
+    if not readiness.gps_fixed(ap):
         health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
     volts = _battery_voltage_v(ap)
     return OutMsg(M.MAVLink_sys_status_message, SENSORS | PREARM, SENSORS | PREARM,
@@ -174,17 +175,18 @@ def _local_position_ned(ap: Autopilot) -> OutMsg:
 
 
 def _gps_raw_int(ap: Autopilot) -> OutMsg:
-    if ap.failures.gps_off:  # an injected GPS failure: no receiver data, no fix
-        return OutMsg(M.MAVLink_gps_raw_int_message, int(ap.t_s * 1e6), M.GPS_FIX_TYPE_NO_GPS,
-                      0, 0, 0, UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX, 0, 0, 0, 0, 0,
-                      0, 0)
+    if not readiness.gps_fixed(ap):  # failed (no receiver data) or no fix yet after boot
+        fix = M.GPS_FIX_TYPE_NO_GPS if ap.failures.gps_off else M.GPS_FIX_TYPE_NO_FIX
+        return OutMsg(M.MAVLink_gps_raw_int_message, int(ap.t_s * 1e6), fix, 0, 0, 0,
+                      UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX, 0, 0, 0, 0, 0, 0, 0)
     lat, lon, alt = ap.world.geodetic(ap.row)
     v = ap.state.vel_ned_m_s
     ground_speed = math.hypot(v[0], v[1])
     cog = _cdeg_heading(math.atan2(v[1], v[0])) if ground_speed > 0.1 else UINT16_MAX
     return OutMsg(M.MAVLink_gps_raw_int_message, int(ap.t_s * 1e6),
-                  M.GPS_FIX_TYPE_3D_FIX, _deg_e7(lat), _deg_e7(lon), _mm(alt), 70, 100,
-                  _cm(ground_speed), cog, 12, _mm(alt), 300, 500, 50, 0, 0)
+                  ap.personality.gps_fix_type, _deg_e7(lat), _deg_e7(lon), _mm(alt), 70, 100,
+                  _cm(ground_speed), cog, ap.personality.gps_satellites, _mm(alt), 300, 500, 50,
+                  0, 0)
 
 
 def _home_position(ap: Autopilot) -> OutMsg:
@@ -217,6 +219,10 @@ def _vfr_hud(ap: Autopilot) -> OutMsg:
                   ap.world.geodetic(ap.row)[2], -v[2])
 
 
+def _mission_current(ap: Autopilot) -> OutMsg:
+    return ap.mission.current_message()
+
+
 #: The builder of each STREAMABLE message id.
 BUILDERS: Mapping[int, Callable[[Autopilot], OutMsg]] = {
     M.MAVLINK_MSG_ID_HEARTBEAT: _heartbeat,
@@ -232,6 +238,7 @@ BUILDERS: Mapping[int, Callable[[Autopilot], OutMsg]] = {
     M.MAVLINK_MSG_ID_HOME_POSITION: _home_position,
     M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: _attitude_quaternion,
     M.MAVLINK_MSG_ID_VFR_HUD: _vfr_hud,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: _mission_current,
 }
 
 

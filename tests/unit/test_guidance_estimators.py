@@ -1,0 +1,163 @@
+"""Linking on estimated positions (docs/estimators.md): the options are off by default (the
+paper's law, unchanged) and each does what it says, on the sans-I/O controller and the pure
+guidance: the approach floor, the proximity distance from the estimate's noise, and linking
+on the latch's capture instead of an estimated distance."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from gcs.cli_base import UserError
+from gcs.cli_options import build_parser, guidance_from
+from gcs.guidance import GuidanceParams, velocity_command
+from gcs.mission import LinkingController
+from gcs.mission.events import PairLinked
+
+PAPER_KEYS = {"Wa", "Wr", "Wf", "K", "delta", "speed_limit_m_s"}
+
+
+def test_the_options_are_off_by_default() -> None:
+    p = GuidanceParams()
+    assert (p.approach_floor_m_s, p.position_sigma_m, p.link_on) == (None, None, "distance")
+    assert p.link_distance_m == p.delta == 0.05
+    assert set(p.as_dict()) == PAPER_KEYS  # summary.json records what it did before
+    assert GuidanceParams(**p.as_dict()) == p
+    on = GuidanceParams(approach_floor_m_s=0.1, link_on="latch")
+    assert GuidanceParams(**on.as_dict()) == on
+    args = build_parser().parse_args(["run", "--count", "2"])
+    assert guidance_from(args) == GuidanceParams(speed_limit_m_s=5.0)
+    args = build_parser().parse_args(["simulate"])
+    assert guidance_from(args) == GuidanceParams()
+
+
+@pytest.mark.parametrize("bad", [
+    {"approach_floor_m_s": 0.0}, {"approach_floor_m_s": math.inf}, {"position_sigma_m": -1.0},
+    {"proximity_sigmas": 0.0}, {"link_on": "hope"}])
+def test_bad_values_are_refused(bad: dict[str, object]) -> None:
+    with pytest.raises(ValueError):
+        GuidanceParams(**bad)  # type: ignore[arg-type]
+
+
+def test_the_command_line_options_parse_and_check() -> None:
+    parser = build_parser()
+    args = parser.parse_args(["run", "--count", "4", "--link-on", "latch",
+                              "--approach-floor-m-s", "0.1", "--delta-from-noise", "0.59",
+                              "--proximity-sigmas", "1.5"])
+    p = guidance_from(args)
+    assert (p.link_on, p.approach_floor_m_s, p.position_sigma_m) == ("latch", 0.1, 0.59)
+    assert p.link_distance_m == pytest.approx(1.5 * math.sqrt(2) * 0.59)
+    with pytest.raises(UserError, match="--proximity-sigmas needs --delta-from-noise"):
+        guidance_from(parser.parse_args(["run", "--count", "2", "--proximity-sigmas", "3"]))
+    for bad in (["--approach-floor-m-s", "0"], ["--delta-from-noise", "1000"],
+                ["--link-on", "hope"]):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["run", "--count", "2", *bad])
+    with pytest.raises(SystemExit):  # in process there is no latch to report a capture
+        parser.parse_args(["simulate", "--link-on", "latch"])
+    helptext = parser._subparsers._group_actions[0].choices["run"].format_help()  # type: ignore
+    for needle in ("--link-on {distance,latch}", "0.01 to 5 m/s, default off",
+                   "0.001 to 100 m, default off", "0.1 to 10, default 2"):
+        assert needle in " ".join(helptext.split()), needle
+
+
+def test_the_floor_keeps_a_far_pair_closing_and_leaves_the_rest() -> None:
+    pos = np.array([[0.0, 0.0], [0.4, 0.0], [0.02, 30.0], [0.0, 30.0], [60.0, 60.0]])
+    mates = np.array([1, 0, 3, 2, -1])
+    base = GuidanceParams(Wr=0.0, Wf=0.0)  # the attraction alone
+    law = velocity_command(pos, mates, base)
+    floored = velocity_command(pos, mates, replace(base, approach_floor_m_s=0.2))
+    # 0.4 m apart the law asks ~0.04 m/s; the floor raises it to 0.2, the direction kept.
+    assert np.linalg.norm(law[0]) < 0.05
+    assert np.linalg.norm(floored[:2], axis=1) == pytest.approx([0.2, 0.2])
+    cos = floored[0] @ law[0] / np.linalg.norm(floored[0]) / np.linalg.norm(law[0])
+    assert cos == pytest.approx(1.0)
+    # Within delta (2 cm), and without a mate, the paper's law as it is.
+    np.testing.assert_array_equal(floored[2:], law[2:])
+    # The speed limit still has the last word.
+    both = velocity_command(pos, mates, replace(base, approach_floor_m_s=0.2,
+                                                speed_limit_m_s=0.1))
+    assert np.linalg.norm(both[:2], axis=1) == pytest.approx([0.1, 0.1])
+
+
+def test_the_floor_closes_a_pair_faster_than_the_law() -> None:
+    def time_to_link(params: GuidanceParams) -> float:
+        pos, mates, t, dt = np.array([[0.0, 0.0], [2.0, 0.0]]), np.array([1, 0]), 0.0, 0.05
+        while np.linalg.norm(pos[0] - pos[1]) > params.delta:
+            pos = pos + dt * velocity_command(pos, mates, params)
+            t += dt
+        return t
+
+    assert time_to_link(GuidanceParams(approach_floor_m_s=0.1)) < 0.6 * time_to_link(
+        GuidanceParams())
+
+
+def _pair_controller(params: GuidanceParams) -> LinkingController:
+    ctrl = LinkingController([1, 2], params)
+    ctrl.await_latches = True  # as the MAVLink runner sets it
+    return ctrl
+
+
+def _linked(out_events: list[object]) -> list[PairLinked]:
+    return [e for e in out_events if isinstance(e, PairLinked)]
+
+
+def test_delta_from_noise_declares_a_pair_close_at_k_sigmas() -> None:
+    params = GuidanceParams(position_sigma_m=0.5)  # 2 x sqrt(2) x 0.5 = 1.41 m
+    ctrl = _pair_controller(params)
+    out = ctrl.tick(0.0, np.array([[0.0, 0.0], [1.5, 0.0]]))
+    assert not _linked(out.events) and not out.latch_requests
+    out = ctrl.tick(0.05, np.array([[0.0, 0.0], [1.4, 0.0]]))
+    assert [e.distance_m for e in _linked(out.events)] == [1.4]
+    assert out.latch_requests == [((1,), (2,))]
+    # Off: 1.4 m is nothing to the paper's delta.
+    ctrl = _pair_controller(GuidanceParams())
+    assert not _linked(ctrl.tick(0.0, np.array([[0.0, 0.0], [1.4, 0.0]])).events)
+
+
+def test_link_on_latch_arms_at_the_link_distance_and_links_on_the_capture_only() -> None:
+    ctrl = _pair_controller(GuidanceParams(link_on="latch"))
+    far, dip = np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([[0.0, 0.0], [0.03, 0.0]])
+    assert not ctrl.tick(0.0, far).latch_requests
+    out = ctrl.tick(0.05, dip)  # an estimated dip below delta: the latch is armed, no link
+    assert out.latch_requests == [((1,), (2,))] and not _linked(out.events)
+    out = ctrl.tick(0.10, far)
+    assert not out.latch_requests and not _linked(out.events)  # armed once
+    assert ctrl.tick(0.15, dip).latch_requests == []
+    assert ctrl.plan.linked == set() and not ctrl.finished
+    assert np.linalg.norm(ctrl.tick(0.2, far).vel_cmd_ne_m_s[0]) > 0  # still pulled in
+    ctrl.latch_engaged((1,), (2,))  # the latch caught the true pair
+    ctrl.latch_settled((1,), (2,))
+    out = ctrl.tick(0.25, far)  # wherever the estimates say they are
+    linked = _linked(out.events)
+    assert [(e.by, e.distance_m) for e in linked] == [("latch", 1.0)]
+    assert ctrl.finished and ctrl.phase_durations_s == [0.25]
+
+
+def test_link_on_latch_without_a_latch_links_by_distance() -> None:
+    ctrl = _pair_controller(GuidanceParams(link_on="latch"))
+    out = ctrl.tick(0.0, np.array([[0.0, 0.0], [0.04, 0.0]]))
+    assert out.latch_requests and not _linked(out.events)
+    ctrl.latch_settled((1,), (2,))  # UNSUPPORTED: a virtual link
+    assert not _linked(ctrl.tick(0.05, np.array([[0.0, 0.0], [0.3, 0.0]])).events)
+    out = ctrl.tick(0.10, np.array([[0.0, 0.0], [0.05, 0.0]]))
+    assert [e.by for e in _linked(out.events)] == ["distance"] and ctrl.finished
+
+
+def test_link_on_distance_is_the_paper_rule_tick_for_tick() -> None:
+    rng = np.random.default_rng(3)
+    start = rng.uniform(0, 40, size=(6, 2))
+    a = LinkingController(range(1, 7), GuidanceParams(speed_limit_m_s=5.0))
+    b = LinkingController(range(1, 7), GuidanceParams(speed_limit_m_s=5.0, link_on="distance"))
+    pa, pb = start.copy(), start.copy()
+    for k in range(4000):
+        oa, ob = a.tick(k * 0.05, pa), b.tick(k * 0.05, pb)
+        np.testing.assert_array_equal(oa.vel_cmd_ne_m_s, ob.vel_cmd_ne_m_s)
+        assert [e.to_json() for e in oa.events] == [e.to_json() for e in ob.events]
+        pa, pb = pa + 0.05 * oa.vel_cmd_ne_m_s, pb + 0.05 * ob.vel_cmd_ne_m_s
+        if a.finished:
+            break
+    assert a.finished and b.finished

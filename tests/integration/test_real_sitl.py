@@ -68,15 +68,18 @@ def test_help_says_how() -> None:
         assert word in r.stdout
 
 
+# PX4 SIH's estimate wanders by tens of cm near a mate, so its phases take 100-280 s
+# (docs/real-sitl.md): the phase timeout is raised for it.
 FLIGHTS = [
     pytest.param("px4", "LINK_PX4_SITL_BUILD", 2, "1", id="px4-2"),
     pytest.param("px4", "LINK_PX4_SITL_BUILD", 4, "1", id="px4-4"),
     pytest.param("ardupilot", "LINK_ARDUCOPTER_SITL_BUILD", 2, "4", id="ardupilot-2"),
     pytest.param("ardupilot", "LINK_ARDUCOPTER_SITL_BUILD", 4, "4", id="ardupilot-4"),
 ]
+PHASE_TIMEOUT_S = {"px4": "900", "ardupilot": "300"}
 
 
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(2400)
 @pytest.mark.parametrize(("autopilot", "env", "count", "speed"), FLIGHTS)
 def test_real_sitl_fleet_links(autopilot: str, env: str, count: int, speed: str,
                                tmp_path: Path) -> None:
@@ -91,7 +94,8 @@ def test_real_sitl_fleet_links(autopilot: str, env: str, count: int, speed: str,
     out = tmp_path / "run"
     r = run_script("--autopilot", autopilot, "--build", build, "--count", str(count),
                    "--speed", speed, "--out", str(out), "--work", str(work),
-                   timeout=840)
+                   "--", "--phase-timeout-s", PHASE_TIMEOUT_S[autopilot], "--quiet",
+                   timeout=2300)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["linked"] is True

@@ -121,16 +121,26 @@ def test_px4_yaw_of_the_quaternion_is_held() -> None:
     assert math.degrees(g.latest[(1, "ATTITUDE")].yaw) == pytest.approx(90.0, abs=2.0)
 
 
-def test_a_large_tilt_is_held_at_the_velocity_loop_limit() -> None:
-    """The model's eq. 16 saturates at u_max: about atan(1.7 / 9.81) = 9.8 degrees."""
+def test_a_large_tilt_is_held_at_the_velocity_loop_limit_and_offered_as_a_reference() -> None:
+    """Through eq. 16, which saturates at u_max: about atan(1.7 / 9.81) = 9.8 degrees. The
+    whole target goes to the model as an attitude reference too (Control.att_ref_rad, with
+    the thrust in N); a model whose attitude loop takes it flies the 30 degrees."""
     g = make()
     px4_airborne(g)
     attitude(g)
     assert g.set_mode_px4(1, OFFBOARD) == ACCEPTED
     fly(g, 2.0, roll=30.0, thrust=0.6)
+    c = g.autopilot(1).control
+    assert c.att_ref_rad is not None
+    assert math.degrees(c.att_ref_rad[0]) == pytest.approx(30.0)
+    assert c.thrust_ref_n == pytest.approx(0.6 * 2.0 * 1.3 * 9.81)
     roll, _pitch = roll_pitch_deg(g)
     limit = math.degrees(math.atan(1.7 / 9.81))
-    assert 0.8 * limit < roll < 1.1 * limit
+    assert 0.8 * limit < roll < 1.1 * limit or roll == pytest.approx(30.0, abs=1.5)
+    attitude(g, thrust=0.5)
+    g.set_mode_px4(1, 4, 3)  # Hold: no reference any more
+    g.run(0.1)
+    assert g.autopilot(1).control.att_ref_rad is None
 
 
 def test_px4_body_rates_without_an_attitude_turn_the_vehicle() -> None:

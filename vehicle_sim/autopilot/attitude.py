@@ -23,7 +23,9 @@ rate v_d + a_d / Kv_alt, no altitude hold) makes the model fly that attitude and
 with a half-tick lead for the velocity the tick itself changes. Eq. 16 saturates at u_max
 (LNK_U_MAX, 1.7 m/s^2), so the horizontal acceleration, and the tilt with it, is limited to
 about atan(u_max / g) = 10 degrees; the vertical one to LNK_VACC_MAX. A thrust of
-1 / LNK thrust-to-weight (0.5, PX4's MPC_THR_HOVER) hovers.
+1 / LNK thrust-to-weight (0.5, PX4's MPC_THR_HOVER) hovers. The target also goes to the
+vehicle model as an attitude reference (`Control.att_ref_rad`, `thrust_ref_n`), for a model
+whose attitude loop takes one directly and so flies any tilt.
 """
 
 from __future__ import annotations
@@ -200,9 +202,14 @@ class AttitudeFlight:
             self.down_sp_m = down
             c.down_m = down
             c.vel_d_m_s = -target.climb_m_s
-        if landed and c.vel_d_m_s >= -0.05 and (math.isnan(c.down_m)
-                                                 or c.down_m >= s.pos_ned_m[2] - 0.05):
+        on_ground = landed and c.vel_d_m_s >= -0.05 and (math.isnan(c.down_m)
+                                                          or c.down_m >= s.pos_ned_m[2] - 0.05)
+        if on_ground:
             c.vel_ne_m_s[0] = c.vel_ne_m_s[1] = 0.0  # on the ground: no sliding
+        else:  # the same target as a reference for a model that takes one (Control)
+            c.att_ref_rad = (roll, pitch)
+            c.thrust_ref_n = (t_over_m * mp("mass_kg") if target.thrust is not None
+                              else math.nan)
         return yaw
 
     def _reference(self, target: AttitudeTarget, s: VehicleState, dt: float) -> Vec3:

@@ -54,6 +54,12 @@ class Control:
     vel_d_m_s: float = 0.0
     yaw_rad: float = 0.0
     motors_on: bool = False
+    #: An attitude reference (roll, pitch; rad) for the model's attitude loop (eq. 19-20),
+    #: with its thrust (N; NaN: the altitude loop's, over the tilt); None: from the velocity
+    #: loop. A SET_ATTITUDE_TARGET sets it (attitude.py); a vehicle model that takes
+    #: attitude references flies it beyond the velocity loop's tilt limit.
+    att_ref_rad: tuple[float, float] | None = None
+    thrust_ref_n: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -126,6 +132,7 @@ class PositionController:
     def motors_off(self, s: VehicleState) -> None:
         c = self.control
         c.motors_on = False
+        c.att_ref_rad = None
         c.vel_ne_m_s[0] = c.vel_ne_m_s[1] = 0.0
         c.down_m = math.nan
         c.vel_d_m_s = 0.0
@@ -144,6 +151,7 @@ class PositionController:
     ) -> NavEvent | None:
         """One step of an armed vehicle in `state`; the event that ends its phase, if any."""
         self.control.motors_on = True
+        self.control.att_ref_rad = None
         event: NavEvent | None = None
         if state in (NavState.TAKEOFF, NavState.MISSION_TAKEOFF):
             event = self._takeoff(dt, s, limits)

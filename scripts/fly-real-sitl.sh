@@ -56,7 +56,9 @@ with link-gcs's status. Every instance is stopped on exit, on error and on Ctrl-
   --link-gcs PATH  the link-gcs to run (default: $LINK_GCS, else this repository's
                    .venv/bin/link-gcs, else link-gcs on PATH)
   -- OPTIONS       anything after -- goes to `link-gcs run` as it is (say --land,
-                   --preflight-timeout-s 120, --altitude-m 15, --quiet)
+                   --preflight-timeout-s 120, --altitude-m 15, --quiet). With px4 the
+                   script adds --phase-timeout-s 900 unless OPTIONS give one: PX4 SIH's
+                   estimate wanders near a mate and its phases take minutes.
   -h, --help       this text
 
 The instances, instance i = 0 ... N-1, sysid i+1, in WORK/i:
@@ -65,7 +67,8 @@ The instances, instance i = 0 ... N-1, sysid i+1, in WORK/i:
   ardupilot: BUILD/build/sitl/bin/arducopter -w --model quad --speedup X
              --defaults BUILD/Tools/autotest/default_params/copter.parm -Ii --sysid i+1
              --home LAT,LON,ALT,0 --serial0 udpclient:127.0.0.1:PORT
-and then: link-gcs run --count N --connect udpin://0.0.0.0:PORT --speed X --out OUT [OPTIONS]
+and then: link-gcs run --count N --connect udpin://0.0.0.0:PORT --speed X --out OUT
+          [--phase-timeout-s 900 (px4)] [OPTIONS]
 
 Exit status: link-gcs's (0 linked, 1 failed, 3 partial, 130 interrupted); 1 also when
 summary.json is missing or contradicts it, or an instance died before the mission started;
@@ -303,8 +306,13 @@ for ((i = 0; i < COUNT; i++)); do
 done
 
 # ---- the mission ------------------------------------------------------------------------
-cmd=("$GCS" run --count "$COUNT" --connect "udpin://0.0.0.0:$PORT" --speed "$SPEED" --out "$OUT"
-	"${EXTRA[@]+"${EXTRA[@]}"}")
+cmd=("$GCS" run --count "$COUNT" --connect "udpin://0.0.0.0:$PORT" --speed "$SPEED" --out "$OUT")
+# PX4 SIH's own estimate wanders by tens of cm near a mate, so its phases take minutes
+# (docs/real-sitl.md): 900 s unless the options after -- say otherwise.
+if [[ $AUTOPILOT == px4 && " ${EXTRA[*]+"${EXTRA[*]}"} " != *" --phase-timeout-s "* ]]; then
+	cmd+=(--phase-timeout-s 900)
+fi
+cmd+=("${EXTRA[@]+"${EXTRA[@]}"}")
 say "running: ${cmd[*]}"
 started=$(date +%s.%N)
 # In its own session, so that one Ctrl-C reaches it once (forwarded below) and the

@@ -36,6 +36,8 @@ if TYPE_CHECKING:
     from vehicle_sim.autopilot.personality import Mode
 
 NONE, LOW, CRITICAL, EMERGENCY = 0, 1, 2, 3
+#: The highest value BAT_LOW_THR (and so any threshold) may take, in percent.
+BAT_THR_MAX_PCT = 50.0
 HEALTH_FAILURES = "Arming denied: Resolve system health failures first"
 #: PX4's names of the modes a lost position refuses (mode_util::nav_state_names).
 NEEDS_POSITION: dict[Mode, str] = {
@@ -126,7 +128,7 @@ def check(ap: Autopilot) -> None:
 
 def _position(ap: Autopilot) -> None:
     f = ap.failures
-    if not position_lost(ap):
+    if f.gps_off_since_s is None or not position_lost(ap):
         f.position_failsafe = False
         return
     sp = ap.setpoint
@@ -141,6 +143,8 @@ def _position(ap: Autopilot) -> None:
 
 def _battery(ap: Autopilot) -> None:
     f = ap.failures
+    if f.battery_warning == NONE and battery_pct(ap) >= BAT_THR_MAX_PCT:
+        return  # above every threshold BAT_*_THR can have: nothing to check
     level = battery_level(ap)
     if not ap.armed:
         f.battery_warning = level

@@ -43,6 +43,11 @@ CONFIGS: dict[str, tuple[str, list[str], list[str]]] = {
     "sih/latch+floor": ("px4-sih", ["--link-on", "latch", "--approach-floor-m-s", "0.1"], []),
     "sih/latch+sigma": ("px4-sih", ["--link-on", "latch", "--delta-from-noise", "0.59"], []),
     "sih/distance+sigma": ("px4-sih", ["--delta-from-noise", "0.59"], []),
+    "sih/latch+sigma+sweep1": ("px4-sih", ["--link-on", "latch", "--delta-from-noise", "0.59",
+                                            "--sweep-m-s", "1.0"], []),
+    "sih/latch+sigma+sweep0.5": ("px4-sih", ["--link-on", "latch", "--delta-from-noise",
+                                              "0.59", "--sweep-m-s", "0.5"], []),
+    "off/latch+sweep1": ("off", ["--link-on", "latch", "--sweep-m-s", "1.0"], []),
     "sih/latch+capture0.3": ("px4-sih", ["--link-on", "latch"], ["--capture-distance", "0.3"]),
 }
 

@@ -37,6 +37,7 @@ MAX_SPEED_M_S = RangedFloat(0.1, 50.0, "m/s")
 APPROACH_FLOOR_M_S = RangedFloat(0.01, 5.0, "m/s")
 POSITION_SIGMA_M = RangedFloat(0.001, 100.0, "m")
 PROXIMITY_SIGMAS = RangedFloat(0.1, 10.0)
+SWEEP_M_S = RangedFloat(0.05, 5.0, "m/s")
 
 
 def _add_guidance_options(
@@ -149,6 +150,12 @@ def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
                    "delta) or latch (within delta, or --delta-from-noise's distance, the "
                    "pair's latch is armed; the pair links when the latch reports its capture, "
                    "made on the true distance; vehicles without a latch link by distance)")
+    e.add_argument("--sweep-m-s", type=SWEEP_M_S, default=None,
+                   help=range_help("with --link-on latch: a pair whose latch is armed flies "
+                                   "its relative position along a spiral (0.15 m between "
+                                   "turns, out to 3 sigmas of --delta-from-noise or 1 m) at "
+                                   "this relative speed until the latch catches", SWEEP_M_S,
+                                   "off"))
 
 
 def guidance_from(args: argparse.Namespace) -> GuidanceParams:
@@ -162,6 +169,7 @@ def guidance_from(args: argparse.Namespace) -> GuidanceParams:
             approach_floor_m_s=args.approach_floor_m_s, position_sigma_m=args.delta_from_noise,
             proximity_sigmas=2.0 if args.proximity_sigmas is None else args.proximity_sigmas,
             link_on=getattr(args, "link_on", "distance"),
+            sweep_m_s=getattr(args, "sweep_m_s", None),
         )
     except ValueError as exc:
         raise UserError(str(exc)) from None

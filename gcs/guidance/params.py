@@ -9,7 +9,8 @@ from dataclasses import asdict, dataclass
 LINK_ON = ("distance", "latch")
 #: The extensions as_dict leaves out at these values (their defaults).
 _QUIET_DEFAULTS: dict[str, object] = {"approach_floor_m_s": None, "position_sigma_m": None,
-                                      "proximity_sigmas": 2.0, "link_on": "distance"}
+                                      "proximity_sigmas": 2.0, "link_on": "distance",
+                                      "sweep_m_s": None}
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,10 @@ class GuidanceParams:
         physical latch is armed, and the pair links when the latch reports its capture (made
         on the true distance), never on an estimated distance alone; a pair without a latch
         links by distance.
+    sweep_m_s: optional extension (off by default; with link_on "latch"): a pair whose latch
+        is armed and not yet engaged flies its relative position along a spiral (0.15 m
+        between turns) out to `sweep_radius_m` and back, at this relative speed, so that the
+        true pair passes within the latch's capture distance whatever the estimates' error.
     """
 
     Wa: float = 1.0
@@ -48,6 +53,7 @@ class GuidanceParams:
     position_sigma_m: float | None = None
     proximity_sigmas: float = 2.0
     link_on: str = "distance"
+    sweep_m_s: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("Wa", "Wr", "Wf", "K", "delta"):
@@ -63,7 +69,7 @@ class GuidanceParams:
         limit = self.speed_limit_m_s
         if limit is not None and (not math.isfinite(limit) or limit <= 0):
             raise ValueError(f"speed_limit_m_s must be a positive finite number, got {limit}")
-        for name in ("approach_floor_m_s", "position_sigma_m"):
+        for name in ("approach_floor_m_s", "position_sigma_m", "sweep_m_s"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value}")
@@ -71,6 +77,8 @@ class GuidanceParams:
             raise ValueError(f"proximity_sigmas must be a positive finite number, "
                              f"got {self.proximity_sigmas}")
 
+        if self.sweep_m_s is not None and self.link_on != "latch":
+            raise ValueError("sweep_m_s needs link_on 'latch' (the latch ends the sweep)")
         if self.link_on not in LINK_ON:
             raise ValueError(f"link_on must be one of {', '.join(LINK_ON)}, got {self.link_on!r}")
 
@@ -81,6 +89,14 @@ class GuidanceParams:
         if self.position_sigma_m is None:
             return self.delta
         return max(self.delta, self.proximity_sigmas * math.sqrt(2.0) * self.position_sigma_m)
+
+    @property
+    def sweep_radius_m(self) -> float:
+        """How far the sweep goes: 3 sigmas of the pair's relative error with
+        position_sigma_m, else 1 m."""
+        if self.position_sigma_m is None:
+            return 1.0
+        return 3.0 * math.sqrt(2.0) * self.position_sigma_m
 
     def as_dict(self) -> dict[str, float | str | None]:
         """The parameters as a JSON-ready dict (used in summary.json); the extensions after

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from gcs.guidance import GuidanceParams, LinkingPlan, Phase, potential, velocity_command
 from gcs.guidance.phases import Ensemble
+from gcs.guidance.sweep import SWEEP_GAIN_PER_S, SWEEP_MAX_FACTOR, sweep_offset
 from gcs.mission.events import (
     Collision,
     MissionAborted,
@@ -116,6 +117,8 @@ class LinkingController:
         self._latch_requested: set[frozenset[Ensemble]] = set()
         self._latch_engaged: set[frozenset[Ensemble]] = set()
         self._latch_absent: set[frozenset[Ensemble]] = set()
+        #: params.sweep_m_s: when each armed pair's sweep began.
+        self._sweep_t0: dict[frozenset[Ensemble], float] = {}
 
     @property
     def vehicle_ids(self) -> tuple[int, ...]:
@@ -285,6 +288,8 @@ class LinkingController:
 
         mates = np.asarray(phase.mates, dtype=np.intp)
         agent_cmd = velocity_command(agent_pos, mates, self.params)
+        if self.params.sweep_m_s is not None:
+            self._sweep(t_s, phase, agent_pos, agent_cmd)
         rows = plan.agent_rows()
         out.vel_cmd_ne_m_s[active] = agent_cmd[rows[active]]
         out.events.extend(self._watch_separation(t_s, pos, rows, mates))
@@ -299,6 +304,26 @@ class LinkingController:
             agent_vel_cmd_ne_m_s=agent_cmd,
         )
         return out
+
+    def _sweep(self, t_s: float, phase: Phase, agent_pos: FloatArray,
+               agent_cmd: FloatArray) -> None:
+        """params.sweep_m_s: each pair of two single vehicles whose latch is armed, not
+        engaged, flies its relative position along the sweep (gcs.guidance.sweep); the
+        pair's mean command is kept. Ensembles (rigid groups) are left to the law: they
+        answer a command seconds late, and a spiral flown so diverged (docs/estimators.md)."""
+        speed, radius = self.params.sweep_m_s, self.params.sweep_radius_m
+        assert speed is not None
+        for i, j in phase.pairs:
+            key = frozenset((phase.agents[i], phase.agents[j]))
+            if ((i, j) in self.plan.linked or key not in self._latch_requested
+                    or key in self._latch_absent
+                    or len(phase.agents[i]) > 1 or len(phase.agents[j]) > 1):
+                continue
+            q, q_rate = sweep_offset(t_s - self._sweep_t0.setdefault(key, t_s), speed, radius)
+            u = q_rate + SWEEP_GAIN_PER_S * (q - (agent_pos[i] - agent_pos[j]))
+            u *= min(1.0, SWEEP_MAX_FACTOR * speed / max(float(np.hypot(*u)), 1e-9))
+            mean = 0.5 * (agent_cmd[i] + agent_cmd[j])
+            agent_cmd[i], agent_cmd[j] = mean + 0.5 * u, mean - 0.5 * u
 
     def _start_phase(self, t_s: float, agent_pos: FloatArray) -> PhaseStarted:
         phase: Phase = self.plan.start_phase(agent_pos)

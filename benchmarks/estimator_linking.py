@@ -122,6 +122,8 @@ def run_one(count: int, seed: int, *, noise: str, gcs_extra: list[str], sim_extr
         kind = e.get("kind") or e.get("type") or e.get("event")
         pair = e.get("pair")
         key = json.dumps(sorted(sorted(p) for p in pair)) if pair else ""
+        if e.get("t_s") is None:
+            continue
         if kind in ("pair_linked", "PAIR_LINKED"):
             linked_t.setdefault(key, float(e["t_s"]))
         elif kind in ("latch_engaged", "LATCH_ENGAGED"):

@@ -39,6 +39,10 @@ from gcs.mission.events import (
 
 FloatArray = NDArray[np.float64]
 
+#: link_on "latch": how often (s) a pair of ensembles whose latch has not engaged is asked to
+#: latch again, to the members then closest.
+LATCH_REARM_S = 5.0
+
 
 class MissionState(enum.Enum):
     READY = "ready"
@@ -117,6 +121,7 @@ class LinkingController:
         self._latch_requested: set[frozenset[Ensemble]] = set()
         self._latch_engaged: set[frozenset[Ensemble]] = set()
         self._latch_absent: set[frozenset[Ensemble]] = set()
+        self._latch_requested_t: dict[frozenset[Ensemble], float] = {}
         #: params.sweep_m_s: when each armed pair's sweep began.
         self._sweep_t0: dict[frozenset[Ensemble], float] = {}
 
@@ -198,7 +203,15 @@ class LinkingController:
                     by = "distance"
                 elif key not in self._latch_requested:
                     self._latch_requested.add(key)
+                    self._latch_requested_t[key] = t_s
                     out.latch_requests.append((a, b))
+            if (by is None and key in self._latch_requested and key not in self._latch_absent
+                    and (len(a) > 1 or len(b) > 1)
+                    and t_s - self._latch_requested_t.get(key, t_s) >= LATCH_REARM_S):
+                # An ensemble's closest members change as it turns about its mate: the latch
+                # request again, to the members closest now (the earlier ones stay armed).
+                self._latch_requested_t[key] = t_s
+                out.latch_requests.append((a, b))
             if by is not None:
                 plan.mark_linked(pair)
                 out.events.append(PairLinked(t_s, phase=phase.index, pair=[list(a), list(b)],

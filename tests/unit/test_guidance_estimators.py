@@ -14,6 +14,7 @@ import pytest
 from gcs.cli_base import UserError
 from gcs.cli_options import build_parser, guidance_from
 from gcs.guidance import GuidanceParams, velocity_command
+from gcs.guidance.sweep import sweep_offset
 from gcs.mission import LinkingController
 from gcs.mission.events import PairLinked
 
@@ -161,3 +162,53 @@ def test_link_on_distance_is_the_paper_rule_tick_for_tick() -> None:
         if a.finished:
             break
     assert a.finished and b.finished
+
+
+def test_the_sweep_spirals_out_to_its_radius_and_back_with_turns_closer_than_the_capture() -> None:
+    t = np.arange(0.0, 200.0, 0.05)
+    q = np.array([sweep_offset(float(x), 1.0, 1.0)[0] for x in t])
+    r = np.hypot(q[:, 0], q[:, 1])
+    assert r.max() == pytest.approx(1.0, abs=0.01) and r[0] == 0.0
+    assert r.min() < 0.05 and np.argmax(r) < len(r) - 1  # out and back in
+    speed = np.hypot(*np.diff(q, axis=0).T) / 0.05
+    assert np.median(speed) == pytest.approx(1.0, rel=0.05)
+    # Every point of the disk is passed within 0.10 m (link-sim's capture distance).
+    rng = np.random.default_rng(1)
+    for point in rng.uniform(-0.7, 0.7, size=(50, 2)):
+        assert np.hypot(*(q - point).T).min() < 0.10
+    with pytest.raises(ValueError):
+        sweep_offset(0.0, 0.0, 1.0)
+
+
+def test_the_sweep_flies_an_armed_pair_of_vehicles_along_the_spiral_only() -> None:
+    params = GuidanceParams(link_on="latch", sweep_m_s=0.5)
+    with pytest.raises(ValueError, match="link_on"):
+        GuidanceParams(sweep_m_s=0.5)
+    ctrl = _pair_controller(params)
+    law = _pair_controller(GuidanceParams(link_on="latch"))
+    far, near = np.array([[0.0, 0.0], [2.0, 0.0]]), np.array([[0.0, 0.0], [0.04, 0.0]])
+    np.testing.assert_array_equal(ctrl.tick(0.0, far).vel_cmd_ne_m_s,
+                                  law.tick(0.0, far).vel_cmd_ne_m_s)  # not armed: the law
+    assert ctrl.tick(0.05, near).latch_requests  # armed: the sweep from the next tick on
+    law.tick(0.05, near)
+    cmd = ctrl.tick(5.0, near).vel_cmd_ne_m_s
+    assert not np.allclose(cmd, law.tick(5.0, near).vel_cmd_ne_m_s)
+    np.testing.assert_allclose(cmd[0] + cmd[1], 0.0, atol=1e-12)  # the pair's mean kept
+    assert np.hypot(*(cmd[0] - cmd[1])) <= 2 * 0.5 + 1e-9  # bounded relative speed
+    ctrl.latch_engaged((1,), (2,))
+    assert ctrl.tick(5.05, near).events and ctrl.finished
+
+
+def test_link_on_latch_asks_an_ensemble_pair_again_every_few_seconds() -> None:
+    ctrl = LinkingController([1, 2, 3, 4], GuidanceParams(link_on="latch"))
+    ctrl.await_latches = True
+    pos = np.array([[0.0, 0.0], [0.02, 0.0], [30.0, 0.0], [30.02, 0.0]])
+    ctrl.tick(0.0, pos)
+    ctrl.latch_engaged((1,), (2,))
+    ctrl.latch_engaged((3,), (4,))
+    assert ctrl.tick(0.05, pos).events  # phase 1 done, phase 2 pairs [1, 2] with [3, 4]
+    together = np.array([[0.0, 0.0], [0.02, 0.0], [0.01, 0.03], [0.03, 0.03]])
+    requests = [(t, ctrl.tick(t, together).latch_requests) for t in np.arange(0.1, 12.0, 0.05)]
+    asked = [round(t, 2) for t, r in requests if r]
+    assert asked == [0.1, 5.1, 10.1], asked
+    assert not ctrl.finished

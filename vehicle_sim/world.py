@@ -48,6 +48,8 @@ FloatArray = NDArray[np.float64]
 PX4_SITL_HOME = (47.397742, 8.545594, 488.0)
 #: MAVLink system ids run 1-254 on one network.
 MAX_SYSID = 254
+#: FleetCommand.att_ref of a vehicle without an attitude reference.
+_NO_REF = (math.nan, math.nan, math.nan)
 #: A contact ends when the pair is this factor beyond the collision radius (hysteresis).
 CONTACT_RELEASE_FACTOR = 1.2
 
@@ -204,6 +206,7 @@ class World:
         vel_d: list[float] = []
         yaw: list[float] = []
         motors: list[bool] = []
+        att_ref: list[tuple[float, float, float]] = []
         for k, ap in enumerate(self.autopilots):
             ap.step(t, VehicleState(pos[k], vel[k], att[k], rates[k], ground[k]))
             c = ap.control
@@ -212,6 +215,8 @@ class World:
             vel_d.append(c.vel_d_m_s)
             yaw.append(c.yaw_rad)
             motors.append(c.motors_on)
+            ref = c.att_ref_rad
+            att_ref.append(_NO_REF if ref is None else (ref[0], ref[1], c.thrust_ref_n))
         cmd.vel_ne_cmd_m_s = np.array(vel_cmd, dtype=np.float64)
         if est is not None:
             # The model's velocity loop tracks the true velocity; a vehicle tracks its estimate.
@@ -220,6 +225,7 @@ class World:
         cmd.vel_d_cmd_m_s = np.array(vel_d, dtype=np.float64)
         cmd.yaw_cmd_rad = np.array(yaw, dtype=np.float64)
         cmd.motors_on = np.array(motors, dtype=bool)
+        cmd.att_ref = np.array(att_ref, dtype=np.float64)
         prev = fleet.pos_ned_m.copy() if self.latch_armed else None
         for _ in range(self.steps_per_tick):
             fleet.step(cmd)

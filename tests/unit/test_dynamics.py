@@ -231,3 +231,22 @@ def test_compiled_kernel_equals_the_numpy_model() -> None:
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-9, atol=1e-9,
                                    err_msg=name)
     assert a.time_s == pytest.approx(b.time_s)
+
+
+def test_an_attitude_reference_is_flown_past_the_velocity_loops_tilt() -> None:
+    """SET_ATTITUDE_TARGET's path: a 30 degree roll reference (thrust from the altitude loop)
+    is flown at 30 degrees, beyond the ~10 degrees the velocity loop's u_max allows; a NaN
+    roll leaves a vehicle on the velocity loop; numba and numpy agree on it."""
+    n = 2
+    fleets = [hovering_fleet(n), hovering_fleet(n)]
+    cmd = FleetCommand.hold(n, np.full(n, -10.0))
+    cmd.att_ref = np.array([[math.radians(30.0), 0.0, math.nan],
+                            [math.nan, math.nan, math.nan]])
+    fleets[0].advance(cmd, 600)
+    for _ in range(600):
+        fleets[1].step_numpy(cmd)
+    for fleet in fleets:
+        assert math.degrees(fleet.att_rad[0, 0]) == pytest.approx(30.0, abs=1.5)
+        assert abs(math.degrees(fleet.att_rad[1, 0])) < 0.5  # no reference: level hover
+        assert abs(fleet.pos_ned_m[0, 2] + 10.0) < 0.5  # the altitude loop holds 10 m
+    np.testing.assert_allclose(fleets[0].att_rad, fleets[1].att_rad, rtol=1e-9, atol=1e-9)

@@ -51,6 +51,7 @@ def step_fleet(  # noqa: PLR0917 - a flat signature is what numba compiles best
     vel_d_cmd: Arr,
     yaw_cmd: Arr,
     motors_on: Arr,
+    att_ref: Arr,
     gains: Arr,
     dt: float,
     n_steps: int,
@@ -97,8 +98,17 @@ def step_fleet(  # noqa: PLR0917 - a flat signature is what numba compiles best
             fx, fy, fz = m * ux, m * uy, m * (a_d - g)
             thrust = -math.sqrt(fx * fx + fy * fy + fz * fz)
             sp, cp = math.sin(att[i, 2]), math.cos(att[i, 2])
-            e0 = math.asin((fx * sp - fy * cp) / thrust) - att[i, 0]
-            e1 = math.atan2(-(fx * cp + fy * sp), -fz) - att[i, 1]
+            if math.isnan(att_ref[i, 0]):
+                e0 = math.asin((fx * sp - fy * cp) / thrust) - att[i, 0]
+                e1 = math.atan2(-(fx * cp + fy * sp), -fz) - att[i, 1]
+            else:
+                e0 = att_ref[i, 0] - att[i, 0]
+                e1 = att_ref[i, 1] - att[i, 1]
+                if math.isnan(att_ref[i, 2]):
+                    tilt = max(math.cos(att_ref[i, 0]) * math.cos(att_ref[i, 1]), 0.2)
+                    thrust = fz / tilt
+                else:
+                    thrust = -att_ref[i, 2]
             thrust = max(thrust, -t_max) * on
             # 4. Attitude PID and yaw PD.
             e2 = ((yaw_cmd[i] - att[i, 2]) + math.pi) % two_pi - math.pi

@@ -107,6 +107,10 @@ class FleetCommand:
     vel_d_cmd_m_s: FloatArray
     yaw_cmd_rad: FloatArray
     motors_on: NDArray[np.bool_]
+    #: (N, 3) attitude references for the attitude loop (eq. 19-20): roll, pitch (rad) and
+    #: thrust (N; NaN: the altitude loop's vertical force over cos(roll) cos(pitch)); a NaN
+    #: roll: none, the velocity loop's (eq. 2-8). None: none for any vehicle.
+    att_ref: FloatArray | None = None
 
     @classmethod
     def hold(cls, n: int, down_m: FloatArray, yaw_rad: FloatArray | None = None) -> FleetCommand:
@@ -217,11 +221,17 @@ class QuadrotorFleet:
             self.att_err_int, self.att_err_prev, self.group, self._latched,
             as_f64(cmd.vel_ne_cmd_m_s, dtype=np.float64), as_f64(cmd.down_cmd_m, np.float64),
             as_f64(cmd.vel_d_cmd_m_s, np.float64), as_f64(cmd.yaw_cmd_rad, np.float64),
-            as_f64(cmd.motors_on, np.bool_), self._kernel_gains, dt, int(n_steps),
+            as_f64(cmd.motors_on, np.bool_), self._att_ref(cmd), self._kernel_gains, dt,
+            int(n_steps),
             self.thrust_n, self.accel_cmd_ne_m_s2,
         )
         self.steps += int(n_steps)
         self.time_s = self.steps * dt
+
+    def _att_ref(self, cmd: FleetCommand) -> FloatArray:
+        if cmd.att_ref is None:
+            return np.full((self.count, 3), np.nan)
+        return np.ascontiguousarray(cmd.att_ref, dtype=np.float64)
 
     def step_numpy(self, cmd: FleetCommand, dt_s: float | None = None) -> None:
         """One step as whole-column numpy operations: the readable statement of the model.
@@ -260,6 +270,13 @@ class QuadrotorFleet:
         err = np.empty_like(att)
         err[:, 0] = np.arcsin((fx * sp - fy * cp) / thrust)
         err[:, 1] = np.arctan2(-(fx * cp + fy * sp), -fz)
+        if cmd.att_ref is not None:
+            ref = np.isfinite(cmd.att_ref[:, 0])
+            if ref.any():
+                r = cmd.att_ref[ref]
+                err[ref, 0], err[ref, 1] = r[:, 0], r[:, 1]
+                hold = -fz[ref] / np.maximum(np.cos(r[:, 0]) * np.cos(r[:, 1]), 0.2)
+                thrust[ref] = -np.where(np.isnan(r[:, 2]), hold, r[:, 2])
         thrust = np.maximum(thrust, -p.max_thrust_to_weight * m * g) * on
 
         # 4. Attitude PID (eq. 19-20, derivative on the error as written) and yaw PD.

@@ -121,6 +121,9 @@ class StationClock:
         return True
 
 
+#: The GCS HEARTBEAT period (simulated s, as MAVLink's 1 Hz) and its floor in wall seconds.
+HEARTBEAT_S = 1.0
+HEARTBEAT_MIN_WALL_S = 0.05
 #: Results a stream request takes as an answer (what arrives then decides).
 _ANY_RESULT = tuple(range(256))
 
@@ -220,7 +223,9 @@ class Station:
             self.commands.on_ack(key, msg)
 
     async def _heartbeats(self) -> None:
-        """GCS HEARTBEAT at 1 Hz (wall), to every peer: vehicles learn where we are."""
+        """GCS HEARTBEAT at 1 Hz of the fleet's (simulated) time, to every vehicle: they learn
+        where we are, and a fast fleet's data-link-loss timers (PX4's COM_DL_LOSS_T, 10 s of
+        its time) do not fire between two beats; never faster than HEARTBEAT_MIN_WALL_S."""
         while True:
             self.transport.broadcast(
                 mavlink.MAVLink_heartbeat_message(
@@ -228,7 +233,7 @@ class Station:
                     mavlink.MAV_STATE_ACTIVE, 3,
                 )
             )
-            await asyncio.sleep(1.0)
+            await asyncio.sleep(max(HEARTBEAT_S / self.clock.speed, HEARTBEAT_MIN_WALL_S))
 
     # --- actions ------------------------------------------------------------------------------
     async def set_message_interval(self, key: VehicleKey, msg_id: int, rate_hz: float,

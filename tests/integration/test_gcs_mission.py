@@ -79,7 +79,9 @@ def test_two_px4_vehicles_link_and_the_tlog_is_readable(tmp_path: Path) -> None:
     assert {m.type_mask for m in setpoints} == {MASK_VEL_XY_POS_Z}
     gcs_heartbeats = [m for m in messages if m.get_type() == "HEARTBEAT"
                       and m.get_srcSystem() == STATION_SYSID]
-    assert len(gcs_heartbeats) >= 0.8 * float(summary["wall_time_s"])  # 1 Hz, wall clock
+    # 1 Hz of the fleet's time to each of the 2 vehicles (at 10x: 10 a wall second)
+    span = gcs_heartbeats[-1]._timestamp - gcs_heartbeats[0]._timestamp
+    assert 2 * 0.8 * span <= len(gcs_heartbeats) <= 2 * 1.3 * span + 4, (len(gcs_heartbeats), span)
     # The tlog is stamped in the station's (simulated) time, so pymavlink's tools read the
     # mission's duration from it, not the wall time a 10x fleet took.
     span_s = messages[-1]._timestamp - messages[0]._timestamp

@@ -48,6 +48,12 @@ CONFIGS: dict[str, tuple[str, list[str], list[str]]] = {
     "sih/latch+sigma+sweep0.5": ("px4-sih", ["--link-on", "latch", "--delta-from-noise",
                                               "0.59", "--sweep-m-s", "0.5"], []),
     "off/latch+sweep1": ("off", ["--link-on", "latch", "--sweep-m-s", "1.0"], []),
+    "half/distance": ("custom", [], ["--gnss-noise-m", "0.2", "--gnss-drift-m", "0.35",
+                                     "--gnss-drift-tau-s", "5"]),
+    "half/latch+sigma+sweep1": ("custom", ["--link-on", "latch", "--delta-from-noise", "0.30",
+                                           "--sweep-m-s", "1.0"],
+                                ["--gnss-noise-m", "0.2", "--gnss-drift-m", "0.35",
+                                 "--gnss-drift-tau-s", "5"]),
     "sih/latch+capture0.3": ("px4-sih", ["--link-on", "latch"], ["--capture-distance", "0.3"]),
 }
 

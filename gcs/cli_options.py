@@ -153,7 +153,7 @@ def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
     e.add_argument("--sweep-m-s", type=SWEEP_M_S, default=None,
                    help=range_help("with --link-on latch: a pair whose latch is armed flies "
                                    "its relative position along a spiral (0.15 m between "
-                                   "turns, out to 3 sigmas of --delta-from-noise or 1 m) at "
+                                   "turns, out to --delta-from-noise's distance or 1 m) at "
                                    "this relative speed until the latch catches", SWEEP_M_S,
                                    "off"))
 

@@ -92,11 +92,11 @@ class GuidanceParams:
 
     @property
     def sweep_radius_m(self) -> float:
-        """How far the sweep goes: 3 sigmas of the pair's relative error with
-        position_sigma_m, else 1 m."""
+        """How far the sweep goes: the link distance (proximity_sigmas of the pair's relative
+        error) with position_sigma_m, else 1 m."""
         if self.position_sigma_m is None:
             return 1.0
-        return 3.0 * math.sqrt(2.0) * self.position_sigma_m
+        return self.link_distance_m
 
     def as_dict(self) -> dict[str, float | str | None]:
         """The parameters as a JSON-ready dict (used in summary.json); the extensions after

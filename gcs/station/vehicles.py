@@ -23,6 +23,12 @@ from linkwire.modes import AutopilotKind
 
 PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 GPS_3D_FIX = mavlink.GPS_FIX_TYPE_3D_FIX
+#: STATUSTEXT.text holds 50 characters; a longer text is sent in chunks with one id.
+STATUSTEXT_CHUNK_CHARS = 50
+#: A text of more chunks than this is shown as it stands; more pending ids than this: the
+#: oldest is forgotten (a vehicle that never sends a last chunk cannot grow the table).
+MAX_STATUSTEXT_CHUNKS = 20
+MAX_PENDING_STATUSTEXTS = 4
 #: A vehicle's time_boot_ms going back by more than this (s) means it rebooted.
 REBOOT_BACKSTEP_S = 1.0
 
@@ -69,6 +75,8 @@ class VehicleTrack:
     reboots: int = 0
     #: When each message type the table reads was last heard (station s): what never came.
     heard_s: dict[str, float] = field(default_factory=dict)
+    #: Chunks of long STATUSTEXTs still coming, by their id, then chunk_seq.
+    statustext_chunks: dict[int, dict[int, str]] = field(default_factory=dict)
 
     @property
     def sysid(self) -> int:
@@ -182,8 +190,20 @@ class VehicleTable:
         t.landed_state = int(msg.landed_state)
 
     def _statustext(self, t: VehicleTrack, msg: Any, now: float) -> None:
+        """One line per text: a long one comes in chunks of 50 characters that share an id
+        (MAVLink 2's `id`, `chunk_seq`; the last chunk is shorter), joined here in order."""
         text = msg.text.decode(errors="replace") if isinstance(msg.text, bytes) else msg.text
         text = str(text).rstrip("\x00")
+        text_id = int(getattr(msg, "id", 0) or 0)
+        if text_id:
+            chunks = t.statustext_chunks.setdefault(text_id, {})
+            chunks[int(getattr(msg, "chunk_seq", 0) or 0)] = text
+            if len(text) >= STATUSTEXT_CHUNK_CHARS and len(chunks) < MAX_STATUSTEXT_CHUNKS:
+                while len(t.statustext_chunks) > MAX_PENDING_STATUSTEXTS:
+                    t.statustext_chunks.pop(next(iter(t.statustext_chunks)))
+                return  # more to come
+            del t.statustext_chunks[text_id]
+            text = "".join(chunks[k] for k in sorted(chunks))
         t.statustexts.append(text)
         if self.on_statustext is not None:
             self.on_statustext(t, text)

@@ -212,3 +212,24 @@ def test_the_error_handed_to_the_autopilots_has_the_models_statistics() -> None:
     e = np.array(errors)[::5]  # one sample per 0.1 s
     assert float(e.std()) == pytest.approx(PX4_SIH.predicted_position_std_m(), rel=0.2)
     assert np.all(world.fleet.pos_ned_m[:, :2] == [[0, 0], [0, 3], [3, 0], [3, 3]])
+
+
+def test_gps_raw_int_reports_the_receivers_fix_and_global_position_the_estimate() -> None:
+    """A real EKF filters the receiver's fixes: GPS_RAW_INT is the fix, GLOBAL_POSITION_INT
+    the estimate. Here the receiver is 5 m east of the truth and the EKF never follows it."""
+    noise = EstimatorNoise(gnss_noise_m=0.0, gnss_vel_noise_m_s=0.0, gnss_drift_m=1e-12,
+                           gnss_drift_tau_s=3600.0, ekf_tau_s=1e9)
+    g = make([[0.0, 0.0], [30.0, 0.0]], noise)
+    assert g.world.estimator is not None
+    g.world.estimator.drift_m[:] = [[0.0, 5.0], [0.0, 0.0]]
+    g.run(3.0)
+    lat0, lon0, alt0 = g.world.cfg.home
+
+    def east_of_truth(msg: object, k: int) -> float:
+        lat, lon = msg.lat / 1e7, msg.lon / 1e7  # type: ignore[attr-defined]
+        _north, e, _ = pymap3d.geodetic2ned(lat, lon, alt0, lat0, lon0, alt0)
+        return float(e - g.world.fleet.pos_ned_m[k, 1])
+
+    assert east_of_truth(g.latest[(1, "GPS_RAW_INT")], 0) == pytest.approx(5.0, abs=0.05)
+    assert east_of_truth(g.latest[(1, "GLOBAL_POSITION_INT")], 0) == pytest.approx(0.0, abs=0.05)
+    assert east_of_truth(g.latest[(2, "GPS_RAW_INT")], 1) == pytest.approx(0.0, abs=0.05)

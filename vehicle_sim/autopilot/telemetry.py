@@ -179,7 +179,7 @@ def _gps_raw_int(ap: Autopilot) -> OutMsg:
         fix = M.GPS_FIX_TYPE_NO_GPS if ap.failures.gps_off else M.GPS_FIX_TYPE_NO_FIX
         return OutMsg(M.MAVLink_gps_raw_int_message, int(ap.t_s * 1e6), fix, 0, 0, 0,
                       UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX, 0, 0, 0, 0, 0, 0, 0)
-    lat, lon, alt = ap.world.geodetic(ap.row)
+    lat, lon, alt = ap.world.gnss_fix(ap.row)  # the receiver's fix, not the EKF's estimate
     v = ap.state.vel_ned_m_s
     ground_speed = math.hypot(v[0], v[1])
     cog = _cdeg_heading(math.atan2(v[1], v[0])) if ground_speed > 0.1 else UINT16_MAX

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.commands import Command
-from vehicle_sim.autopilot.setpoint import RawSetpoint, SetpointError
+from vehicle_sim.autopilot.setpoint import RawSetpoint, Setpoint, SetpointError
 from vehicle_sim.channels import ALL_CHANNELS
 from vehicle_sim.codec import OutMsg
 
@@ -81,45 +81,40 @@ def _set_mode(ap: Autopilot, msg: Any, channel: int) -> None:
 
 
 # --- setpoints ----------------------------------------------------------------------------
-def _set_position_target_local_ned(ap: Autopilot, msg: Any, channel: int) -> None:
+def _follow(ap: Autopilot, msg: Any, parse: Callable[[], Setpoint]) -> None:
+    """A setpoint for this vehicle, if its personality takes one now: read it (`parse`) and
+    follow it, or count and answer the refusal. Either kind feeds the same offboard signal,
+    and the last one of either kind is followed."""
     if not _for_me(ap, msg.target_system, msg.target_component):
         return
-    personality = ap.personality
-    if not personality.accepts_setpoints(ap):
+    if not ap.personality.accepts_setpoints(ap):
         return
-    s, b = ap.state, ap.boot
-    local = (s.pos_ned_m[0] - b[0], s.pos_ned_m[1] - b[1], s.pos_ned_m[2] - b[2])
-    raw = RawSetpoint(msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z),
-                      (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), msg.yaw,
-                      msg.yaw_rate)
     try:
-        sp = personality.parse_setpoint(raw, t_s=ap.t_s, yaw_now_rad=s.att_rad[2],
-                                        pos_now_local_m=local)
+        sp = parse()
     except SetpointError:
         ap.setpoint_rejects += 1
-        personality.setpoint_refused(ap)
+        ap.personality.setpoint_refused(ap)
         return
     ap.last_setpoint_s = ap.t_s
     ap.setpoint = sp
+
+
+def _set_position_target_local_ned(ap: Autopilot, msg: Any, channel: int) -> None:
+    def parse() -> Setpoint:
+        s, b = ap.state, ap.boot
+        local = (s.pos_ned_m[0] - b[0], s.pos_ned_m[1] - b[1], s.pos_ned_m[2] - b[2])
+        raw = RawSetpoint(msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z),
+                          (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), msg.yaw,
+                          msg.yaw_rate)
+        return ap.personality.parse_setpoint(raw, t_s=ap.t_s, yaw_now_rad=s.att_rad[2],
+                                             pos_now_local_m=local)
+
+    _follow(ap, msg, parse)
 
 
 def _set_attitude_target(ap: Autopilot, msg: Any, channel: int) -> None:
-    """An attitude (or body-rate) and thrust target, read by the personality (attitude.py);
-    it feeds the same offboard signal as a position target, and the last one of either kind
-    is followed."""
-    if not _for_me(ap, msg.target_system, msg.target_component):
-        return
-    personality = ap.personality
-    if not personality.accepts_setpoints(ap):
-        return
-    try:
-        sp = personality.parse_attitude(ap, msg)
-    except SetpointError:
-        ap.setpoint_rejects += 1
-        personality.setpoint_refused(ap)
-        return
-    ap.last_setpoint_s = ap.t_s
-    ap.setpoint = sp
+    """An attitude (or body-rate) and thrust target, read by the personality (attitude.py)."""
+    _follow(ap, msg, lambda: ap.personality.parse_attitude(ap, msg))
 
 
 # --- parameters ---------------------------------------------------------------------------

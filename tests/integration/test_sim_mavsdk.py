@@ -11,8 +11,9 @@ MAVSDK listens (udpin) and is bound before the fleet starts, which is told its p
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import time
-from collections.abc import Awaitable, Callable
+from collections.abc import AsyncIterator, Awaitable, Callable
 from typing import Any
 
 import pytest
@@ -39,6 +40,28 @@ async def until(fn: Callable[[], Awaitable[Any]], timeout: float, what: str) -> 
 
 def mavsdk() -> Mavsdk:
     return Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+
+
+@contextlib.asynccontextmanager
+async def px4_airborne(speed: float = 8.0) -> AsyncIterator[
+        tuple[TelemetryAsync, ActionAsync, SimProcess]]:
+    """One link-sim PX4 vehicle on MAVSDK's offboard-API port, armed and taken off with
+    MAVSDK's Action (above 2.3 m of its 2.5 m default), for the tests that fly on from there."""
+    async with mavsdk() as m:
+        port = await listen_udp(m)
+        with SimProcess("--speed", f"{speed:g}", count=1, api_base=port) as sim:
+            system = await m.first_autopilot(timeout_s=10)
+            assert system is not None
+            tel, act = TelemetryAsync(system), ActionAsync(system)
+            await until(tel.health_all_ok, 10, "health")
+            await act.arm()
+            await act.takeoff()
+
+            async def up() -> bool:
+                return (await tel.position()).relative_altitude_m > 2.3
+
+            await until(up, 10, "takeoff altitude")
+            yield tel, act, sim
 
 
 def sockets_on_port(port: int) -> int:

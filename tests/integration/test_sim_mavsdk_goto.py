@@ -7,43 +7,28 @@ from __future__ import annotations
 import math
 
 import pytest
-from mavsdk.asyncio.plugins.action import ActionAsync
-from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
+from mavsdk.asyncio.plugins.telemetry import FlightMode
 
-from tests.integration.sim_fixtures import SimProcess
-from tests.integration.test_sim_mavsdk import listen_udp, mavsdk, until
+from tests.integration.test_sim_mavsdk import px4_airborne, until
 
 pytestmark = [pytest.mark.integration, pytest.mark.asyncio]
 M_PER_DEG = 111_200.0
 
 
 async def test_goto_location_flies_there_and_holds() -> None:
-    async with mavsdk() as m:
-        port = await listen_udp(m)
-        with SimProcess("--speed", "8", count=1, api_base=port) as sim:
-            system = await m.first_autopilot(timeout_s=10)
-            assert system is not None
-            tel, act = TelemetryAsync(system), ActionAsync(system)
-            await until(tel.health_all_ok, 10, "health")
-            await act.arm()
-            await act.takeoff()
+    async with px4_airborne(speed=8.0) as (tel, act, sim):
+        here = await tel.position()
+        lat = here.latitude_deg + 25.0 / M_PER_DEG
+        alt = here.absolute_altitude_m + 4.0
+        await act.goto_location(lat, here.longitude_deg, alt, float("nan"))
 
-            async def up() -> bool:
-                return (await tel.position()).relative_altitude_m > 2.3
+        async def there() -> bool:
+            p = await tel.position()
+            dist = math.hypot((p.latitude_deg - lat) * M_PER_DEG,
+                              (p.longitude_deg - here.longitude_deg) * M_PER_DEG *
+                              math.cos(math.radians(lat)))
+            return dist < 0.5 and abs(p.absolute_altitude_m - alt) < 0.3
 
-            await until(up, 10, "takeoff altitude")
-            here = await tel.position()
-            lat = here.latitude_deg + 25.0 / M_PER_DEG
-            alt = here.absolute_altitude_m + 4.0
-            await act.goto_location(lat, here.longitude_deg, alt, float("nan"))
-
-            async def there() -> bool:
-                p = await tel.position()
-                dist = math.hypot((p.latitude_deg - lat) * M_PER_DEG,
-                                  (p.longitude_deg - here.longitude_deg) * M_PER_DEG *
-                                  math.cos(math.radians(lat)))
-                return dist < 0.5 and abs(p.absolute_altitude_m - alt) < 0.3
-
-            await until(there, 10, "at the goto location")
-            assert await tel.flight_mode() == FlightMode.HOLD
-            sim.stop()
+        await until(there, 10, "at the goto location")
+        assert await tel.flight_mode() == FlightMode.HOLD
+        sim.stop()

@@ -9,52 +9,38 @@ import math
 from typing import Any
 
 import pytest
-from mavsdk.asyncio.plugins.action import ActionAsync, OrbitYawBehavior
+from mavsdk.asyncio.plugins.action import OrbitYawBehavior
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
-from tests.integration.sim_fixtures import SimProcess
-from tests.integration.test_sim_mavsdk import listen_udp, mavsdk, until
+from tests.integration.test_sim_mavsdk import px4_airborne, until
 
 pytestmark = [pytest.mark.integration, pytest.mark.asyncio]
 M_PER_DEG = 111_200.0
 
 
 async def test_do_orbit_circles_the_centre_in_orbit_mode() -> None:
-    async with mavsdk() as m:
-        port = await listen_udp(m)
-        with SimProcess("--speed", "8", count=1, api_base=port) as sim:
-            system = await m.first_autopilot(timeout_s=10)
-            assert system is not None
-            tel, act = TelemetryAsync(system), ActionAsync(system)
-            await until(tel.health_all_ok, 10, "health")
-            await act.arm()
-            await act.takeoff()
+    async with px4_airborne(speed=8.0) as (tel, act, sim):
+        c = await tel.position()
+        await act.do_orbit(6.0, 2.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER,
+                           c.latitude_deg, c.longitude_deg, c.absolute_altitude_m + 2.0)
+        assert await until(lambda: _mode_is(tel, FlightMode.POSCTL), 5, "Orbit (POSCTL)")
 
-            async def up() -> bool:
-                return (await tel.position()).relative_altitude_m > 2.3
+        async def distance() -> float:
+            p = await tel.position()
+            return math.hypot((p.latitude_deg - c.latitude_deg) * M_PER_DEG,
+                              (p.longitude_deg - c.longitude_deg) * M_PER_DEG *
+                              math.cos(math.radians(c.latitude_deg)))
 
-            await until(up, 10, "takeoff altitude")
-            c = await tel.position()
-            await act.do_orbit(6.0, 2.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER,
-                               c.latitude_deg, c.longitude_deg, c.absolute_altitude_m + 2.0)
-            assert await until(lambda: _mode_is(tel, FlightMode.POSCTL), 5, "Orbit (POSCTL)")
+        async def on_circle() -> bool:
+            return abs(await distance() - 6.0) < 0.4
 
-            async def distance() -> float:
-                p = await tel.position()
-                return math.hypot((p.latitude_deg - c.latitude_deg) * M_PER_DEG,
-                                  (p.longitude_deg - c.longitude_deg) * M_PER_DEG *
-                                  math.cos(math.radians(c.latitude_deg)))
-
-            async def on_circle() -> bool:
-                return abs(await distance() - 6.0) < 0.4
-
-            await until(on_circle, 10, "on the 6 m circle")
-            start = await tel.position()
-            await until(lambda: _moved_along(tel, start, 4.0), 10, "circling")
-            assert abs(await distance() - 6.0) < 0.5
-            await act.hold()
-            assert await until(lambda: _mode_is(tel, FlightMode.HOLD), 5, "Hold")
-            sim.stop()
+        await until(on_circle, 10, "on the 6 m circle")
+        start = await tel.position()
+        await until(lambda: _moved_along(tel, start, 4.0), 10, "circling")
+        assert abs(await distance() - 6.0) < 0.5
+        await act.hold()
+        assert await until(lambda: _mode_is(tel, FlightMode.HOLD), 5, "Hold")
+        sim.stop()
 
 
 async def _mode_is(tel: TelemetryAsync, mode: FlightMode) -> bool:

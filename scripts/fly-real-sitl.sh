@@ -30,7 +30,7 @@ with link-gcs's status. Every instance is stopped on exit, on error and on Ctrl-
   --count N        vehicles (default 2; PX4 1-10, PX4's own limit per network; ArduCopter 1-64)
   --speed X        simulation speed-up, also given to link-gcs as --speed (default 1).
         ArduCopter: --speedup X (0.1-100). PX4: PX4_SIM_SPEED_FACTOR=X for SIH's lockstep
-        (only builds whose simulator_sih reads it; the PX4 1.14-1.15 SIH runs at 1x only).
+        (a build whose bin/px4 never reads PX4_SIM_SPEED_FACTOR is refused at X != 1).
   --out DIR        run directory of link-gcs (default runs/real-sitl-AUTOPILOT-N-TIMESTAMP);
                    it must not hold an earlier run
   --work DIR       the instances' working directories, DIR/0 ... DIR/N-1, each with its

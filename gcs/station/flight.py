@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -87,10 +88,15 @@ class Flight:
         cfg, st, clock = self.cfg, self.station, self.station.clock
         amsl = frame.reference.alt_m + cfg.altitude_m
 
+        #: When each vehicle's ARM was acknowledged: only a heartbeat sent after it can say
+        #: that the vehicle disarmed again (the one before still says disarmed).
+        armed_ack_s: dict[int, float] = {}
+
         async def one(t: VehicleTrack) -> None:
             if t.autopilot is AutopilotKind.ARDUPILOT:  # ArduCopter: GUIDED, arm, then take off
                 await st.set_mode(t.key, offboard_mode(AutopilotKind.ARDUPILOT))
             await st.arm(t.key)
+            armed_ack_s[t.vehicle_id] = clock.now_s()
             await st.takeoff(t, amsl, cfg.altitude_m)
 
         await on_each(fleet, one)
@@ -103,7 +109,8 @@ class Flight:
                 break
             # A vehicle that disarmed on the ground before it took off (PX4's auto-disarm when
             # the take-off came late, e.g. over a lossy link) is armed and sent off again.
-            grounded = [t for t in low if not t.armed and retakes.get(t.vehicle_id, 0) < 3]
+            grounded = [t for t in low if not t.armed and retakes.get(t.vehicle_id, 0) < 3
+                        and t.heartbeat_s > armed_ack_s.get(t.vehicle_id, math.inf)]
             for t in grounded:
                 retakes[t.vehicle_id] = retakes.get(t.vehicle_id, 0) + 1
                 log.warning("%s disarmed on the ground: arming and taking off again", t.name,

@@ -62,6 +62,8 @@ def test_two_px4_vehicles_link_and_the_tlog_is_readable(tmp_path: Path) -> None:
         assert gcs.finish(120) == 0, gcs.transcript()
     summary = assert_linked(out, 2, 1)
     assert summary["phases"][0]["pairs"] == [[[1], [2]]]
+    # the heartbeat from before the ARM is no sign of a disarm: no take-off was repeated
+    assert not [line for line in gcs.out + gcs.err if "disarmed on the ground" in line]
     assert summary["latches"] == {"physical": 1, "virtual": 0, "refused": 0, "unengaged": 0}
 
     # pymavlink's own mavlogdump reads the tlog of all traffic, both directions.

@@ -52,14 +52,16 @@ def main() -> None:
     ax.set_xticklabels([c.split("/", 1)[1].replace("+", "\n+") for c in configs], fontsize=8)
     ax.set_ylim(0, TOP)
     ax.set_ylabel("linking time / in-process time of the same start")
-    ax.set_title("4 vehicles over link-sim (UDP, --speed 10, physical latch), seeds 1-3: "
-                 "dots runs, bars medians, crosses failed")
+    seeds = sorted({r["seed"] for r in runs})
+    ax.set_title(f"4 vehicles over link-sim (UDP, --speed 10, physical latch), seeds "
+                 f"{seeds[0]}-{seeds[-1]} (3 or 5 per option): dots runs, bars medians, "
+                 "crosses failed", fontsize=10)
     for noise, label in NOISE.items():
         xs = [k for k, c in enumerate(configs) if c.startswith(noise + "/")]
         if xs:
             ax.axvspan(xs[0] - 0.5, xs[-1] + 0.5, zorder=0,
                        color={"off": "white", "half": "0.87", "sih": "0.95"}[noise])
-            ax.text((xs[0] + xs[-1]) / 2, TOP * 0.9, label, ha="center", fontsize=9)
+            ax.text((xs[0] + xs[-1]) / 2, TOP * 0.84, label, ha="center", fontsize=9)
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, 0.86))
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)

@@ -62,7 +62,7 @@ def main() -> None:
             ax.axvspan(xs[0] - 0.5, xs[-1] + 0.5, zorder=0,
                        color={"off": "white", "half": "0.87", "sih": "0.95"}[noise])
             ax.text((xs[0] + xs[-1]) / 2, TOP * 0.84, label, ha="center", fontsize=9)
-    ax.legend(loc="upper left", bbox_to_anchor=(0.0, 0.86))
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, 0.74))
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
 

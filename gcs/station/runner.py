@@ -43,7 +43,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcs.mavlink.tlog import TlogWriter
-from gcs.mavlink.urls import EndpointMode
 from gcs.mission import LinkingController, MissionEvent, MissionState
 from gcs.mission.controller import TickOutput, TickSample
 from gcs.mission.events import (
@@ -59,6 +58,7 @@ from gcs.report.console import lines_to, progress_line
 from gcs.station.commands import CommandError
 from gcs.station.config import MissionError, RunConfig, RunResult, config_meta, station_meta
 from gcs.station.flight import Flight
+from gcs.station.formation import FormationKeeper
 from gcs.station.frame import CommonFrame
 from gcs.station.latches import LatchCoordinator
 from gcs.station.operator import OperatorCommand, StationState, decide, install_signal_handlers
@@ -101,6 +101,7 @@ class MissionRunner:
         self.setpoints: Setpoints | None = None  # from preflight on (the common frame)
         self.controller: LinkingController | None = None
         self.latching: LatchCoordinator | None = None  # from the first phase on
+        self.formation: FormationKeeper | None = None  # linked agents' members kept together
         self.abort_requested: str | None = None
         self.state = StationState.CONNECTING
         self.start_event = asyncio.Event()
@@ -251,6 +252,7 @@ class MissionRunner:
         ctrl.await_latches = True  # a pair's phase closes once its latch engaged (or not)
         self.latching = LatchCoordinator(self.station, self.fleet, ctrl, self.record,
                                          self.latches)
+        self.formation = FormationKeeper(ids)
         self.mission_t0_s = self.station.clock.now_s()
         self._next_tick_s = self._next_progress_s = self.mission_t0_s
         self._last_pos = np.full((len(ids), 2), np.nan)
@@ -313,7 +315,9 @@ class MissionRunner:
         self._take(out)
         if ctrl.finished:
             return
-        self.fleet_watch.steer(out.vel_cmd_ne_m_s, fresh)
+        assert self.formation is not None  # linked agents' members kept where they linked
+        self.fleet_watch.steer(self.formation.correct(ctrl.plan.agents, self._last_pos,
+                                                      out.vel_cmd_ne_m_s), fresh)
         if now >= self._next_progress_s:
             self._next_progress_s = now + self.cfg.progress_every_s
             self.say(self._progress_line(now, out.sample))
@@ -443,6 +447,7 @@ class MissionRunner:
             "collisions_reported_by_vehicles": self.sightings.collisions_reported,
             "docking_contacts_reported": self.sightings.docking_contacts,
             "latches": self.latches,
+            "formation_max_drift_m": self.formation and round(self.formation.max_drift_m, 3),
             "missed_ticks": self.missed_ticks,
             **station_meta(self.station),
             "error": error,
@@ -473,13 +478,8 @@ async def run_mission(
                         # said at once: a datagram callback runs outside lines_to's task
                         on_forward_refused=say or log.warning)
             )
-            for network, ep in enumerate(cfg.endpoints):
-                if ep.mode is EndpointMode.LISTEN and ep.port == 0 and say is not None:
-                    # Port 0: the OS chose it; say which, for whoever starts the vehicles.
-                    say(f"listening on udp {ep.host}:{station.transport.local_port(network)}")
-            if cfg.forward and say is not None:
-                what = "telemetry and commands" if cfg.forward_commands else "telemetry only"
-                say(f"forwarding to {', '.join(map(str, cfg.forward))} ({what})")
+            for line in station.opening_lines() if say is not None else ():
+                say(line)  # type: ignore[misc]  # say is not None here
             runner = MissionRunner(cfg, station, on_event, say)
             for edge in edges:
                 await stack.enter_async_context(edge(runner))

@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from gcs.mavlink.forward import Forwarder
 from gcs.mavlink.tlog import TlogWriter
 from gcs.mavlink.transport import MavlinkTransport, VehicleKey
-from gcs.mavlink.urls import Endpoint
+from gcs.mavlink.urls import Endpoint, EndpointMode
 from gcs.station.autopilots import MASK_VEL_ONLY, MASK_VEL_XY_POS_Z, ModeRequest, hold_mode
 from gcs.station.commands import CommandClient
 from gcs.station.vehicles import VehicleTable, VehicleTrack
@@ -181,6 +181,19 @@ class Station:
     def name(self, key: VehicleKey) -> str:
         track = self.table.vehicles.get(key)
         return track.name if track else f"sysid {key.sysid}"
+
+    def opening_lines(self) -> list[str]:
+        """What to say once the endpoints are open: the port the OS chose for each
+        `udpin://HOST:0` (for whoever starts the vehicles), and where the fleet is forwarded."""
+        lines = [f"listening on udp {ep.host}:{self.transport.local_port(network)}"
+                 for network, ep in enumerate(self.transport.endpoints)
+                 if ep.mode is EndpointMode.LISTEN and ep.port == 0]
+        if self.forwarder is not None:
+            what = ("telemetry and commands" if self.forwarder.forward_commands
+                    else "telemetry only")
+            where = ", ".join(str(target.endpoint) for target in self.forwarder.targets)
+            lines.append(f"forwarding to {where} ({what})")
+        return lines
 
     def _forward_to_vehicles(self, target_sysid: int, frame: bytes) -> int:
         """A frame from the second ground station, on to the mission's vehicles with that

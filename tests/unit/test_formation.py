@@ -1,0 +1,41 @@
+"""The formation keeper (gcs/station/formation.py): a linked agent's members are pulled back to
+the offsets they linked at, without moving the agent's centroid; single vehicles untouched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs.station.formation import KEEP_GAIN_1_S, MAX_KEEP_M_S, FormationKeeper
+
+
+def test_members_that_drift_apart_are_pulled_back_and_the_centroid_is_not_moved() -> None:
+    keeper = FormationKeeper([1, 2, 3])
+    agents = [(1, 2), (3,)]
+    vel = np.array([[0.5, 0.0], [0.5, 0.0], [0.2, 0.1]])
+    linked = np.array([[0.0, 0.0], [0.0, 0.04], [10.0, 0.0]])
+    np.testing.assert_allclose(keeper.correct(agents, linked, vel), vel)  # offsets taken
+    drifted = np.array([[0.0, -1.0], [0.0, 1.04], [10.0, 0.0]])  # 1 m each way
+    out = keeper.correct(agents, drifted, vel)
+    assert out[0, 1] == pytest.approx(KEEP_GAIN_1_S * 1.0)  # vehicle 1 back east
+    assert out[1, 1] == pytest.approx(-KEEP_GAIN_1_S * 1.0)  # vehicle 2 back west
+    np.testing.assert_allclose(out[:2].mean(axis=0), vel[:2].mean(axis=0))  # centroid kept
+    np.testing.assert_allclose(out[2], vel[2])  # a single vehicle is flown as it was
+    assert keeper.max_drift_m == pytest.approx(1.0)
+
+
+def test_the_pull_is_bounded_and_a_new_agent_takes_new_offsets() -> None:
+    keeper = FormationKeeper([1, 2])
+    vel = np.zeros((2, 2))
+    keeper.correct([(1, 2)], np.array([[0.0, 0.0], [0.0, 1.0]]), vel)
+    out = keeper.correct([(1, 2)], np.array([[0.0, -50.0], [0.0, 51.0]]), vel)
+    assert np.hypot(*out.T).max() == pytest.approx(MAX_KEEP_M_S)
+    # the agent is gone (a vehicle left): its offsets are forgotten, nothing is pulled
+    np.testing.assert_allclose(keeper.correct([(1,), (2,)], np.zeros((2, 2)), vel), vel)
+
+
+def test_a_member_without_a_position_leaves_its_agent_as_commanded() -> None:
+    keeper = FormationKeeper([1, 2])
+    vel = np.ones((2, 2))
+    out = keeper.correct([(1, 2)], np.array([[0.0, 0.0], [np.nan, np.nan]]), vel)
+    np.testing.assert_allclose(out, vel)

@@ -125,6 +125,24 @@ def test_land_disarms_after_touchdown() -> None:
     assert any("Disarmed by landing" in t for t in g.statustexts(1))
 
 
+def test_land_descends_at_the_descent_limit_above_mpc_land_alt1_then_slows() -> None:
+    """As PX4: MPC_Z_VEL_MAX_DN (1.5 m/s) high up, MPC_LAND_SPEED (0.7 m/s) below
+    MPC_LAND_ALT1 (10 m)."""
+    g = make()
+    g.send(1, mavlink.MAVLink_param_set_message(1, 1, b"MIS_TAKEOFF_ALT", 30.0,
+                                                mavlink.MAV_PARAM_TYPE_REAL32))
+    airborne(g, alt=30.0)
+    assert g.command(1, mavlink.MAV_CMD_NAV_LAND) == ACCEPTED
+    g.run(3.0)  # into the descent
+    high = -g.world.fleet.vel_ned_m_s[0, 2]
+    g.run((30.0 - 12.0) / 1.5)  # down to below 10 m
+    assert -g.world.fleet.pos_ned_m[0, 2] < 10.0
+    g.run(1.0)
+    low = -g.world.fleet.vel_ned_m_s[0, 2]
+    assert high == pytest.approx(-1.5, abs=0.15), high
+    assert low == pytest.approx(-0.7, abs=0.1), low
+
+
 def test_rtl_returns_home_and_lands() -> None:
     g = make()
     g.send(1, mavlink.MAVLink_param_set_message(1, 1, b"RTL_RETURN_ALT", 5.0,

@@ -213,6 +213,8 @@ class PX4(Personality):
             ParamSpec("MPC_Z_VEL_MAX_DN", REAL32, 1.5, 0.5, 4.0, "Descent speed limit (m/s)"),
             ParamSpec("MPC_TKO_SPEED", REAL32, 1.5, 0.1, 5.0, "Takeoff climb speed (m/s)"),
             ParamSpec("MPC_LAND_SPEED", REAL32, 0.7, 0.1, 3.0, "Landing descent speed (m/s)"),
+            ParamSpec("MPC_LAND_ALT1", REAL32, 10.0, 0.0, 122.0,
+                      "Landing: above this altitude descend at MPC_Z_VEL_MAX_DN (m)"),
             ParamSpec("RTL_RETURN_ALT", REAL32, 60.0, 0.0, 150.0, "Return altitude (m)"),
             ParamSpec("NAV_ACC_RAD", REAL32, 2.0, 0.05, 200.0,
                       "Waypoint acceptance radius (m; a multicopter's default)"),
@@ -236,8 +238,11 @@ class PX4(Personality):
         return FlightLimits(
             xy_m_s=p("MPC_XY_VEL_MAX"), cruise_m_s=p("MPC_XY_CRUISE"), up_m_s=up,
             down_m_s=p("MPC_Z_VEL_MAX_DN"), xy_gain=p("MPC_XY_P"),
-            takeoff_up_m_s=min(up, p("MPC_TKO_SPEED")), land_m_s=land, land_high_m_s=land,
-            land_high_alt_m=math.inf, rtl_alt_m=p("RTL_RETURN_ALT"),
+            takeoff_up_m_s=min(up, p("MPC_TKO_SPEED")), land_m_s=land,
+            # PX4 lands at the descent limit high up and slows to MPC_LAND_SPEED between
+            # MPC_LAND_ALT1 and MPC_LAND_ALT2; here the step is at ALT1
+            land_high_m_s=max(land, p("MPC_Z_VEL_MAX_DN")), land_high_alt_m=p("MPC_LAND_ALT1"),
+            rtl_alt_m=p("RTL_RETURN_ALT"),
         )
 
     def mission_rules(self) -> MissionRules:

@@ -10,11 +10,14 @@ centroid that it had when the agent formed: KEEP_GAIN_1_S x (offset then - offse
 most MAX_KEEP_M_S a member. The corrections of an agent sum to zero, so neither the agent's
 centroid (what the guidance flies) nor a latched group (which flies the mean of its members'
 commands) is moved by them. `max_drift_m` is the largest a member strayed from its offset.
+A pair that linked in the open phase is kept together from then on (`kept_together`), not
+only once the phase closes and merges it: over real PX4 SITL the first-linked pair of a phase
+wandered 0.3-1.5 m apart while the other pair was still closing.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Sequence, Set
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,3 +65,16 @@ class FormationKeeper:
         for gone in set(self._offsets_m) - present:
             del self._offsets_m[gone]
         return out
+
+
+def kept_together(agents: Sequence[tuple[int, ...]],
+                  linked: Set[tuple[int, int]]) -> list[tuple[int, ...]]:
+    """The agents to keep together: each pair linked in the open phase (indices into
+    `agents`) as the one agent it becomes when the phase closes, the others as they are."""
+    out: list[tuple[int, ...]] = []
+    used: set[int] = set()
+    for i, j in sorted(linked):
+        out.append(tuple(sorted(agents[i] + agents[j])))
+        used |= {i, j}
+    out.extend(agent for k, agent in enumerate(agents) if k not in used)
+    return out

@@ -58,7 +58,7 @@ from gcs.report.console import lines_to, progress_line
 from gcs.station.commands import CommandError
 from gcs.station.config import MissionError, RunConfig, RunResult, config_meta, station_meta
 from gcs.station.flight import Flight
-from gcs.station.formation import FormationKeeper
+from gcs.station.formation import FormationKeeper, kept_together
 from gcs.station.frame import CommonFrame
 from gcs.station.latches import LatchCoordinator
 from gcs.station.operator import OperatorCommand, StationState, decide, install_signal_handlers
@@ -316,7 +316,8 @@ class MissionRunner:
         if ctrl.finished:
             return
         assert self.formation is not None  # linked agents' members kept where they linked
-        self.fleet_watch.steer(self.formation.correct(ctrl.plan.agents, self._last_pos,
+        together = kept_together(ctrl.plan.agents, ctrl.plan.linked)
+        self.fleet_watch.steer(self.formation.correct(together, self._last_pos,
                                                       out.vel_cmd_ne_m_s), fresh)
         if now >= self._next_progress_s:
             self._next_progress_s = now + self.cfg.progress_every_s

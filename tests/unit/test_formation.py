@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs.station.formation import KEEP_GAIN_1_S, MAX_KEEP_M_S, FormationKeeper
+from gcs.station.formation import KEEP_GAIN_1_S, MAX_KEEP_M_S, FormationKeeper, kept_together
 
 
 def test_members_that_drift_apart_are_pulled_back_and_the_centroid_is_not_moved() -> None:
@@ -39,3 +39,10 @@ def test_a_member_without_a_position_leaves_its_agent_as_commanded() -> None:
     vel = np.ones((2, 2))
     out = keeper.correct([(1, 2)], np.array([[0.0, 0.0], [np.nan, np.nan]]), vel)
     np.testing.assert_allclose(out, vel)
+
+
+def test_a_pair_linked_in_the_open_phase_is_kept_as_the_agent_it_becomes() -> None:
+    agents = [(1,), (2,), (3,), (4,)]
+    assert kept_together(agents, {(2, 3)}) == [(3, 4), (1,), (2,)]
+    assert kept_together([(1, 5), (2,), (3, 4)], {(0, 2)}) == [(1, 3, 4, 5), (2,)]
+    assert kept_together(agents, set()) == agents

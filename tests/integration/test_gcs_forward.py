@@ -179,7 +179,10 @@ def test_link_gcs_forwards_a_real_fleet_to_a_second_station_and_drops_its_comman
     heard = [m for data, _ in frames for m in parser.parse_buffer(data) or []
              if m.get_type() == "HEARTBEAT"]
     assert {m.get_srcSystem() for m in heard} == {1, 2}
-    assert forward["frames_out"] >= len(frames) > 50, (forward, len(frames))
+    # summary.json counts what was sent when the mission ended; the station forwards a few
+    # frames more until it closes (3177 counted, 3179 heard in one loaded run)
+    assert len(frames) > 50 and abs(forward["frames_out"] - len(frames)) <= 50, (
+        forward, len(frames))
     assert forward["dropped_commands_off"] >= 1 and forward["commands_forwarded"] == 0
     said = [line for line in gcs.out + gcs.err if "--forward-commands" in line]
     assert len(said) == 1 and "COMMAND_LONG" in said[0], gcs.transcript()

@@ -26,12 +26,14 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.estimator_mission import fly_over_udp  # noqa: E402 - after the path
 
 #: name: (link-sim estimator noise, link-gcs options, link-sim options)
 CONFIGS: dict[str, tuple[str, list[str], list[str]]] = {
@@ -74,51 +76,12 @@ def in_process_s(count: int, seed: int, out: Path) -> float | None:
 
 def run_one(count: int, seed: int, *, noise: str, gcs_extra: list[str], sim_extra: list[str],
             speed: float, out: Path) -> dict[str, Any]:
-    out.mkdir(parents=True, exist_ok=True)
-    gcs = subprocess.Popen(
-        [PY, "-m", "gcs.cli", "run", "--count", str(count), "--connect", "udpin://127.0.0.1:0",
-         "--speed", f"{speed:g}", "--out", str(out / "run"), "--overwrite", "--no-figures",
-         *gcs_extra],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    assert gcs.stdout is not None
-    port = None
-    lines: list[str] = []
-    deadline = time.monotonic() + 60
-    while port is None and time.monotonic() < deadline:
-        line = gcs.stdout.readline()
-        if not line:
-            break
-        lines.append(line)
-        m = re.search(r"listening on udp [\d.]+:(\d+)", line)
-        if m:
-            port = int(m.group(1))
-    if port is None:
-        gcs.kill()
+    s, status, sim_text = fly_over_udp(count, seed, noise=noise, speed=speed, out=out,
+                                       gcs_extra=gcs_extra, sim_extra=sim_extra)
+    if status is None:
         return {"outcome": "no port"}
-    sim_argv = [PY, "-m", "vehicle_sim.cli", "fleet", "--count", str(count), "--seed",
-                str(seed), "--speed", f"{speed:g}", "--gcs-port", str(port),
-                "--gcs-local-base-port", "0", "--no-api-links", "--estimator-noise", noise,
-                *sim_extra]
-    sim_log_path = out / "link-sim.log"
-    with open(sim_log_path, "w", encoding="utf-8") as sim_log:
-        sim = subprocess.Popen(sim_argv, cwd=ROOT, stdout=sim_log, stderr=subprocess.STDOUT)
-        try:
-            rest, _ = gcs.communicate(timeout=60 + 2 * 300 * count / speed)
-        except subprocess.TimeoutExpired:
-            gcs.kill()
-            rest, _ = gcs.communicate()
-        finally:
-            sim.terminate()
-            try:
-                sim.wait(10)
-            except subprocess.TimeoutExpired:
-                sim.kill()
-    (out / "link-gcs.log").write_text("".join(lines) + rest, encoding="utf-8")
-    summary_path = out / "run" / "summary.json"
-    if not summary_path.exists():
+    if s is None:
         return {"outcome": "no summary"}
-    s = json.loads(summary_path.read_text(encoding="utf-8"))
-    sim_text = sim_log_path.read_text(encoding="utf-8")
     capture_d = [float(m.group(3)) for m in LATCH_LINE.finditer(sim_text)]
     collisions = len(re.findall(r"collision: vehicles", sim_text))
     linked_t: dict[str, float] = {}

@@ -26,17 +26,23 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
 
 
-def run_one(count: int, seed: int, *, noise: str, latch: bool, speed: float, out: Path,
-            extra: list[str], code: Path = ROOT) -> dict[str, object]:
+def fly_over_udp(count: int, seed: int, *, noise: str, speed: float, out: Path,
+                 gcs_extra: list[str], sim_extra: list[str], code: Path = ROOT
+                 ) -> tuple[dict[str, Any] | None, int | None, str]:
+    """`link-gcs run` on a port the OS chooses, then a `link-sim fleet` sent there, to the
+    end: (summary.json or None, link-gcs's exit status or None, link-sim's log). Both logs
+    are kept in `out` (link-gcs.log, link-sim.log)."""
     out.mkdir(parents=True, exist_ok=True)
     gcs = subprocess.Popen(
         [PY, "-m", "gcs.cli", "run", "--count", str(count), "--connect", "udpin://127.0.0.1:0",
-         "--speed", f"{speed:g}", "--out", str(out / "run"), "--overwrite", "--no-figures"],
+         "--speed", f"{speed:g}", "--out", str(out / "run"), "--overwrite", "--no-figures",
+         *gcs_extra],
         cwd=code, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert gcs.stdout is not None
     port = None
@@ -52,12 +58,14 @@ def run_one(count: int, seed: int, *, noise: str, latch: bool, speed: float, out
             port = int(m.group(1))
     if port is None:
         gcs.kill()
-        return {"outcome": "no port", "log": "".join(lines)}
+        (out / "link-gcs.log").write_text("".join(lines), encoding="utf-8")
+        return None, None, ""
     sim_argv = [PY, "-m", "vehicle_sim.cli", "fleet", "--count", str(count), "--seed",
                 str(seed), "--speed", f"{speed:g}", "--gcs-port", str(port),
                 "--gcs-local-base-port", "0", "--no-api-links", "--estimator-noise", noise,
-                *([] if latch else ["--no-latch"]), *extra]
-    with open(out / "link-sim.log", "w", encoding="utf-8") as sim_log:
+                *sim_extra]
+    sim_log_path = out / "link-sim.log"
+    with open(sim_log_path, "w", encoding="utf-8") as sim_log:
         sim = subprocess.Popen(sim_argv, cwd=code, stdout=sim_log, stderr=subprocess.STDOUT)
         try:
             rest, _ = gcs.communicate(timeout=60 + 2 * 300 * count / speed)
@@ -72,14 +80,25 @@ def run_one(count: int, seed: int, *, noise: str, latch: bool, speed: float, out
                 sim.kill()
     (out / "link-gcs.log").write_text("".join(lines) + rest, encoding="utf-8")
     summary_path = out / "run" / "summary.json"
-    if not summary_path.exists():
-        return {"outcome": "no summary", "exit": gcs.returncode}
-    s = json.loads(summary_path.read_text(encoding="utf-8"))
+    summary = (json.loads(summary_path.read_text(encoding="utf-8"))
+               if summary_path.exists() else None)
+    return summary, gcs.returncode, sim_log_path.read_text(encoding="utf-8")
+
+
+def run_one(count: int, seed: int, *, noise: str, latch: bool, speed: float, out: Path,
+            extra: list[str], code: Path = ROOT) -> dict[str, object]:
+    s, status, _sim_log = fly_over_udp(count, seed, noise=noise, speed=speed, out=out,
+                                       gcs_extra=[], code=code,
+                                       sim_extra=[*([] if latch else ["--no-latch"]), *extra])
+    if status is None:
+        return {"outcome": "no port", "log": (out / "link-gcs.log").read_text()}
+    if s is None:
+        return {"outcome": "no summary", "exit": status}
     phases = [round(float(p["duration_s"]), 1) for p in s.get("phases", [])]
     latches = s.get("latches", {})
     return {"outcome": s.get("outcome"), "linked_s": round(sum(phases), 1), "phases_s": phases,
             "physical": latches.get("physical"), "virtual": latches.get("virtual"),
-            "unengaged": latches.get("unengaged"), "exit": gcs.returncode}
+            "unengaged": latches.get("unengaged"), "exit": status}
 
 
 def main() -> None:

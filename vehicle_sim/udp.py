@@ -125,7 +125,8 @@ class VehicleChannel(asyncio.DatagramProtocol):
         self.server = server
         self.autopilot = autopilot
         self.channel = channel
-        self.remote = default_remote
+        #: Whom it sends to (None: nobody yet, quiet until someone talks to it).
+        self.remote: tuple[str, int] | None = default_remote
         self.codec = ChannelCodec(autopilot.sysid, 1, signing)
         self.faults = faults
         self.transport: asyncio.DatagramTransport | None = None
@@ -187,7 +188,7 @@ class VehicleChannel(asyncio.DatagramProtocol):
 
     def _sendto(self, dgram: bytes) -> None:
         transport = self.transport
-        if transport is None or transport.is_closing():
+        if transport is None or transport.is_closing() or self.remote is None:
             return
         try:
             transport.sendto(dgram, self.remote)

@@ -24,7 +24,6 @@ import asyncio
 import contextlib
 import functools
 import socket
-import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -32,6 +31,7 @@ from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs.loopclock import wall_s
 from gcs.mavlink.codec import GCS_SYSID, CodecStats, PeerCodec
 from gcs.mavlink.tlog import TlogWriter
 from gcs.mavlink.urls import Endpoint, EndpointMode
@@ -248,7 +248,7 @@ class MavlinkTransport:
 
     def _admit(self, key: VehicleKey, address: Address, msg: Any) -> bool:
         """Whether a message from this address speaks for this key (see the module doc)."""
-        now = time.monotonic()
+        now = wall_s()
         route = self.routes.get(key)
         if route is None:
             if msg.get_type() != "HEARTBEAT" or msg.get_srcComponent() != 1:

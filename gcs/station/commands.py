@@ -67,6 +67,8 @@ class CommandClient:
         self.backoff = backoff
         self.max_attempt_timeout_s = max(max_attempt_timeout_s, attempt_timeout_s)
         self._pending: dict[tuple[VehicleKey, int], asyncio.Future[int]] = {}
+        #: Every refusal (a result not accepted): vehicle, command and result, in order.
+        self.refused: list[tuple[VehicleKey, int, int]] = []
 
     def on_ack(self, key: VehicleKey, msg: Any) -> None:
         fut = self._pending.get((key, int(msg.command)))
@@ -121,6 +123,7 @@ class CommandClient:
             if self._pending.get(slot) is fut:
                 del self._pending[slot]
         if result not in accept:
+            self.refused.append((key, command, result))
             why = self._statustext(key)
             reason = f": {why}" if why else ""
             raise CommandError(

@@ -13,6 +13,7 @@ from gcs.guidance import GuidanceParams
 from gcs.mavlink.urls import Endpoint
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
+from gcs.station.commands import command_name, result_name
 from gcs.station.station import Station
 from gcs.station.vehicles import VehicleTrack
 from gcs.station.watchdogs import FailsafePolicy
@@ -100,9 +101,13 @@ def config_meta(cfg: RunConfig, fleet: Sequence[VehicleTrack]) -> dict[str, Any]
 
 
 def station_meta(station: Station) -> dict[str, Any]:
-    """summary.json's `clock` and `mavlink`: the station's clock and its transport's counters."""
+    """summary.json's `clock`, `mavlink` and `commands_refused`: the station's clock, its
+    transport's counters and every command a vehicle refused."""
     stats, transport, clock = station.transport.stats, station.transport, station.clock
     return {
+        "commands_refused": [{"vehicle": key.vehicle_id, "command": command_name(command),
+                              "result": result_name(result)}
+                             for key, command, result in station.commands.refused],
         "clock": {"follows_vehicles": clock.follows_vehicles, "jumps_refused": clock.jumps,
                   "rebased": clock.rebased},
         "mavlink": {"messages_in": stats.messages_in, "messages_out": stats.messages_out,

@@ -17,10 +17,10 @@ import asyncio
 import contextlib
 import logging
 import math
-import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from gcs.loopclock import wall_s
 from gcs.mission import MissionEvent
 from gcs.mission.events import EndConfirmed, Hold, Landed, OffboardEntered, TakeoffComplete
 from gcs.station.autopilots import offboard_mode
@@ -182,10 +182,10 @@ class Flight:
                            shows: Callable[[VehicleTrack], bool]) -> None:
         clock = self.station.clock
         deadline = clock.now_s() + END_CONFIRM_S
-        wall_deadline = time.monotonic() + max(END_CONFIRM_S / self.cfg.speed, 1.0)
+        wall_deadline = wall_s() + max(END_CONFIRM_S / self.cfg.speed, 1.0)
         while True:
             missing = [t for t in flying if t.vehicle_id not in acked and not shows(t)]
-            if not missing or clock.now_s() > deadline or time.monotonic() > wall_deadline:
+            if not missing or clock.now_s() > deadline or wall_s() > wall_deadline:
                 break
             await clock.sleep(0.1)
         unconfirmed = sorted(t.vehicle_id for t in missing)

@@ -18,6 +18,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs.loopclock import wall_s
 from gcs.mavlink.forward import Forwarder
 from gcs.mavlink.tlog import TlogWriter
 from gcs.mavlink.transport import MavlinkTransport, VehicleKey
@@ -65,7 +66,7 @@ class StationClock:
             raise ValueError(f"--speed must be a positive number, got {speed}")
         self.speed = speed
         self.follows_vehicles = speed != 1.0
-        self._t0 = time.monotonic()
+        self._t0 = wall_s()
         self._ref: tuple[float, float] | None = None  # (clock s, wall at that stamp's receipt)
         #: Per vehicle: (its reboot count, clock minus its time since that boot).
         self._offset_s: dict[Any, tuple[int, float]] = {}
@@ -92,10 +93,10 @@ class StationClock:
             self._offset_s[source] = (reboots, now - stamp)
             return
         if self._ref is None or t > self._ref[0]:
-            self._ref = (t, time.monotonic())
+            self._ref = (t, wall_s())
 
     def now_s(self) -> float:
-        wall = time.monotonic()
+        wall = wall_s()
         if self._ref is None:
             t = (wall - self._t0) * self.speed
         else:
@@ -112,9 +113,9 @@ class StationClock:
         stops the clock); True when t_s was reached. Always yields once, so that a late loop
         still reads its sockets between ticks instead of running them back to back."""
         await asyncio.sleep(0)
-        wall_end = time.monotonic() + max_wall_s
+        wall_end = wall_s() + max_wall_s
         while (remaining := t_s - self.now_s()) > 0:
-            wall_left = wall_end - time.monotonic()
+            wall_left = wall_end - wall_s()
             if wall_left <= 0:
                 return False
             await asyncio.sleep(min(max(remaining / self.speed, 0.0005), wall_left))
@@ -152,7 +153,7 @@ class Station:
         #: it to the mission's vehicles once it has chosen them.
         self.clock_keys: set[VehicleKey] | None = None
         #: Wall time (monotonic) of the last message from a vehicle that moves the clock.
-        self.last_fleet_message_wall = time.monotonic()
+        self.last_fleet_message_wall = wall_s()
         self.commands = CommandClient(
             self.transport.send,
             vehicle_name=self.name,
@@ -228,7 +229,7 @@ class Station:
         if track is None:
             return
         if self.clock_keys is None or key in self.clock_keys:
-            self.last_fleet_message_wall = time.monotonic()
+            self.last_fleet_message_wall = wall_s()
             stamp = getattr(msg, "time_boot_ms", None)
             if stamp is not None and msg.get_srcComponent() == 1:
                 self.clock.observe(key, int(stamp), track.reboots)

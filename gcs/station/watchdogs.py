@@ -26,12 +26,12 @@ import contextlib
 import enum
 import logging
 import math
-import time
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gcs.loopclock import wall_s
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.events import (
     Failsafe,
@@ -101,7 +101,7 @@ class StationWatch:
     def check_stall(self, now: float) -> None:
         """A tick far later than its period on the wall clock: the station's loop stalled.
         Silence before now is then the station's, not the vehicles'."""
-        wall = time.monotonic()
+        wall = wall_s()
         last, self._last_tick_wall = self._last_tick_wall, wall
         if last is None or wall - last <= self.stall_wall_s:
             return
@@ -117,7 +117,7 @@ class StationWatch:
         """No mission vehicle heard at all is a stall of the network or of the fleet, not every
         vehicle lost; why the mission must abort when it lasted too long, else None."""
         cfg = self.cfg
-        wall = time.monotonic()
+        wall = wall_s()
         # A stall of the station's own loop is no silence of the fleet.
         silent_wall = wall - max(self.station.last_fleet_message_wall, self._stall_resumed_wall)
         threshold = max(0.3, min(1.0, cfg.lost_timeout_s / 2) / cfg.speed)

@@ -113,6 +113,8 @@ def _latch(ap: Autopilot, cmd: Command) -> Result:
         return Result.DENIED
     if mate != int(mate) or not 1 <= mate <= 254:
         return Result.DENIED
+    if ap.failures.latch_refused:
+        return Result.DENIED
     ok, text = ap.world.latch_command(ap.row, int(mate), LatchAction(int(action)))
     if text:
         ap.statustext(mavlink.MAV_SEVERITY_INFO if ok else mavlink.MAV_SEVERITY_WARNING, text)

@@ -58,6 +58,7 @@ class Failures:
     motor_stop_mask: int = 0  # bit i: motor i + 1 stopped (applied with CA_FAILURE_MODE)
     battery_empty: bool = False
     link_off: bool = False
+    latch_refused: bool = False  # MAV_CMD_LATCH answered DENIED (a scripted test's fault)
     link_cut_pending: bool = False  # silenced from the next step (after the COMMAND_ACK)
     link_dropped: int = 0  # messages not sent or not read while silenced
     # PX4's failsafe memory
@@ -149,9 +150,12 @@ def restores_link(ap: Autopilot, msg: Any) -> bool:
 
 
 def motors_stopped(ap: Autopilot) -> bool:
-    """Whether a stopped motor leaves the vehicle without thrust (CA_FAILURE_MODE >= 1)."""
+    """Whether a stopped motor leaves the vehicle without thrust (with PX4, only when
+    CA_FAILURE_MODE >= 1; a personality without that parameter always applies it)."""
     f = ap.failures
-    return bool(f.motor_stop_mask & ((1 << MOTORS) - 1)) and int(
+    if not f.motor_stop_mask & ((1 << MOTORS) - 1):
+        return False
+    return ap.params.spec("CA_FAILURE_MODE") is None or int(
         ap.params.get("CA_FAILURE_MODE")) >= 1
 
 

@@ -1,0 +1,292 @@
+"""`SimFleet`: link-sim's real autopilots in the test's own event loop, on real UDP sockets.
+
+The fleet is link-sim's `World` and `FleetServer` (the code behind `link-sim fleet`), built in
+process: no subprocess, no port chosen twice. Every vehicle's GCS channel binds port 0 on
+loopback (the OS chooses, the port is read back) and sends to the ground station it is given
+(`attach`, which `Mission` calls once the station has bound its own port 0). The offboard-API
+channels (PX4 SITL's 14540 + i) are off unless asked for (`api_channels=True`), each then on a
+port of its own the OS chose (`SimVehicle.api_port`, for MAVSDK's `udpout://`).
+
+Faults at run time (`SimVehicle.inject`, `SimFleet.inject` for all) act where link-sim acts on
+them: the network faults in the vehicle's channels (seeded, as `link-sim --loss`), the others
+in the autopilot (the same state MAV_CMD_INJECT_FAILURE sets). docs/scripted-tests.md lists
+them.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+from numpy.typing import NDArray
+
+from linkwire.modes import AutopilotKind
+from vehicle_sim.autopilot.core import Autopilot
+from vehicle_sim.autopilot.failures import MOTOR_SLOTS
+from vehicle_sim.autopilot.registry import PERSONALITIES
+from vehicle_sim.estimator import PRESETS
+from vehicle_sim.faults import ChannelFaults, FaultConfig
+from vehicle_sim.positions import fleet_positions
+from vehicle_sim.udp import ChannelPlan, FleetServer, VehicleChannel
+from vehicle_sim.world import World, WorldConfig
+
+#: The plan's placeholder remote: the channels are made quiet (remote None) once bound.
+_NOWHERE = ("127.0.0.1", 9)
+
+
+class Fault(enum.Enum):
+    """What a test can break in a vehicle at run time (`value`: the fault's amount)."""
+
+    LINK_DOWN = "link_down"  # both directions silent (PX4's MAVLink-signal failure)
+    PACKET_LOSS = "packet_loss"  # value: percent of datagrams lost, each direction
+    LATENCY = "latency"  # value: milliseconds added, each direction
+    GPS_LOSS = "gps_loss"  # no GNSS data: no fix; PX4 dead-reckons, then fails over
+    MOTOR_FAILURE = "motor_failure"  # value: the motor, 1-8 (default 1): no thrust left
+    LOW_BATTERY = "low_battery"  # the battery reads empty: PX4's low-battery failsafe
+    REFUSE_LATCH = "refuse_latch"  # MAV_CMD_LATCH answered DENIED
+    KILL = "kill"  # the autopilot is gone: its channels close for good
+
+
+#: Faults that `clear` undoes (KILL cannot be undone).
+CLEARABLE = frozenset(set(Fault) - {Fault.KILL})
+
+
+@dataclass
+class _NetFaults:
+    loss_pct: float = 0.0
+    latency_ms: float = 0.0
+
+
+class SimVehicle:
+    """One vehicle of a `SimFleet`: its autopilot, its channels, its faults."""
+
+    def __init__(self, fleet: SimFleet, row: int) -> None:
+        self.fleet = fleet
+        self.row = row
+        self.killed = False
+        self._net = _NetFaults()
+        self.faults: set[Fault] = set()
+
+    @property
+    def autopilot(self) -> Autopilot:
+        return self.fleet.world.autopilots[self.row]
+
+    @property
+    def sysid(self) -> int:
+        return self.autopilot.sysid
+
+    @property
+    def channels(self) -> list[VehicleChannel]:
+        return self.fleet.server.channels[self.row]
+
+    @property
+    def gcs_port(self) -> int:
+        """The local port of its GCS channel (the OS chose it)."""
+        return _local_port(self.channels[0])
+
+    @property
+    def api_port(self) -> int | None:
+        """The local port of its offboard-API channel (None without one)."""
+        return _local_port(self.channels[1]) if len(self.channels) > 1 else None
+
+    @property
+    def position_ned_m(self) -> NDArray[np.float64]:
+        """Its true position (north, east, down; metres from the fleet's origin)."""
+        return np.asarray(self.fleet.world.fleet.pos_ned_m[self.row], dtype=np.float64).copy()
+
+    def inject(self, fault: Fault, value: float | None = None) -> None:
+        """Break something in this vehicle now (raises ValueError for an absurd value)."""
+        if self.killed:
+            raise ValueError(f"sysid {self.sysid} was killed: nothing more to break")
+        ap = self.autopilot
+        f = ap.failures
+        match fault:
+            case Fault.LINK_DOWN:
+                f.link_off = True
+            case Fault.PACKET_LOSS:
+                self._net.loss_pct = _in_range(fault, value, 0.0, 100.0)
+                self._apply_net()
+            case Fault.LATENCY:
+                self._net.latency_ms = _in_range(fault, value, 0.0, 60_000.0)
+                self._apply_net()
+            case Fault.GPS_LOSS:
+                if f.gps_off_since_s is None:
+                    f.gps_off_since_s = ap.t_s
+            case Fault.MOTOR_FAILURE:
+                motor = 1 if value is None else _in_range(fault, value, 1, MOTOR_SLOTS)
+                if motor != int(motor):
+                    raise ValueError(f"{fault.value}: the motor is a whole number 1-8")
+                f.motor_stop_mask |= 1 << (int(motor) - 1)
+                if ap.params.spec("CA_FAILURE_MODE") is not None:
+                    ap.params.set("CA_FAILURE_MODE", 1)  # PX4 applies the stop only then
+            case Fault.LOW_BATTERY:
+                f.battery_empty = True
+            case Fault.REFUSE_LATCH:
+                f.latch_refused = True
+            case Fault.KILL:
+                self.killed = True
+                for channel in self.channels:
+                    if channel.transport is not None:
+                        channel.transport.close()
+        self.faults.add(fault)
+        self.fleet.log(f"t={self.fleet.time_s:.2f} s: sysid {self.sysid}: injected "
+                       f"{fault.value}" + ("" if value is None else f" {value:g}"))
+
+    def clear(self, fault: Fault) -> None:
+        """Undo an injected fault (not KILL)."""
+        if fault not in CLEARABLE:
+            raise ValueError(f"{fault.value} cannot be undone")
+        f = self.autopilot.failures
+        match fault:
+            case Fault.LINK_DOWN:
+                f.link_off = f.link_cut_pending = False
+            case Fault.PACKET_LOSS:
+                self._net.loss_pct = 0.0
+                self._apply_net()
+            case Fault.LATENCY:
+                self._net.latency_ms = 0.0
+                self._apply_net()
+            case Fault.GPS_LOSS:
+                f.gps_off_since_s = None
+            case Fault.MOTOR_FAILURE:
+                f.motor_stop_mask = 0
+            case Fault.LOW_BATTERY:
+                f.battery_empty = False
+            case Fault.REFUSE_LATCH:
+                f.latch_refused = False
+        self.faults.discard(fault)
+        self.fleet.log(f"t={self.fleet.time_s:.2f} s: sysid {self.sysid}: cleared "
+                       f"{fault.value}")
+
+    def _apply_net(self) -> None:
+        cfg = FaultConfig(loss_pct=self._net.loss_pct, latency_ms=self._net.latency_ms,
+                          seed=self.fleet.seed)
+        for channel in self.channels:
+            channel.faults = ChannelFaults(cfg, self.sysid, int(channel.channel)) \
+                if cfg.active else None
+
+
+def _in_range(fault: Fault, value: float | None, lo: float, hi: float) -> float:
+    if value is None or not math.isfinite(value) or not lo <= value <= hi:
+        raise ValueError(f"{fault.value} needs a value in [{lo:g}, {hi:g}], got {value}")
+    return float(value)
+
+
+def _local_port(channel: VehicleChannel) -> int:
+    transport = channel.transport
+    assert transport is not None, "the fleet is not open"
+    return int(transport.get_extra_info("sockname")[1])
+
+
+class SimFleet:
+    """A simulated fleet in this event loop (an async context manager).
+
+    `speed` is the fleet's pace against the loop's clock: 1 on the virtual clock (simulated
+    time is the loop's time) and for real-time runs; X for an X-times-real-time run on the
+    wall clock.
+    """
+
+    def __init__(self, count: int = 4, *, autopilot: str = "px4", seed: int = 1,
+                 positions: Path | NDArray[np.float64] | None = None, speed: float = 1.0,
+                 latches: bool = True, capture_distance_m: float = 0.10,
+                 estimator_noise: str = "off", loss_pct: float = 0.0,
+                 latency_ms: float = 0.0, api_channels: bool = False) -> None:
+        if autopilot not in PERSONALITIES:
+            raise ValueError(f"autopilot must be one of {', '.join(PERSONALITIES)}, "
+                             f"got {autopilot!r}")
+        if estimator_noise not in PRESETS:
+            raise ValueError(f"estimator_noise must be one of {', '.join(PRESETS)}, "
+                             f"got {estimator_noise!r}")
+        if not (math.isfinite(speed) and speed > 0):
+            raise ValueError(f"speed must be a positive number, got {speed}")
+        self.count = count
+        self.seed = seed
+        self.speed = speed
+        self.autopilot_kind: AutopilotKind = PERSONALITIES[autopilot].kind
+        if isinstance(positions, Path):
+            start = fleet_positions(count, 0, seed, positions)
+        elif positions is not None:
+            start = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+            if start.shape[0] != count:
+                raise ValueError(f"{start.shape[0]} start positions for {count} vehicles")
+        else:
+            start = fleet_positions(count, 0, seed, None)
+        preset = PRESETS[estimator_noise]
+        estimator = None if preset is None else replace(preset, seed=seed)
+        self.lines: list[str] = []  # link-sim's log (latches, collisions, injected faults)
+        self.world = World(start, WorldConfig(
+            personality=PERSONALITIES[autopilot], latches=latches,
+            capture_distance_m=capture_distance_m, estimator=estimator,
+            unix_epoch_at_start_s=1.7e9), log=self.lines.append)
+        plan = ChannelPlan(gcs_host=_NOWHERE[0], gcs_port=_NOWHERE[1], gcs_local_base_port=0,
+                           api_local_base_port=0, api_host="127.0.0.1",
+                           api_base_port=_NOWHERE[1] + 1, api_channels=api_channels)
+        self.server = FleetServer(self.world, plan, speed=speed, faults=FaultConfig(
+            loss_pct=loss_pct, latency_ms=latency_ms, seed=seed))
+        self.vehicles = [SimVehicle(self, row) for row in range(count)]
+        self._stop = asyncio.Event()
+        self._task: asyncio.Task[None] | None = None
+        self.attached_to: tuple[str, int] | None = None
+
+    # --- the context ---------------------------------------------------------------------
+    async def __aenter__(self) -> SimFleet:
+        await self.server.open()
+        for vehicle in self.vehicles:
+            for channel in vehicle.channels:
+                channel.remote = None  # quiet until attached (GCS) or talked to (API)
+        return self
+
+    async def __aexit__(self, exc_type: type[BaseException] | None,
+                        exc: BaseException | None, tb: TracebackType | None) -> None:
+        await self.close()
+
+    async def close(self) -> None:
+        self._stop.set()
+        if self._task is not None:
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+        self.server.close()
+
+    def attach(self, gcs_address: tuple[str, int]) -> None:
+        """Send every GCS channel to this ground station and start the world's clock."""
+        self.attached_to = gcs_address
+        for vehicle in self.vehicles:
+            vehicle.channels[0].remote = gcs_address
+        if self._task is None:
+            self._task = asyncio.get_running_loop().create_task(
+                self.server.run(self._stop), name="link-sim world")
+
+    # --- looking in ----------------------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        """The world's simulated time (s)."""
+        return self.world.time_s
+
+    @property
+    def collisions(self) -> int:
+        """True contacts between vehicles of different groups (link-sim's count)."""
+        return self.world.collisions
+
+    def vehicle(self, sysid: int) -> SimVehicle:
+        """The vehicle with this sysid (instance + 1)."""
+        for v in self.vehicles:
+            if v.sysid == sysid:
+                return v
+        raise ValueError(f"no vehicle with sysid {sysid}: this fleet has sysids "
+                         f"1-{self.count}")
+
+    def inject(self, fault: Fault, value: float | None = None) -> None:
+        """Break the same thing in every vehicle that is still alive."""
+        for v in self.vehicles:
+            if not v.killed:
+                v.inject(fault, value)
+
+    def log(self, line: str) -> None:
+        self.lines.append(line)

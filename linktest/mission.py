@@ -1,0 +1,349 @@
+"""`Mission`: the real ground station (gcs.station.runner's `run_mission`) driven by a test.
+
+Against a `SimFleet` the station binds `udpin://127.0.0.1:0` (the OS chooses the port, the
+fleet is told it); against connection URLs it listens where they say (real PX4 or ArduPilot
+SITL, or vehicles). The station waits, ready, after preflight (as `link-gcs serve` does), so a
+test can go step by step (`preflight`, `take_off`, `start`, `until`, `pause`, `resume`,
+`abort`, `land`) or at once (`run_to_end`). Leaving the context ends a mission still flying
+with an abort (every vehicle in HOLD, confirmed), and writes the usual run directory
+(summary.json, events.jsonl, telemetry.tlog, samples; figures when asked) in `out_dir`.
+
+Deadlines are simulated seconds: on the virtual clock they are the loop's seconds, on the
+wall clock they are divided by the speed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+import math
+from collections.abc import AsyncIterator, Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from gcs.cli_outdir import write_outputs
+from gcs.guidance import GuidanceParams
+from gcs.mavlink.urls import Endpoint, EndpointMode, parse_url
+from gcs.mission.events import EventKind, Failsafe, MissionEvent
+from gcs.report.recorder import RunRecorder, in_progress_summary, recording_edge
+from gcs.report.rundir import build_failed_summary
+from gcs.station.config import RunConfig, RunResult
+from gcs.station.runner import MissionRunner, run_mission
+from gcs.station.watchdogs import FailsafePolicy
+from linktest.fleet import SimFleet
+
+#: The default deadline of a step (simulated s).
+STEP_TIMEOUT_S = 300.0
+
+
+class MissionError(Exception):
+    """The mission ended (or could not go on) before what a step waited for: why, one line."""
+
+
+class CommandRefusedError(Exception):
+    """The station refused an operator command in its state (pause before the phases, ...)."""
+
+
+class Step(enum.Enum):
+    """How far a `Mission` has gone."""
+
+    CREATED = "created"
+    FLYING = "flying"  # the station's task runs
+    ENDED = "ended"
+
+
+@dataclass(frozen=True)
+class PhaseOutcome:
+    index: int
+    duration_s: float
+    pairs: list[list[list[int]]]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What the mission did, as summary.json says it (the run directory is `run_dir`)."""
+
+    linked: bool
+    verdict: str  # linked, partial, failed (summary.json's "outcome")
+    reasons: list[str]
+    phases: list[PhaseOutcome]
+    total_time_s: float
+    min_nonmate_separation_m: float | None
+    collisions: int  # the station's and the vehicles' reports (summary.json)
+    lost_vehicles: list[int]
+    left_mission: dict[int, str]
+    failsafes: list[Failsafe]
+    commands_refused: list[dict[str, Any]]
+    error: str | None
+    run_dir: Path
+    summary: dict[str, Any] = field(repr=False)
+    events: list[MissionEvent] = field(repr=False)
+    #: link-sim's own count of true contacts (None against real vehicles).
+    true_collisions: int | None = None
+
+
+def _event_matches(event: MissionEvent, kind: EventKind, match: dict[str, Any]) -> bool:
+    if event.kind is not kind:
+        return False
+    return all(getattr(event, name, None) == value for name, value in match.items())
+
+
+class Mission:
+    """The linking mission of a test (an async context manager)."""
+
+    def __init__(
+        self,
+        fleet: SimFleet | None = None,
+        *,
+        out_dir: Path,
+        connect: Sequence[str] = (),
+        count: int | None = None,
+        speed: float | None = None,
+        guidance: GuidanceParams | None = None,
+        altitude_m: float = 10.0,
+        land: bool = False,
+        phase_timeout_s: float = 300.0,
+        preflight_timeout_s: float = 60.0,
+        lost_timeout_s: float = 3.0,
+        on_failsafe: str = "reengage",
+        rejoin: bool = True,
+        figures: bool = False,
+        say: Callable[[str], None] | None = None,
+    ) -> None:
+        if fleet is None and not connect:
+            raise ValueError("a Mission needs a SimFleet or connection URLs")
+        if fleet is not None and connect:
+            raise ValueError("a Mission flies a SimFleet or connection URLs, not both")
+        endpoints: list[Endpoint]
+        if fleet is not None:
+            endpoints = [Endpoint(EndpointMode.LISTEN, "127.0.0.1", 0)]
+            n = fleet.count if count is None else count
+            pace = fleet.speed if speed is None else speed
+        else:
+            endpoints = [parse_url(u) for u in connect]
+            if count is None:
+                raise ValueError("count is needed with connection URLs")
+            n, pace = count, 1.0 if speed is None else speed
+        self.fleet = fleet
+        self.out_dir = Path(out_dir)
+        self.figures = figures
+        self.say = say
+        self.cfg = RunConfig(
+            count=n, endpoints=tuple(endpoints), out_dir=self.out_dir, speed=pace,
+            altitude_m=altitude_m, land=land,
+            guidance=guidance or GuidanceParams(speed_limit_m_s=5.0),
+            preflight_timeout_s=preflight_timeout_s, phase_timeout_s=phase_timeout_s,
+            lost_timeout_s=lost_timeout_s, wait_for_start=True,
+            on_failsafe=FailsafePolicy(on_failsafe), rejoin=rejoin)
+        self.events: list[MissionEvent] = []
+        self.step = Step.CREATED
+        self.runner: MissionRunner | None = None
+        self.outcome: Outcome | None = None
+        self._recorder = RunRecorder(self.out_dir)
+        self._changed = asyncio.Event()
+        self._attached = asyncio.Event()
+        self._task: asyncio.Task[RunResult] | None = None
+
+    # --- the context ---------------------------------------------------------------------
+    async def __aenter__(self) -> Mission:
+        meta = {"backend": "mavlink", "connections": [str(e) for e in self.cfg.endpoints]}
+        self._recorder.open(in_progress_summary(meta=meta))
+        self._task = asyncio.get_running_loop().create_task(
+            run_mission(self.cfg, self._on_event, self.say,
+                        edges=[recording_edge(self._recorder), self._edge]),
+            name="link-gcs station")
+        self.step = Step.FLYING
+        waiter = asyncio.ensure_future(self._attached.wait())
+        await asyncio.wait([waiter, self._task], return_when=asyncio.FIRST_COMPLETED)
+        waiter.cancel()
+        if self._task.done():
+            await self._finish()
+            raise MissionError(self.outcome.error if self.outcome else "the station ended")
+        return self
+
+    async def __aexit__(self, exc_type: type[BaseException] | None,
+                        exc: BaseException | None, tb: TracebackType | None) -> None:
+        task = self._task
+        if task is not None and not task.done():
+            try:
+                self.abort("the test ended" if exc is None else f"the test failed: {exc!r}")
+            except (CommandRefusedError, MissionError):
+                task.cancel()  # the runner still sends HOLD to a fleet in the air
+        await self._finish()
+
+    @contextlib.asynccontextmanager
+    async def _edge(self, runner: MissionRunner) -> AsyncIterator[None]:
+        self.runner = runner
+        if self.fleet is not None:
+            self.fleet.attach(("127.0.0.1", runner.station.transport.local_port(0)))
+        self._attached.set()
+        yield
+
+    def _on_event(self, event: MissionEvent) -> None:
+        self.events.append(event)
+        self._changed.set()
+
+    # --- waiting -------------------------------------------------------------------------
+    def _wall_s(self, sim_s: float) -> float:
+        return sim_s / self.cfg.speed
+
+    async def until(self, event: str | EventKind, *, timeout_sim_s: float = STEP_TIMEOUT_S,
+                    **match: Any) -> MissionEvent:
+        """Wait for an event of this kind (events.jsonl's "event" name) whose fields match;
+        an event that already happened counts. MissionError if the mission ends first or
+        the deadline passes."""
+        kind = event if isinstance(event, EventKind) else EventKind(event)
+        seen = 0
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + self._wall_s(timeout_sim_s)
+        while True:
+            for e in self.events[seen:]:
+                if _event_matches(e, kind, match):
+                    return e
+            seen = len(self.events)
+            if self._task is None or self._task.done():
+                raise MissionError(f"the mission ended before {kind.value} {match or ''}: "
+                                    f"{self._why_ended()}".rstrip(": "))
+            left = deadline - loop.time()
+            if left <= 0:
+                raise MissionError(f"no {kind.value} {match or ''} within "
+                                    f"{timeout_sim_s:g} simulated s")
+            self._changed.clear()
+            changed = asyncio.ensure_future(self._changed.wait())
+            await asyncio.wait([changed, self._task], timeout=left,
+                               return_when=asyncio.FIRST_COMPLETED)
+            changed.cancel()
+
+    def _why_ended(self) -> str:
+        if self._task is not None and self._task.done() and not self._task.cancelled():
+            exc = self._task.exception()
+            if exc is not None:
+                return str(exc)
+            return self._task.result().error or "it completed"
+        return ""
+
+    # --- steps ---------------------------------------------------------------------------
+    async def preflight(self, timeout_sim_s: float = STEP_TIMEOUT_S) -> None:
+        """Until every vehicle passed preflight (the station is then ready, waiting)."""
+        await self.until(EventKind.READY, timeout_sim_s=timeout_sim_s)
+
+    def start(self) -> None:
+        """Let the station take off and fly the phases (after preflight)."""
+        self._command(self._runner.command_start())
+
+    async def take_off(self, timeout_sim_s: float = STEP_TIMEOUT_S) -> None:
+        """Start, and wait until the fleet is in the air and in offboard."""
+        await self.preflight(timeout_sim_s)
+        if self._runner.start_event.is_set() is False:
+            self.start()
+        await self.until(EventKind.OFFBOARD_ENTERED, timeout_sim_s=timeout_sim_s)
+
+    def pause(self) -> None:
+        self._command(self._runner.command_pause())
+
+    def resume(self) -> None:
+        self._command(self._runner.command_resume())
+
+    def abort(self, reason: str = "abort from the test") -> None:
+        """End the phases now: every vehicle in HOLD (the verdict is then a failure)."""
+        if self._task is None or self._task.done():
+            return
+        self._command(self._runner.command_abort(reason))
+
+    def land(self) -> None:
+        """Land every vehicle at the end (or now, when the phases are flying)."""
+        self._command(self._runner.command_land())
+
+    async def run_to_end(self, timeout_sim_s: float = 1200.0) -> Outcome:
+        """Start if not started, fly to the end, and return the outcome. Past the deadline
+        the mission is aborted (every vehicle in HOLD) and the outcome says so."""
+        assert self._task is not None, "use Mission as an async context manager"
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + self._wall_s(timeout_sim_s)
+        if not self._runner.start_event.is_set():
+            await self.preflight(timeout_sim_s)
+            if not self._runner.start_event.is_set():
+                self.start()
+        left = max(deadline - loop.time(), 0.0)
+        done, _ = await asyncio.wait([self._task], timeout=left)
+        if not done:
+            self.abort(f"no end within {timeout_sim_s:g} simulated s")
+        return await self._finish()
+
+    @property
+    def _runner(self) -> MissionRunner:
+        if self.runner is None:
+            raise MissionError("the station is not running")
+        return self.runner
+
+    def _command(self, refused: str | None) -> None:
+        if refused is not None:
+            raise CommandRefusedError(refused)
+
+    # --- the end -------------------------------------------------------------------------
+    async def _finish(self) -> Outcome:
+        if self.outcome is not None:
+            return self.outcome
+        assert self._task is not None
+        error: str | None = None
+        result: RunResult | None = None
+        try:
+            result = await self._task
+        except asyncio.CancelledError:
+            error = "interrupted"
+        except Exception as exc:  # an endpoint that could not bind, ...
+            error = str(exc)
+        self.step = Step.ENDED
+        self.outcome = self._write(result, error)
+        return self.outcome
+
+    def _write(self, result: RunResult | None, error: str | None) -> Outcome:
+        meta: dict[str, Any] = {} if result is None else dict(result.meta)
+        if self.fleet is not None:
+            meta["link_sim"] = {"collisions": self.fleet.collisions,
+                                "time_s": round(self.fleet.time_s, 3)}
+            (self.out_dir / "link-sim.log").write_text(
+                "".join(line + "\n" for line in self.fleet.lines))
+        events = self.events if result is None else result.events
+        if result is None or result.controller is None:
+            why = error or (result.error if result else None) or "the mission never started"
+            vehicles = [int(v) for v in meta.get("autopilots", {})]
+            summary = build_failed_summary(vehicles, events, why, {**meta, "error": why})
+            self._recorder.extend_events(events)
+            self._recorder.summary(summary)
+            self._recorder.close()
+        else:
+            summary = write_outputs(self.out_dir, result.controller, result.events,
+                                    result.samples, result.total_time_s, meta=meta,
+                                    figures=self.figures, recorder=self._recorder)
+        return outcome_of(summary, events, self.out_dir,
+                          None if self.fleet is None else self.fleet.collisions)
+
+
+def outcome_of(summary: dict[str, Any], events: list[MissionEvent], run_dir: Path,
+               true_collisions: int | None) -> Outcome:
+    """An `Outcome` from a summary.json and the mission's events."""
+    min_sep = summary.get("min_nonmate_separation_m")
+    return Outcome(
+        linked=bool(summary.get("linked")),
+        verdict=str(summary.get("outcome", "failed")),
+        reasons=list(summary.get("reasons", [])),
+        phases=[PhaseOutcome(int(p["index"]), float(p["duration_s"]), p.get("pairs", []))
+                for p in summary.get("phases", [])],
+        total_time_s=float(summary.get("total_time_s") or 0.0),
+        min_nonmate_separation_m=(None if min_sep is None or not math.isfinite(min_sep)
+                                  else float(min_sep)),
+        collisions=int(summary.get("collisions") or 0),
+        lost_vehicles=[int(v) for v in summary.get("lost_vehicles", [])],
+        left_mission={int(k): str(v) for k, v in summary.get("left_mission", {}).items()},
+        failsafes=[e for e in events if isinstance(e, Failsafe)],
+        commands_refused=list(summary.get("commands_refused", [])),
+        error=summary.get("error"),
+        run_dir=run_dir,
+        summary=summary,
+        events=list(events),
+        true_collisions=true_collisions,
+    )

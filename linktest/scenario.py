@@ -1,0 +1,658 @@
+"""Scenario files: a mission test in TOML (docs/scenario-files.md), loaded, checked, flown.
+
+A scenario file (`NAME.scenario.toml`) says which fleet to fly (`[fleet]`), how the station
+flies it (`[mission]`, `[guidance]`), what breaks and when (`[[fault]]`), and what the outcome
+must be (`[expect]`). `load_scenario` reads and checks the whole file before anything flies:
+an unknown key, a wrong type, a value out of its range, a fault for a vehicle the fleet does
+not have or at a negative time is a `ScenarioError`, whose str() is one line naming the file
+and the key (`bad.scenario.toml: fault[2].vehicle: no vehicle 9 in a fleet of 4`).
+
+`fly_scenario` (a coroutine) and `run_scenario` (on a loop of its own, the virtual clock by
+default) fly it on a `SimFleet`, or on real vehicles through connection URLs, inject the
+faults from a background task at their times (simulated seconds after the start of their
+phase, on the station's clock), and return a `ScenarioResult`: the `Outcome` and the failed
+expectations, each one line (`expect.max_total_time_s: 131.2 s > 120 s`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import math
+import tomllib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from gcs.cli_options import (
+    ALTITUDE_M,
+    APPROACH_FLOOR_M_S,
+    DELTA_M,
+    K_GAIN,
+    MAX_SPEED_M_S,
+    MAX_SYSIDS_PER_NETWORK,
+    PERCENT,
+    POSITION_SIGMA_M,
+    PROXIMITY_SIGMAS,
+    SEED,
+    SWEEP_M_S,
+    TIMEOUT_S,
+)
+from gcs.guidance import GuidanceParams
+from gcs.guidance.params import LINK_ON
+from gcs.station.watchdogs import FailsafePolicy
+from linktest.fleet import CLEARABLE, Fault, SimFleet
+from linktest.mission import Mission, MissionError, Outcome
+from linktest.runner import Clock, run
+from linkwire.argtypes import RangedFloat, RangedInt
+from linkwire.positions import PositionsError
+from vehicle_sim.autopilot.failures import MOTOR_SLOTS
+from vehicle_sim.autopilot.registry import PERSONALITIES
+from vehicle_sim.estimator import PRESETS
+from vehicle_sim.positions import load_positions
+
+#: A scenario file's name ends so (pytest collects such files; `link-gcs test` reads them).
+SUFFIX = ".scenario.toml"
+#: The ranges of the numbers the command line does not have.
+CAPTURE_DISTANCE_M = RangedFloat(0.0, 10.0, "m", lo_open=True)
+LATENCY_MS = RangedFloat(0.0, 60_000.0, "ms")
+WEIGHT = RangedFloat(0.0, 1e6)
+AT_S = RangedFloat(0.0, 86_400.0, "s")
+SEPARATION_M = RangedFloat(0.0, 1e6, "m")
+COUNT_RANGE = RangedInt(1, MAX_SYSIDS_PER_NETWORK)
+TALLY = RangedInt(0, 1_000_000)
+VERDICTS = ("linked", "partial", "failed")
+#: The speed limit of the guidance when [guidance] does not set it (as link-gcs run's).
+DEFAULT_SPEED_LIMIT_M_S = 5.0
+#: Words that turn an optional guidance extension off (TOML has no null).
+OFF = "off"
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be flown: `FILE: KEY: what is wrong`, one line."""
+
+    def __init__(self, file: str, key: str, message: str) -> None:
+        self.file, self.key, self.message = file, key, " ".join(message.split())
+        super().__init__(f"{file}: {key}: {self.message}" if key else f"{file}: {self.message}")
+
+
+# --- what a scenario says --------------------------------------------------------------------
+@dataclass(frozen=True)
+class FleetSpec:
+    """[fleet]: the simulated fleet (ignored against real vehicles)."""
+
+    count: int = 4
+    autopilot: str = "px4"
+    seed: int = 1
+    positions: Path | None = None  # resolved against the scenario file's directory
+    latches: bool = True
+    capture_distance_m: float = 0.10
+    estimator_noise: str = "off"
+    loss_pct: float = 0.0
+    latency_ms: float = 0.0
+
+
+@dataclass(frozen=True)
+class MissionSpec:
+    """[mission]: how the station flies (deadlines in simulated seconds)."""
+
+    altitude_m: float = 10.0
+    phase_timeout_s: float = 300.0
+    preflight_timeout_s: float = 60.0
+    lost_timeout_s: float = 3.0
+    on_failsafe: str = "reengage"
+    rejoin: bool = True
+    land: bool = False
+    timeout_s: float = 1200.0  # the whole run's deadline; past it the mission is aborted
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """One [[fault]]: `kind` on `vehicle` (None: every vehicle), `at_s` simulated seconds after
+    phase `phase` started; undone at `clear_at_s` when given. `index` counts from 1."""
+
+    index: int
+    kind: Fault
+    vehicle: int | None
+    at_s: float
+    phase: int = 1
+    value: float | None = None
+    clear_at_s: float | None = None
+
+    @property
+    def key(self) -> str:
+        return f"fault[{self.index}]"
+
+    def describe(self) -> str:
+        who = "every vehicle" if self.vehicle is None else f"vehicle {self.vehicle}"
+        amount = "" if self.value is None else f" {self.value:g}"
+        return f"{self.kind.value}{amount} on {who} at phase {self.phase} + {self.at_s:g} s"
+
+
+@dataclass(frozen=True)
+class Expect:
+    """[expect]: what the outcome must be; None: not checked."""
+
+    linked: bool | None = None
+    verdict: str | None = None
+    max_total_time_s: float | None = None
+    min_separation_m: float | None = None
+    lost_vehicles: tuple[int, ...] | None = None
+    max_collisions: int | None = None
+    max_true_collisions: int | None = None
+    phases: int | None = None
+    max_failsafes: int | None = None
+    max_commands_refused: int | None = None
+
+    def failures(self, outcome: Outcome) -> list[str]:
+        """The expectations the outcome misses, one line each."""
+        bad: list[str] = []
+        if self.linked is not None and outcome.linked != self.linked:
+            bad.append(f"expect.linked: {_toml(outcome.linked)}, expected "
+                       f"{_toml(self.linked)}{_why(outcome)}")
+        if self.verdict is not None and outcome.verdict != self.verdict:
+            bad.append(f"expect.verdict: {outcome.verdict!r}, expected {self.verdict!r}"
+                       f"{_why(outcome)}")
+        if self.max_total_time_s is not None and outcome.total_time_s > self.max_total_time_s:
+            bad.append(f"expect.max_total_time_s: {outcome.total_time_s:g} s > "
+                       f"{self.max_total_time_s:g} s")
+        if self.min_separation_m is not None:
+            sep = outcome.min_nonmate_separation_m
+            if sep is None:
+                bad.append("expect.min_separation_m: no separation was measured")
+            elif sep < self.min_separation_m:
+                bad.append(f"expect.min_separation_m: {sep:g} m < {self.min_separation_m:g} m")
+        if self.lost_vehicles is not None and sorted(outcome.lost_vehicles) != sorted(
+                self.lost_vehicles):
+            bad.append(f"expect.lost_vehicles: {sorted(outcome.lost_vehicles)}, expected "
+                       f"{sorted(self.lost_vehicles)}")
+        for name, got in (("max_collisions", outcome.collisions),
+                          ("max_true_collisions", outcome.true_collisions),
+                          ("max_failsafes", len(outcome.failsafes)),
+                          ("max_commands_refused", len(outcome.commands_refused))):
+            most = getattr(self, name)
+            if most is not None and got is not None and got > most:
+                bad.append(f"expect.{name}: {got} > {most}")
+        if self.phases is not None and len(outcome.phases) != self.phases:
+            bad.append(f"expect.phases: {len(outcome.phases)} phases flown, expected "
+                       f"{self.phases}")
+        return bad
+
+
+def _toml(value: bool) -> str:
+    return "true" if value else "false"
+
+
+def _why(outcome: Outcome) -> str:
+    why = outcome.error or "; ".join(outcome.reasons)
+    return f" ({why})" if why else ""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A checked scenario file."""
+
+    path: Path
+    name: str
+    description: str
+    fleet: FleetSpec
+    mission: MissionSpec
+    guidance: GuidanceParams
+    faults: tuple[FaultSpec, ...]
+    expect: Expect
+    display: str = ""  # the file as messages name it
+
+    @property
+    def file(self) -> str:
+        return self.display or self.path.name
+
+
+@dataclass
+class ScenarioResult:
+    """What flying a scenario gave: the outcome (None when skipped) and the failed
+    expectations (and faults that could not be injected), one line each."""
+
+    scenario: Scenario
+    outcome: Outcome | None
+    failures: list[str] = field(default_factory=list)
+    skipped: str | None = None
+    injected: list[str] = field(default_factory=list)  # "t=... s: fault[1]: ..." lines
+
+    @property
+    def passed(self) -> bool:
+        return self.skipped is None and not self.failures
+
+    @property
+    def run_dir(self) -> Path | None:
+        return None if self.outcome is None else self.outcome.run_dir
+
+
+# --- reading and checking ------------------------------------------------------------------
+_TOP_KEYS = ("description", "fleet", "mission", "guidance", "fault", "expect")
+_FAULT_KEYS = ("at_s", "phase", "vehicle", "kind", "value", "clear_at_s")
+_GUIDANCE_RANGES: dict[str, RangedFloat] = {
+    "Wa": WEIGHT, "Wr": WEIGHT, "Wf": WEIGHT, "K": K_GAIN, "delta": DELTA_M,
+    "speed_limit_m_s": MAX_SPEED_M_S, "approach_floor_m_s": APPROACH_FLOOR_M_S,
+    "position_sigma_m": POSITION_SIGMA_M, "proximity_sigmas": PROXIMITY_SIGMAS,
+    "sweep_m_s": SWEEP_M_S,
+}
+_GUIDANCE_OPTIONAL = ("speed_limit_m_s", "approach_floor_m_s", "position_sigma_m", "sweep_m_s")
+
+
+class _Reader:
+    """Typed reads of one file's tables, each failure a ScenarioError naming the key."""
+
+    def __init__(self, file: str) -> None:
+        self.file = file
+
+    def fail(self, key: str, message: str) -> ScenarioError:
+        return ScenarioError(self.file, key, message)
+
+    def table(self, data: dict[str, Any], key: str, known: Sequence[str]) -> dict[str, Any]:
+        value = data.get(key, {})
+        if not isinstance(value, dict):
+            raise self.fail(key, f"must be a table ([{key}]), got {_kind(value)}")
+        self.known(value, key, known)
+        return value
+
+    def known(self, table: dict[str, Any], where: str, known: Sequence[str]) -> None:
+        for name in table:
+            if name not in known:
+                raise self.fail(f"{where}.{name}" if where else name,
+                                f"unknown key (known: {', '.join(known)})")
+
+    def boolean(self, key: str, value: Any) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(key, f"must be true or false, got {_kind(value)}")
+        return value
+
+    def integer(self, key: str, value: Any, allowed: RangedInt) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key, f"must be a whole number, got {_kind(value)}")
+        try:
+            return int(allowed(str(value)))
+        except argparse.ArgumentTypeError as exc:
+            raise self.fail(key, str(exc)) from None
+
+    def number(self, key: str, value: Any, allowed: RangedFloat) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.fail(key, f"must be a number, got {_kind(value)}")
+        try:
+            return float(allowed(str(value)))
+        except argparse.ArgumentTypeError as exc:
+            raise self.fail(key, str(exc)) from None
+
+    def choice(self, key: str, value: Any, choices: Sequence[str]) -> str:
+        if not isinstance(value, str):
+            raise self.fail(key, f"must be a string, got {_kind(value)}")
+        if value not in choices:
+            raise self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
+        return value
+
+    def text(self, key: str, value: Any) -> str:
+        if not isinstance(value, str):
+            raise self.fail(key, f"must be a string, got {_kind(value)}")
+        return value
+
+
+def _kind(value: Any) -> str:
+    """A TOML value's type and value, for messages."""
+    names = {bool: "a boolean", int: "an integer", float: "a float", str: "a string",
+             list: "an array", dict: "a table"}
+    name = names.get(type(value), f"a {type(value).__name__}")
+    if isinstance(value, dict):
+        return name
+    shown = repr(value) if not isinstance(value, bool) else _toml(value)
+    return f"{name} ({shown[:40]})"
+
+
+def load_scenario(path: Path, display: str | None = None) -> Scenario:
+    """Read and check a scenario file (ScenarioError, one line, on anything wrong);
+    `display` is how messages name the file (default: its name)."""
+    path = Path(path)
+    file = display or path.name
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(file, "", f"cannot be read: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ScenarioError(file, "", "is not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(file, "", f"not valid TOML: {exc}") from None
+    return parse_scenario(data, path, file)
+
+
+def parse_scenario(data: dict[str, Any], path: Path, file: str | None = None) -> Scenario:
+    """Check a scenario's parsed TOML (`path` places relative positions files)."""
+    r = _Reader(file or path.name)
+    r.known(data, "", _TOP_KEYS)
+    description = r.text("description", data.get("description", ""))
+    fleet = _fleet(r, r.table(data, "fleet", [f.name for f in fields(FleetSpec)]), path)
+    mission = _mission(r, r.table(data, "mission", [f.name for f in fields(MissionSpec)]))
+    guidance = _guidance(r, r.table(data, "guidance", [*_GUIDANCE_RANGES, "link_on"]))
+    faults = _faults(r, data.get("fault", []), fleet, mission)
+    expect = _expect(r, data.get("expect"), fleet)
+    name = path.name[:-len(SUFFIX)] if path.name.endswith(SUFFIX) else path.stem
+    return Scenario(path=path, name=name, description=description, fleet=fleet,
+                    mission=mission, guidance=guidance, faults=faults, expect=expect,
+                    display=r.file)
+
+
+def _fleet(r: _Reader, t: dict[str, Any], path: Path) -> FleetSpec:
+    d = FleetSpec()
+    positions: Path | None = None
+    rows: int | None = None
+    if "positions" in t:
+        positions = (path.parent / r.text("fleet.positions", t["positions"])).resolve()
+        try:
+            rows = len(load_positions(positions, 0, 1))
+        except (PositionsError, ValueError, OSError) as exc:
+            raise r.fail("fleet.positions", str(exc)) from None
+    count = r.integer("fleet.count", t["count"], COUNT_RANGE) if "count" in t else (
+        min(rows, COUNT_RANGE.hi) if rows is not None else d.count)
+    if rows is not None and count > rows:
+        raise r.fail("fleet.count", f"{count} vehicles, but the positions file has {rows} "
+                     "start positions")
+    if positions is None and count > 300:
+        raise r.fail("fleet.count", f"at most 300 vehicles in the seeded square, got {count} "
+                     "(give fleet.positions)")
+    return FleetSpec(
+        count=count,
+        autopilot=r.choice("fleet.autopilot", t.get("autopilot", d.autopilot),
+                           list(PERSONALITIES)),
+        seed=r.integer("fleet.seed", t.get("seed", d.seed), SEED),
+        positions=positions,
+        latches=r.boolean("fleet.latches", t.get("latches", d.latches)),
+        capture_distance_m=r.number("fleet.capture_distance_m",
+                                    t.get("capture_distance_m", d.capture_distance_m),
+                                    CAPTURE_DISTANCE_M),
+        estimator_noise=r.choice("fleet.estimator_noise",
+                                 t.get("estimator_noise", d.estimator_noise), list(PRESETS)),
+        loss_pct=r.number("fleet.loss_pct", t.get("loss_pct", d.loss_pct), PERCENT),
+        latency_ms=r.number("fleet.latency_ms", t.get("latency_ms", d.latency_ms), LATENCY_MS),
+    )
+
+
+def _mission(r: _Reader, t: dict[str, Any]) -> MissionSpec:
+    d = MissionSpec()
+    times = {name: r.number(f"mission.{name}", t.get(name, getattr(d, name)), TIMEOUT_S)
+             for name in ("phase_timeout_s", "preflight_timeout_s", "lost_timeout_s",
+                          "timeout_s")}
+    return MissionSpec(
+        altitude_m=r.number("mission.altitude_m", t.get("altitude_m", d.altitude_m),
+                            ALTITUDE_M),
+        on_failsafe=r.choice("mission.on_failsafe", t.get("on_failsafe", d.on_failsafe),
+                             [p.value for p in FailsafePolicy]),
+        rejoin=r.boolean("mission.rejoin", t.get("rejoin", d.rejoin)),
+        land=r.boolean("mission.land", t.get("land", d.land)),
+        **times,
+    )
+
+
+def _guidance(r: _Reader, t: dict[str, Any]) -> GuidanceParams:
+    d = GuidanceParams(speed_limit_m_s=DEFAULT_SPEED_LIMIT_M_S)
+    values: dict[str, Any] = {}
+    for name, allowed in _GUIDANCE_RANGES.items():
+        if name not in t:
+            continue
+        value = t[name]
+        if name in _GUIDANCE_OPTIONAL and value == OFF:
+            values[name] = None
+        elif name in _GUIDANCE_OPTIONAL and isinstance(value, str):
+            raise r.fail(f"guidance.{name}", f"must be a number or {OFF!r}, got {_kind(value)}")
+        else:
+            values[name] = r.number(f"guidance.{name}", value, allowed)
+    if "link_on" in t:
+        values["link_on"] = r.choice("guidance.link_on", t["link_on"], LINK_ON)
+    try:
+        return GuidanceParams(**{f.name: values.get(f.name, getattr(d, f.name))
+                                 for f in fields(GuidanceParams)})
+    except ValueError as exc:
+        raise r.fail("guidance", str(exc)) from None
+
+
+def _phases(count: int) -> int:
+    """The phases of a fleet of `count` (each merges the ensembles in pairs)."""
+    return math.ceil(math.log2(count)) if count > 1 else 0
+
+
+def _faults(r: _Reader, raw: Any, fleet: FleetSpec, mission: MissionSpec
+            ) -> tuple[FaultSpec, ...]:
+    if not isinstance(raw, list) or not all(isinstance(t, dict) for t in raw):
+        raise r.fail("fault", f"must be an array of tables ([[fault]]), got {_kind(raw)}")
+    out: list[FaultSpec] = []
+    kinds = [f.value for f in Fault]
+    phases = _phases(fleet.count)
+    for index, t in enumerate(raw, start=1):
+        key = f"fault[{index}]"
+        r.known(t, key, _FAULT_KEYS)
+        for required in ("kind", "vehicle", "at_s"):
+            if required not in t:
+                raise r.fail(f"{key}.{required}", "missing (every [[fault]] needs kind, "
+                             "vehicle and at_s)")
+        kind = Fault(r.choice(f"{key}.kind", t["kind"], kinds))
+        vehicle: int | None
+        if t["vehicle"] == "all":
+            vehicle = None
+        elif isinstance(t["vehicle"], int) and not isinstance(t["vehicle"], bool):
+            vehicle = t["vehicle"]
+            if not 1 <= vehicle <= fleet.count:
+                raise r.fail(f"{key}.vehicle", f"no vehicle {vehicle} in a fleet of "
+                             f"{fleet.count} (sysids 1-{fleet.count})")
+        else:
+            raise r.fail(f"{key}.vehicle", f"must be a sysid or \"all\", got "
+                         f"{_kind(t['vehicle'])}")
+        phase = r.integer(f"{key}.phase", t.get("phase", 1), RangedInt(1, 1_000))
+        if phase > phases:
+            raise r.fail(f"{key}.phase", f"a fleet of {fleet.count} flies "
+                         f"{phases} phase{'s' if phases != 1 else ''}, got phase {phase}")
+        at_s = _time(r, f"{key}.at_s", t["at_s"], mission)
+        clear_at_s: float | None = None
+        if "clear_at_s" in t:
+            if kind not in CLEARABLE:
+                raise r.fail(f"{key}.clear_at_s", f"{kind.value} cannot be undone")
+            clear_at_s = _time(r, f"{key}.clear_at_s", t["clear_at_s"], mission)
+            if clear_at_s <= at_s:
+                raise r.fail(f"{key}.clear_at_s", f"must be after at_s ({at_s:g} s), got "
+                             f"{clear_at_s:g}")
+        out.append(FaultSpec(index=index, kind=kind, vehicle=vehicle, at_s=at_s, phase=phase,
+                             value=_fault_value(r, key, kind, t.get("value")),
+                             clear_at_s=clear_at_s))
+    return tuple(out)
+
+
+def _time(r: _Reader, key: str, value: Any, mission: MissionSpec) -> float:
+    at = r.number(key, value, AT_S)
+    if at >= mission.timeout_s:
+        raise r.fail(key, f"{at:g} s is past the run's deadline (mission.timeout_s "
+                     f"{mission.timeout_s:g} s)")
+    return at
+
+
+_VALUE_RANGES: dict[Fault, RangedFloat] = {
+    Fault.PACKET_LOSS: PERCENT, Fault.LATENCY: LATENCY_MS,
+    Fault.MOTOR_FAILURE: RangedFloat(1, MOTOR_SLOTS, name="motor"),
+}
+
+
+def _fault_value(r: _Reader, key: str, kind: Fault, value: Any) -> float | None:
+    allowed = _VALUE_RANGES.get(kind)
+    if allowed is None:
+        if value is not None:
+            raise r.fail(f"{key}.value", f"{kind.value} takes no value")
+        return None
+    if value is None:
+        if kind is Fault.MOTOR_FAILURE:
+            return None  # motor 1
+        raise r.fail(f"{key}.value", f"missing: {kind.value} needs a value ({allowed})")
+    if kind is Fault.MOTOR_FAILURE:
+        return float(r.integer(f"{key}.value", value, RangedInt(1, MOTOR_SLOTS)))
+    return r.number(f"{key}.value", value, allowed)
+
+
+def _expect(r: _Reader, raw: Any, fleet: FleetSpec) -> Expect:
+    if raw is None:
+        raise r.fail("expect", "missing: a scenario checks at least one expectation "
+                     "([expect] verdict = \"linked\", ...)")
+    t = r.table({"expect": raw}, "expect", [f.name for f in fields(Expect)])
+    if not t:
+        raise r.fail("expect", "empty: a scenario checks at least one expectation")
+    values: dict[str, Any] = {}
+    if "linked" in t:
+        values["linked"] = r.boolean("expect.linked", t["linked"])
+    if "verdict" in t:
+        values["verdict"] = r.choice("expect.verdict", t["verdict"], VERDICTS)
+    if "max_total_time_s" in t:
+        values["max_total_time_s"] = r.number("expect.max_total_time_s",
+                                              t["max_total_time_s"], AT_S)
+    if "min_separation_m" in t:
+        values["min_separation_m"] = r.number("expect.min_separation_m",
+                                              t["min_separation_m"], SEPARATION_M)
+    for name in ("max_collisions", "max_true_collisions", "max_failsafes",
+                 "max_commands_refused"):
+        if name in t:
+            values[name] = r.integer(f"expect.{name}", t[name], TALLY)
+    if "phases" in t:
+        values["phases"] = r.integer("expect.phases", t["phases"],
+                                     RangedInt(0, _phases(fleet.count)))
+    if "lost_vehicles" in t:
+        lost = t["lost_vehicles"]
+        if not isinstance(lost, list):
+            raise r.fail("expect.lost_vehicles", f"must be an array of sysids, got "
+                         f"{_kind(lost)}")
+        for k, v in enumerate(lost):
+            sysid = r.integer(f"expect.lost_vehicles[{k + 1}]", v, RangedInt(1, fleet.count))
+            if lost.count(sysid) > 1:
+                raise r.fail(f"expect.lost_vehicles[{k + 1}]", f"vehicle {sysid} twice")
+        values["lost_vehicles"] = tuple(int(v) for v in lost)
+    verdict = values.get("verdict")
+    if values.get("linked") is True and verdict not in (None, "linked"):
+        raise r.fail("expect.verdict", f"{verdict!r} contradicts expect.linked = true (a "
+                     "linked mission's verdict is \"linked\")")
+    if values.get("linked") is False and verdict == "linked":
+        raise r.fail("expect.verdict", "\"linked\" contradicts expect.linked = false")
+    return Expect(**values)
+
+
+# --- flying ---------------------------------------------------------------------------------
+async def fly_scenario(scenario: Scenario, out_dir: Path, *, speed: float = 1.0,
+                       connect: Sequence[str] = (), count: int | None = None,
+                       say: Callable[[str], None] | None = None) -> ScenarioResult:
+    """Fly a scenario in the running loop and check its expectations.
+
+    `speed` is the simulated fleet's pace against the loop's clock (1 on the virtual clock;
+    X on the wall clock at X times real time). With `connect` URLs the station flies those
+    vehicles (`count` of them, default the scenario's fleet count) and a scenario with
+    faults is skipped: only link-sim can inject them."""
+    if connect and scenario.faults:
+        return ScenarioResult(scenario, None, skipped="faults need link-sim")
+    s, m = scenario.fleet, scenario.mission
+    fleet = None if connect else SimFleet(
+        s.count, autopilot=s.autopilot, seed=s.seed, positions=s.positions, speed=speed,
+        latches=s.latches, capture_distance_m=s.capture_distance_m,
+        estimator_noise=s.estimator_noise, loss_pct=s.loss_pct, latency_ms=s.latency_ms)
+    mission = Mission(
+        fleet, out_dir=out_dir, connect=connect,
+        count=(count or s.count) if connect else None, guidance=scenario.guidance,
+        altitude_m=m.altitude_m, land=m.land, phase_timeout_s=m.phase_timeout_s,
+        preflight_timeout_s=m.preflight_timeout_s, lost_timeout_s=m.lost_timeout_s,
+        on_failsafe=m.on_failsafe, rejoin=m.rejoin, say=say)
+    result = ScenarioResult(scenario, None)
+    async with contextlib.AsyncExitStack() as stack:
+        if fleet is not None:
+            await stack.enter_async_context(fleet)
+        try:
+            await stack.enter_async_context(mission)
+        except MissionError:
+            pass  # the station could not start: the outcome (written on the way out) says why
+        else:
+            pending = [asyncio.ensure_future(_inject(
+                f, fleet, mission, result=result, speed=speed, deadline_s=m.timeout_s))
+                       for f in scenario.faults if fleet is not None]
+            try:
+                outcome = await mission.run_to_end(timeout_sim_s=m.timeout_s)
+            finally:
+                for task in pending:
+                    task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await asyncio.gather(*pending, return_exceptions=True)
+            result.outcome = outcome
+    if result.outcome is None:
+        result.outcome = mission.outcome
+    if result.outcome is None:  # pragma: no cover - Mission always writes an outcome
+        result.failures.append("the mission wrote no outcome")
+        return result
+    result.failures[:0] = scenario.expect.failures(result.outcome)
+    return result
+
+
+async def _inject(spec: FaultSpec, fleet: SimFleet | None, mission: Mission, *,
+                  result: ScenarioResult, speed: float, deadline_s: float) -> None:
+    """Inject one fault at its time (and clear it at its clear time); what could not be done
+    is a failure line in `result`."""
+    assert fleet is not None
+    step = "not injected"
+    try:
+        started = await mission.until("phase_started", phase=spec.phase,
+                                      timeout_sim_s=deadline_s)
+        await _sleep_until(mission, started.t_s + spec.at_s, speed)
+        _apply(spec, fleet, clear=False)
+        result.injected.append(f"t={_now(mission):.2f} s: {spec.key}: {spec.describe()}")
+        if spec.clear_at_s is not None:
+            step = "not cleared"
+            await _sleep_until(mission, started.t_s + spec.clear_at_s, speed)
+            _apply(spec, fleet, clear=True)
+            result.injected.append(f"t={_now(mission):.2f} s: {spec.key}: cleared")
+        step = ""
+    except MissionError:
+        why = (f"phase {spec.phase} never started" if step == "not injected"
+               else "the mission ended first")
+        result.failures.append(f"{spec.key}: {step}: {why}")
+    except ValueError as exc:
+        result.failures.append(f"{spec.key}: {step}: {exc}")
+    except asyncio.CancelledError:
+        if step:
+            result.failures.append(f"{spec.key}: {step}: the mission ended first")
+        raise
+
+
+def _now(mission: Mission) -> float:
+    return mission.runner.now_s() if mission.runner is not None else math.nan
+
+
+async def _sleep_until(mission: Mission, t_s: float, speed: float) -> None:
+    """Until the station's clock reads t_s (simulated s)."""
+    runner = mission.runner
+    assert runner is not None
+    while (left := t_s - runner.now_s()) > 1e-6:
+        await asyncio.sleep(left / speed)
+
+
+def _apply(spec: FaultSpec, fleet: SimFleet, *, clear: bool) -> None:
+    vehicles = fleet.vehicles if spec.vehicle is None else [fleet.vehicle(spec.vehicle)]
+    for v in vehicles:
+        if v.killed:
+            if spec.vehicle is None:
+                continue
+            raise ValueError(f"vehicle {v.sysid} was killed before")
+        if clear:
+            v.clear(spec.kind)
+        else:
+            v.inject(spec.kind, spec.value)
+
+
+def run_scenario(scenario: Scenario, out_dir: Path, *, clock: Clock | str | None = None,
+                 speed: float | None = None, connect: Sequence[str] = (),
+                 count: int | None = None, say: Callable[[str], None] | None = None
+                 ) -> ScenarioResult:
+    """Fly a scenario on a loop of its own: the virtual clock unless a speed (the wall clock
+    at that pace) or connection URLs (the wall clock, real time) are given."""
+    chosen = Clock(clock) if clock is not None else (
+        Clock.WALL if speed is not None or connect else Clock.VIRTUAL)
+    pace = 1.0 if chosen is Clock.VIRTUAL or speed is None else speed
+    return run(fly_scenario(scenario, out_dir, speed=pace, connect=connect, count=count,
+                            say=say), chosen)

@@ -100,6 +100,17 @@ class SimVehicle:
         """Its true position (north, east, down; metres from the fleet's origin)."""
         return np.asarray(self.fleet.world.fleet.pos_ned_m[self.row], dtype=np.float64).copy()
 
+    def set_param(self, name: str, value: float) -> None:
+        """Set one of its autopilot's parameters now, as PARAM_SET would (ValueError when the
+        autopilot refuses it: unknown, read-only, out of range)."""
+        refused = self.autopilot.params.set(name, value)
+        if refused is not None:
+            raise ValueError(f"sysid {self.sysid}: {refused}")
+
+    def param(self, name: str) -> float:
+        """One of its autopilot's parameters (KeyError: no such parameter)."""
+        return self.autopilot.params.get(name)
+
     def inject(self, fault: Fault, value: float | None = None) -> None:
         """Break something in this vehicle now (raises ValueError for an absurd value)."""
         if self.killed:

@@ -85,6 +85,10 @@ class Outcome:
     true_collisions: int | None = None
 
 
+#: Events that come before the flight starts (waiting for them does not start it).
+_BEFORE_START = frozenset({EventKind.PREFLIGHT_OK, EventKind.READY})
+
+
 def _event_matches(event: MissionEvent, kind: EventKind, match: dict[str, Any]) -> bool:
     if event.kind is not kind:
         return False
@@ -146,6 +150,8 @@ class Mission:
         self._changed = asyncio.Event()
         self._attached = asyncio.Event()
         self._task: asyncio.Task[RunResult] | None = None
+        #: Whether the station waits at READY (after `preflight()`) instead of flying on.
+        self._hold_at_ready = False
 
     # --- the context ---------------------------------------------------------------------
     async def __aenter__(self) -> Mission:
@@ -185,6 +191,15 @@ class Mission:
     def _on_event(self, event: MissionEvent) -> None:
         self.events.append(event)
         self._changed.set()
+        if event.kind is EventKind.READY and not self._hold_at_ready:
+            self._start_if_ready()
+
+    def _start_if_ready(self) -> None:
+        """Start the flight once the station is ready (and not yet started)."""
+        runner = self.runner
+        if runner is not None and not runner.start_event.is_set() and any(
+                e.kind is EventKind.READY for e in self.events):
+            self._command(runner.command_start())
 
     # --- waiting -------------------------------------------------------------------------
     def _wall_s(self, sim_s: float) -> float:
@@ -193,9 +208,13 @@ class Mission:
     async def until(self, event: str | EventKind, *, timeout_sim_s: float = STEP_TIMEOUT_S,
                     **match: Any) -> MissionEvent:
         """Wait for an event of this kind (events.jsonl's "event" name) whose fields match;
-        an event that already happened counts. MissionError if the mission ends first or
-        the deadline passes."""
+        an event that already happened counts. Waiting for anything after preflight starts
+        the flight (a mission held at `preflight()` goes on). MissionError if the mission
+        ends first or the deadline passes."""
         kind = event if isinstance(event, EventKind) else EventKind(event)
+        if kind not in _BEFORE_START:
+            self._hold_at_ready = False  # "until X" flies on to X
+            self._start_if_ready()
         seen = 0
         loop = asyncio.get_running_loop()
         deadline = loop.time() + self._wall_s(timeout_sim_s)
@@ -227,18 +246,20 @@ class Mission:
 
     # --- steps ---------------------------------------------------------------------------
     async def preflight(self, timeout_sim_s: float = STEP_TIMEOUT_S) -> None:
-        """Until every vehicle passed preflight (the station is then ready, waiting)."""
+        """Until every vehicle passed preflight; the station then waits, ready, until
+        `start()`, `take_off()`, `run_to_end()` or an `until` of a later event."""
+        self._hold_at_ready = True
         await self.until(EventKind.READY, timeout_sim_s=timeout_sim_s)
 
     def start(self) -> None:
-        """Let the station take off and fly the phases (after preflight)."""
-        self._command(self._runner.command_start())
+        """Let the station take off and fly the phases: now when it is ready, else as soon
+        as it is."""
+        self._hold_at_ready = False
+        self._start_if_ready()
 
     async def take_off(self, timeout_sim_s: float = STEP_TIMEOUT_S) -> None:
-        """Start, and wait until the fleet is in the air and in offboard."""
-        await self.preflight(timeout_sim_s)
-        if self._runner.start_event.is_set() is False:
-            self.start()
+        """Start, and wait until the fleet is in the air and in offboard (the phases
+        begin at once after)."""
         await self.until(EventKind.OFFBOARD_ENTERED, timeout_sim_s=timeout_sim_s)
 
     def pause(self) -> None:
@@ -263,10 +284,8 @@ class Mission:
         assert self._task is not None, "use Mission as an async context manager"
         loop = asyncio.get_running_loop()
         deadline = loop.time() + self._wall_s(timeout_sim_s)
-        if not self._runner.start_event.is_set():
-            await self.preflight(timeout_sim_s)
-            if not self._runner.start_event.is_set():
-                self.start()
+        self._hold_at_ready = False
+        self._start_if_ready()
         left = max(deadline - loop.time(), 0.0)
         done, _ = await asyncio.wait([self._task], timeout=left)
         if not done:

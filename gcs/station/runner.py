@@ -275,6 +275,7 @@ class MissionRunner:
         self._keep_pace(now)
         self.fleet_watch.check_silent_vehicles(now)
         self.fleet_watch.check_failsafes(now)
+        self.fleet_watch.check_altitude(now)
         if self._ends(now, self.abort_requested):
             return
         if self.state is StationState.PAUSED:  # hover where they are, no guidance

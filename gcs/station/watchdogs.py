@@ -62,6 +62,14 @@ REENGAGE_WAIT_S = 2.0
 #: A lost vehicle heard again gets this long (simulated s) to look healthy before the
 #: station says why it does not rejoin.
 REJOIN_SETTLE_S = 2.0
+#: How long (simulated s) a vehicle in offboard stays too low before it counts as fallen.
+FALL_CONFIRM_S = 1.0
+
+
+def fall_threshold_m(altitude_m: float) -> float:
+    """How far below the mission altitude a vehicle in offboard has fallen: 30 % of the
+    altitude, at least 2 m (PX4 and link-sim hold it within ~0.5 m)."""
+    return max(2.0, 0.3 * altitude_m)
 
 
 class FailsafePolicy(enum.Enum):
@@ -159,6 +167,8 @@ class VehicleWatch:
         self._t0_s = 0.0
         self._reboots_at_start: dict[int, int] = {}
         self._reengaging: dict[int, asyncio.Task[None]] = {}
+        self._failsafes_of: dict[int, int] = {}  # failsafe episodes per vehicle
+        self._low_since: dict[int, float] = {}  # below the mission altitude since
         self._rejoin_pending: set[int] = set()
         self._back_since: dict[int, float] = {}
         self._back_reported: set[int] = set()
@@ -236,6 +246,28 @@ class VehicleWatch:
                 self.leave(t, now, f"silent for {now - t.last_message_s:.1f} s")
             elif t.lost and now - t.last_message_s < 1.0:
                 self._maybe_rejoin(t, now)
+
+    def check_altitude(self, now: float) -> None:
+        """A vehicle flying the mission's setpoints (offboard) that stays more than
+        `fall_threshold_m` below the mission altitude for FALL_CONFIRM_S cannot hold it (a
+        motor gone, a crash): it leaves the mission, and its mate pairs again."""
+        assert self._setpoints is not None
+        drop_m = fall_threshold_m(self.cfg.altitude_m)
+        for t in self.fleet:
+            vid = t.vehicle_id
+            fix = t.local_fix
+            if (t.lost or vid in self._reengaging or not t.in_offboard or fix is None
+                    or now - fix.received_s > self.cfg.stale_s):
+                self._low_since.pop(vid, None)
+                continue
+            altitude = self._setpoints.altitude_of(t)
+            if altitude >= self.cfg.altitude_m - drop_m:
+                self._low_since.pop(vid, None)
+                continue
+            since = self._low_since.setdefault(vid, now)
+            if now - since >= FALL_CONFIRM_S:
+                self.leave(t, now, f"fell: at {round(altitude, 1) + 0.0:.1f} m for {now - since:.1f} s, "
+                           f"{self.cfg.altitude_m:g} m asked")
 
     def _healthy(self, t: VehicleTrack, now: float, why: str) -> bool:
         """Lost for silence only, and now armed, not rebooted, fresh, at the altitude."""
@@ -316,10 +348,15 @@ class VehicleWatch:
             if why is None:
                 continue
             self.failsafes += 1
+            self._failsafes_of[vid] = episodes = self._failsafes_of.get(vid, 0) + 1
             policy = self.cfg.on_failsafe
             rebooted = t.reboots > self._reboots_at_start.get(vid, 0)
-            recoverable = t.armed and not rebooted
+            # A vehicle that keeps falling back after being re-engaged is not fit to fly on.
+            recurring = episodes > self.cfg.failsafe_tries
+            recoverable = t.armed and not rebooted and not recurring
             action = policy.value if recoverable or policy is FailsafePolicy.ABORT else "drop"
+            if recurring:
+                why += f"; failsafe {episodes} times in this mission"
             self.mission.record(Failsafe(self._now(), vehicle=vid, mode=t.mode, reason=why,
                                          action=action, statustext=t.last_statustext))
             if policy is FailsafePolicy.ABORT:

@@ -50,7 +50,7 @@ def test_a_silent_route_is_taken_over_by_a_new_address_and_said(
     changes: list[Any] = []
     lk.on_route_change = lambda key, old, new: changes.append((old, new))
     clock = [100.0]
-    monkeypatch.setattr(transport.time, "monotonic", lambda: clock[0])
+    monkeypatch.setattr(transport, "wall_s", lambda: clock[0])
     lk._on_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), A)
     clock[0] += lk.takeover_after_wall_s + 0.1
     lk._on_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), B)
@@ -104,7 +104,7 @@ def test_the_clock_refuses_a_jump_and_follows_each_vehicle_by_its_own_offset(
     from gcs.station import station as station_module  # noqa: PLC0415
 
     wall = [10.0]
-    monkeypatch.setattr(station_module.time, "monotonic", lambda: wall[0])
+    monkeypatch.setattr(station_module, "wall_s", lambda: wall[0])
     clock = StationClock(10.0)
     clock.observe("a", 50_000)  # vehicle a booted 50 s ago, b 2 s ago: offsets differ
     clock.observe("b", 2_000)

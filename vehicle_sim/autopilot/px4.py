@@ -161,10 +161,15 @@ FENCE_FALLBACK: Mapping[GeofenceAction, tuple[PX4Mode, str]] = {
 
 
 def offboard_signal_ok(ap: Autopilot) -> bool:
-    """PX4's offboard signal check: a setpoint within COM_OF_LOSS_T (and, here, within the
-    0.5 s that a > 2 Hz stream needs)."""
+    """PX4's offboard signal check (OffboardChecks): a setpoint within COM_OF_LOSS_T (and,
+    here, within the 0.5 s that a > 2 Hz stream needs), and for position or velocity
+    setpoints a valid position estimate (an attitude setpoint needs none)."""
     age = ap.t_s - ap.last_setpoint_s
-    return age <= min(ap.params.get("COM_OF_LOSS_T"), OFFBOARD_MIN_RATE_GAP_S) + 1e-9
+    if age > min(ap.params.get("COM_OF_LOSS_T"), OFFBOARD_MIN_RATE_GAP_S) + 1e-9:
+        return False
+    sp = ap.setpoint
+    attitude_only = sp is not None and sp.attitude is not None
+    return attitude_only or not px4_failsafe.position_lost(ap)
 
 
 class PX4(Personality):

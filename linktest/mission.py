@@ -201,6 +201,11 @@ class Mission:
                 e.kind is EventKind.READY for e in self.events):
             self._command(runner.command_start())
 
+    @property
+    def listen_port(self) -> int:
+        """The port the station listens on (the OS chose it for `udpin://...:0`)."""
+        return self._runner.station.transport.local_port(0)
+
     # --- waiting -------------------------------------------------------------------------
     def _wall_s(self, sim_s: float) -> float:
         return sim_s / self.cfg.speed

@@ -67,7 +67,7 @@ class CommandClient:
         self.backoff = backoff
         self.max_attempt_timeout_s = max(max_attempt_timeout_s, attempt_timeout_s)
         self._pending: dict[tuple[VehicleKey, int], asyncio.Future[int]] = {}
-        #: Every refusal (a result not accepted): vehicle, command and result, in order.
+        #: Every answer but ACCEPTED (even one the caller takes): vehicle, command, result.
         self.refused: list[tuple[VehicleKey, int, int]] = []
 
     def on_ack(self, key: VehicleKey, msg: Any) -> None:
@@ -122,8 +122,9 @@ class CommandClient:
         finally:
             if self._pending.get(slot) is fut:
                 del self._pending[slot]
-        if result not in accept:
+        if result != mavlink.MAV_RESULT_ACCEPTED:
             self.refused.append((key, command, result))
+        if result not in accept:
             why = self._statustext(key)
             reason = f": {why}" if why else ""
             raise CommandError(

@@ -266,7 +266,8 @@ class VehicleWatch:
                 continue
             since = self._low_since.setdefault(vid, now)
             if now - since >= FALL_CONFIRM_S:
-                self.leave(t, now, f"fell: at {round(altitude, 1) + 0.0:.1f} m for {now - since:.1f} s, "
+                shown_m = round(altitude, 1) + 0.0  # never "-0.0"
+                self.leave(t, now, f"fell: at {shown_m:.1f} m for {now - since:.1f} s, "
                            f"{self.cfg.altitude_m:g} m asked")
 
     def _healthy(self, t: VehicleTrack, now: float, why: str) -> bool:

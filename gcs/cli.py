@@ -5,7 +5,9 @@ Subcommands:
 - `run`: the mission over MAVLink with real or simulated vehicles (gcs.station), optionally
   publishing to an MQTT broker and taking operator commands from it (`--mqtt URL`);
 - `serve`: as `run`, but once the vehicles are ready it waits for a start command over MQTT;
-- `report DIR`: redraw a run directory's figures from its recorded data.
+- `report DIR`: redraw a run directory's figures from its recorded data;
+- `test FILE...`: fly scenario files and check their expectations (linktest.cli_test,
+  imported only when the command runs; docs/scenario-files.md).
 
 Every user error ends in one line on stderr and exit status 2; an interrupted run exits 130.
 No traceback reaches the user unless LINK_DEBUG=1 is set.
@@ -22,6 +24,7 @@ their public names (gcs.demo and the tests import them from here):
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Sequence
 
@@ -111,8 +114,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if problem:
         parser.error(problem)
     handlers = {"simulate": cmd_simulate, "report": cmd_report, "run": cmd_run,
-                "serve": cmd_serve}
+                "serve": cmd_serve, "test": cmd_test}
     return guarded(PROG, lambda: handlers[args.command](args))
+
+
+def cmd_test(args: argparse.Namespace) -> int:
+    """`link-gcs test`: linktest's scenario runner (imported here, not at gcs's import)."""
+    # Imported here on purpose: gcs does not import linktest until this command runs.
+    from linktest.cli_test import cmd_test as body  # noqa: PLC0415
+
+    return body(args)
 
 
 if __name__ == "__main__":

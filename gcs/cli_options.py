@@ -1,5 +1,6 @@
 """The command line of `link-gcs` as argparse sees it: the number options' ranges (each shown
-in --help and refused in one line outside it), the options of `simulate`, `run` and `serve`
+in --help and refused in one line outside it), the options of `simulate`, `run`, `serve` and
+`test`
 (`add_run_options` also builds most of `link-demo`'s), `build_parser`, and the checks across
 options that argparse cannot make (`check_run_options`). Nothing here opens a file or socket.
 """
@@ -228,6 +229,28 @@ def build_parser() -> argparse.ArgumentParser:
         "(docs/mqtt.md); then fly the linking mission and write the run directory.",
     )
     add_run_options(serve)
+
+    test = sub.add_parser(
+        "test",
+        help="fly scenario files (NAME.scenario.toml) and check their expectations",
+        description="Read and check every scenario file (docs/scenario-files.md), then fly "
+        "each on link-sim in process, on the virtual clock unless --link-speed is given, "
+        "and print one line per file: PASS, FAIL and the expectations it missed, or SKIP. "
+        "Exit 0 when all pass, 1 when one misses an expectation, 2 when a file is bad "
+        "(then nothing flies).",
+    )
+    test.add_argument("files", type=Path, nargs="+", metavar="FILE",
+                      help="scenario files (TOML)")
+    for flag, what in (("--link-speed", "fly on the wall clock at this many times real time"),
+                       ("--speed", "the same as --link-speed")):
+        test.add_argument(flag, dest="speed", type=SPEED, default=None,
+                          help=range_help(what, SPEED, "the virtual clock: as fast as the "
+                                          "CPU, deterministic"))
+    test.add_argument("--out", type=Path, default=None, metavar="DIR",
+                      help="where the run directories go, one per scenario (default "
+                      "runs/test-*)")
+    test.add_argument("--quiet", action="store_true",
+                      help="print only the scenarios that failed")
 
     rep = sub.add_parser("report", help="redraw the figures of a run directory")
     rep.add_argument("run_dir", type=Path, help="a run directory written by simulate or run")

@@ -19,9 +19,11 @@ import asyncio
 import contextlib
 import enum
 import math
+from collections.abc import Coroutine
 from dataclasses import dataclass, replace
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +32,7 @@ from linkwire.modes import AutopilotKind
 from vehicle_sim.autopilot.core import Autopilot
 from vehicle_sim.autopilot.failures import MOTOR_SLOTS
 from vehicle_sim.autopilot.registry import PERSONALITIES
+from vehicle_sim.codec import ChannelCodec
 from vehicle_sim.estimator import PRESETS
 from vehicle_sim.faults import ChannelFaults, FaultConfig
 from vehicle_sim.positions import fleet_positions
@@ -50,11 +53,14 @@ class Fault(enum.Enum):
     MOTOR_FAILURE = "motor_failure"  # value: the motor, 1-8 (default 1): no thrust left
     LOW_BATTERY = "low_battery"  # the battery reads empty: PX4's low-battery failsafe
     REFUSE_LATCH = "refuse_latch"  # MAV_CMD_LATCH answered DENIED
+    REBOOT = "reboot"  # value: seconds silent (default 3) with the motors off, then it boots
     KILL = "kill"  # the autopilot is gone: its channels close for good
 
 
-#: Faults that `clear` undoes (KILL cannot be undone).
-CLEARABLE = frozenset(set(Fault) - {Fault.KILL})
+#: Faults that `clear` undoes (a reboot and a kill cannot be undone).
+CLEARABLE = frozenset(set(Fault) - {Fault.KILL, Fault.REBOOT})
+#: How long a rebooting autopilot is silent by default (s; PX4 SITL boots in ~2-5 s).
+REBOOT_DOWN_S = 3.0
 
 
 @dataclass
@@ -70,6 +76,8 @@ class SimVehicle:
         self.fleet = fleet
         self.row = row
         self.killed = False
+        self.rebooting = False
+        self.reboots = 0
         self._net = _NetFaults()
         self.faults: set[Fault] = set()
 
@@ -115,6 +123,8 @@ class SimVehicle:
         """Break something in this vehicle now (raises ValueError for an absurd value)."""
         if self.killed:
             raise ValueError(f"sysid {self.sysid} was killed: nothing more to break")
+        if self.rebooting:
+            raise ValueError(f"sysid {self.sysid} is rebooting: break it once it is back")
         ap = self.autopilot
         f = ap.failures
         match fault:
@@ -140,6 +150,9 @@ class SimVehicle:
                 f.battery_empty = True
             case Fault.REFUSE_LATCH:
                 f.latch_refused = True
+            case Fault.REBOOT:
+                down_s = REBOOT_DOWN_S if value is None else _in_range(fault, value, 0.0, 600.0)
+                self._reboot(down_s)
             case Fault.KILL:
                 self.killed = True
                 for channel in self.channels:
@@ -148,6 +161,28 @@ class SimVehicle:
         self.faults.add(fault)
         self.fleet.log(f"t={self.fleet.time_s:.2f} s: sysid {self.sysid}: injected "
                        f"{fault.value}" + ("" if value is None else f" {value:g}"))
+
+    def _reboot(self, down_s: float) -> None:
+        """The autopilot goes down now (silent, motors off: in the air it falls) and a new one
+        boots down_s later (simulated), disarmed, its clock from zero, where the airframe is."""
+        ap = self.autopilot
+        ap.failures.link_off = True  # first: nothing more leaves it, not even a last word
+        ap.cut_motors("Rebooting")
+        self.rebooting = True
+
+        async def boot() -> None:
+            await asyncio.sleep(down_s / self.fleet.speed)
+            if self.killed:
+                return
+            new = self.fleet.world.reboot(self.row)
+            for channel in self.channels:
+                channel.autopilot = new
+                channel.codec = ChannelCodec(new.sysid, 1, channel.codec.signing)
+            self.rebooting = False
+            self.reboots += 1
+            self.fleet.log(f"t={self.fleet.time_s:.2f} s: sysid {self.sysid}: booted again")
+
+        self.fleet.spawn(boot())
 
     def clear(self, fault: Fault) -> None:
         """Undo an injected fault (not KILL)."""
@@ -243,6 +278,7 @@ class SimFleet:
         self.vehicles = [SimVehicle(self, row) for row in range(count)]
         self._stop = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
+        self._work: set[asyncio.Task[None]] = set()
         self.attached_to: tuple[str, int] | None = None
 
     # --- the context ---------------------------------------------------------------------
@@ -259,6 +295,8 @@ class SimFleet:
 
     async def close(self) -> None:
         self._stop.set()
+        for task in list(self._work):
+            task.cancel()
         if self._task is not None:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
@@ -301,3 +339,9 @@ class SimFleet:
 
     def log(self, line: str) -> None:
         self.lines.append(line)
+
+    def spawn(self, work: Coroutine[Any, Any, None]) -> None:
+        """Run work beside the world until the fleet closes (then it is cancelled)."""
+        task = asyncio.get_running_loop().create_task(work)
+        self._work.add(task)
+        task.add_done_callback(self._work.discard)

@@ -236,6 +236,23 @@ class World:
         if self.count > 1:
             self._check_collisions()
 
+    def reboot(self, row: int) -> Autopilot:
+        """Boot a new autopilot for this vehicle now (a reboot's end): its clock from zero,
+        disarmed, its EKF origin and home where the airframe is. Returns it (the caller
+        hands it to the vehicle's channels)."""
+        old = self.autopilots[row]
+        est = self.estimated_pos_ned_m()[row]
+        lat, lon, alt = self.geodetic(row)
+        cfg = dataclasses.replace(
+            old.cfg, boot_at_s=self.time_s,
+            boot_pos_ned_m=(float(est[0]), float(est[1]), float(est[2])),
+            home_geodetic=(lat, lon, alt))
+        new = Autopilot(cfg, self)
+        self.autopilots[row] = new
+        self.latch_armed.pop(row, None)  # the new autopilot never armed it (a rigid group
+        self.latch_approach.pop(row, None)  # stays one: the latch is hardware)
+        return new
+
     # --- geodesy -------------------------------------------------------------------------------
     def _geodetic_all(self, pos: FloatArray) -> FloatArray:
         lat0, lon0, alt0 = self.cfg.home

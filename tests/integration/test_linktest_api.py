@@ -162,3 +162,20 @@ def test_a_mission_against_a_link_sim_process_on_the_wall_clock(tmp_path: Path) 
     outcome = linktest.run(main(), "wall")
     assert outcome.linked and outcome.true_collisions is None
     assert outcome.summary["connections"] == ["udpin://127.0.0.1:0"]
+
+
+def test_a_rebooted_vehicle_goes_silent_boots_again_and_stays_out(tmp_path: Path) -> None:
+    async def main() -> tuple[linktest.Outcome, bool]:
+        async with SimFleet(count=4, seed=1) as fleet, \
+                Mission(fleet, out_dir=tmp_path / "run") as mission:
+            await mission.until("phase_started", phase=1)
+            await asyncio.sleep(5.0)
+            fleet.vehicle(2).inject(Fault.REBOOT, 3.0)
+            outcome = await mission.run_to_end(timeout_sim_s=600)
+            return outcome, fleet.vehicle(2).autopilot.t_s < fleet.time_s - 5.0
+
+    outcome, clock_restarted = linktest.run(main())
+    assert clock_restarted  # its time_boot_ms counts from the reboot
+    assert outcome.verdict == "partial" and outcome.lost_vehicles == [2]
+    back = [e for e in outcome.events if e.kind is EventKind.VEHICLE_BACK]
+    assert back and "rebooted" in getattr(back[0], "note", "")

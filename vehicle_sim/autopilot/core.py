@@ -100,6 +100,9 @@ class AutopilotConfig:
     channel_count: int = 2
     control_rate_hz: float = CONTROL_RATE_HZ
     latch: bool = True  # False: no latch, its command UNSUPPORTED (as on a stock PX4)
+    #: The world's time (s) at which this autopilot booted: its own clock (time_boot_ms,
+    #: timers) counts from there. 0 for a fleet's first boot; a reboot's time after.
+    boot_at_s: float = 0.0
 
 
 class Autopilot:
@@ -181,8 +184,8 @@ class Autopilot:
     # Inputs
     # ==========================================================================================
     def handle(self, msg: Any, channel: int, t_s: float) -> None:
-        """Process one message received on a channel."""
-        self.t_s = t_s
+        """Process one message received on a channel at the world's time t_s."""
+        self.t_s = t_s - self.cfg.boot_at_s
         if self.failures.link_off and not restores_link(self, msg):
             self.failures.link_dropped += 1  # the MAVLink signal is failed: nothing is read
             return
@@ -324,7 +327,9 @@ class Autopilot:
     # ==========================================================================================
     # The step: flight logic, then telemetry
     # ==========================================================================================
-    def step(self, t_s: float, state: VehicleState) -> None:
+    def step(self, world_t_s: float, state: VehicleState) -> None:
+        """One control step at the world's time."""
+        t_s = world_t_s - self.cfg.boot_at_s
         dt = 0.0 if self._last_step_s is None else max(t_s - self._last_step_s, 0.0)
         self._last_step_s = t_s
         self.t_s = t_s

@@ -123,7 +123,7 @@ def _extended_sys_state(ap: Autopilot) -> OutMsg:
 
 
 def _system_time(ap: Autopilot) -> OutMsg:
-    unix_us = int((ap.cfg.unix_epoch_at_start_s + ap.t_s) * 1e6)
+    unix_us = int((ap.cfg.unix_epoch_at_start_s + ap.cfg.boot_at_s + ap.t_s) * 1e6)
     return OutMsg(M.MAVLink_system_time_message, unix_us, _time_boot_ms(ap))
 
 

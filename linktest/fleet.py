@@ -303,8 +303,9 @@ class SimFleet:
             self._task = None
         self.server.close()
 
-    def attach(self, gcs_address: tuple[str, int]) -> None:
-        """Send every GCS channel to this ground station and start the world's clock."""
+    def attach(self, gcs_address: tuple[str, int] | None) -> None:
+        """Send every GCS channel to this ground station and start the world's clock (None:
+        no ground station, the GCS channels answer whoever talks to them first)."""
         self.attached_to = gcs_address
         for vehicle in self.vehicles:
             vehicle.channels[0].remote = gcs_address

@@ -179,3 +179,31 @@ def test_a_rebooted_vehicle_goes_silent_boots_again_and_stays_out(tmp_path: Path
     assert outcome.verdict == "partial" and outcome.lost_vehicles == [2]
     back = [e for e in outcome.events if e.kind is EventKind.VEHICLE_BACK]
     assert back and "rebooted" in getattr(back[0], "note", "")
+
+
+def test_mavsdk_connects_to_a_sim_fleets_api_channel_and_injects_a_failure() -> None:
+    # MAVSDK (its own threads) on the wall clock: udpout to the vehicle's API port, which the
+    # OS chose; the channel answers whoever talks to it first, as PX4 SITL's does.
+    from mavsdk.asyncio.plugins.failure import FailureAsync  # noqa: PLC0415
+    from mavsdk.asyncio.plugins.failure import FailureType as Type  # noqa: PLC0415
+    from mavsdk.asyncio.plugins.failure import FailureUnit as Unit  # noqa: PLC0415
+    from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: PLC0415
+
+    from tests.integration.test_sim_mavsdk import mavsdk  # noqa: PLC0415
+
+    async def main() -> tuple[bool, bool]:
+        async with SimFleet(count=1, api_channels=True) as fleet, mavsdk() as m:
+            vehicle = fleet.vehicle(1)
+            fleet.attach(None)  # no ground station: the world's clock runs
+            port = vehicle.api_port
+            assert port is not None
+            await m.add_any_connection(f"udpout://127.0.0.1:{port}")
+            system = await m.first_autopilot(timeout_s=10)
+            assert system is not None
+            await ParamAsync(system).set_param_int("SYS_FAILURE_EN", 1)
+            before = vehicle.autopilot.failures.gps_off
+            await FailureAsync(system).inject(Unit.SENSOR_GPS, Type.OFF, 0)
+            return before, vehicle.autopilot.failures.gps_off
+
+    before, after = linktest.run(main(), "wall")
+    assert before is False and after is True

@@ -209,12 +209,14 @@ def _ours(item: pytest.Function) -> bool:
 @pytest.hookimpl(tryfirst=True)
 def pytest_pyfunc_call(pyfuncitem: pytest.Function) -> bool | None:
     """Run our async tests on linktest's loop, the fleet and the mission entered around."""
-    func = pyfuncitem.obj
-    if not _ours(pyfuncitem) or not inspect.iscoroutinefunction(func):
+    if not _ours(pyfuncitem):
         return None
     if pyfuncitem.get_closest_marker("asyncio") is not None:
         pytest.fail("a test on linktest's fixtures runs on linktest's loop: drop "
                     "@pytest.mark.asyncio", pytrace=False)
+    func = pyfuncitem.obj
+    if not inspect.iscoroutinefunction(func):
+        return None  # a plain test gets the fleet and the mission un-entered
     funcargs = pyfuncitem.funcargs
     kwargs = {name: funcargs[name] for name in pyfuncitem._fixtureinfo.argnames}
     fleet = funcargs.get("sim_fleet")

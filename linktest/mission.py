@@ -58,7 +58,7 @@ class Step(enum.Enum):
 @dataclass(frozen=True)
 class PhaseOutcome:
     index: int
-    duration_s: float
+    duration_s: float | None  # None: the phase never ended (an abort, a failure)
     pairs: list[list[list[int]]]
 
 
@@ -355,7 +355,9 @@ def outcome_of(summary: dict[str, Any], events: list[MissionEvent], run_dir: Pat
         linked=bool(summary.get("linked")),
         verdict=str(summary.get("outcome", "failed")),
         reasons=list(summary.get("reasons", [])),
-        phases=[PhaseOutcome(int(p["index"]), float(p["duration_s"]), p.get("pairs", []))
+        phases=[PhaseOutcome(int(p["index"]),
+                             None if p.get("duration_s") is None else float(p["duration_s"]),
+                             p.get("pairs", []))
                 for p in summary.get("phases", [])],
         total_time_s=float(summary.get("total_time_s") or 0.0),
         min_nonmate_separation_m=(None if min_sep is None or not math.isfinite(min_sep)

@@ -1,8 +1,9 @@
 """The station's verdict under the faults real flights bring (issue 8), over real UDP against
 real `link-sim` subprocesses: the station or the fleet stopped and continued, a vehicle
-rebooted, a foreign clock, a spoofer, two fleets with one set of sysids, a flood from many
-sources, 30 % loss. Each test asserts the outcome and the exit status, not only the absence of
-a traceback.
+rebooted (a process restarted), a foreign clock, a spoofer, two fleets with one set of sysids,
+a flood from many sources. (Loss, a vehicle lost and back, --no-rejoin and the failsafe
+policies are scripted tests on the virtual clock now: test_mission_scripted.py.) Each test
+asserts the outcome and the exit status, not only the absence of a traceback.
 
 The station binds port 0 (the OS chooses) and says which; the fleet is started after it,
 sending there. Wall-clock sleeps here are the faults themselves (how long a process stays
@@ -240,73 +241,6 @@ def test_a_flood_from_many_sources_gets_nothing_and_changes_nothing(tmp_path: Pa
     assert dropped["mavlink1"] == 667
     assert dropped["no_heartbeat_yet"] >= 666
     assert summary["mavlink"]["peers"] <= 1024
-
-
-def test_thirty_percent_loss_on_every_link_links(tmp_path: Path) -> None:
-    out = tmp_path / "run"
-    with Station(4, out) as gcs, fleet(gcs, 4, "--loss", "30", "--fault-seed", "2") as sim:
-        assert gcs.finish(300) == 0, gcs.transcript()
-        final = sim.stop()
-    assert_fully_linked(out, 4)
-    assert "injected faults" in final
-
-
-@pytest.mark.parametrize("policy", ["drop", "abort"])
-def test_the_failsafe_policy_decides_and_the_verdict_says_so(tmp_path: Path, policy: str) -> None:
-    """The same 1 s station stall (every vehicle's offboard-loss failsafe trips) under
-    `--on-failsafe drop` and `abort`: never linked, exit 1, the reason names the failsafe."""
-    out = tmp_path / "run"
-    with Station(4, out, "--on-failsafe", policy) as gcs, fleet(gcs, 4):
-        gcs.wait_line("phase 1/", 120)
-        stop_for(gcs.proc, 1.0)
-        assert gcs.finish(240) == 1, gcs.transcript()
-    summary = read_summary(out)
-    assert summary["linked"] is False and summary["outcome"] == "failed"
-    failsafes = [e for e in read_events(out) if e["event"] == "failsafe"]
-    assert failsafes and {e["action"] for e in failsafes} == {policy}
-    assert "failsafe_recovered" not in kinds(out)
-    reasons = " ".join(summary["reasons"])
-    if policy == "abort":
-        assert "--on-failsafe abort" in reasons and "left offboard control" in reasons
-    else:
-        assert all("failsafe: left offboard control" in why
-                   for why in summary["left_mission"].values())
-        assert summary["left_mission"]
-
-
-def test_a_lost_vehicle_that_comes_back_rejoins_and_the_fleet_links(tmp_path: Path) -> None:
-    """Vehicle 4 (its own process) stopped for 1 s of wall time at 10x: 10 s silent, lost.
-    When it runs again it is still airborne: re-engaged, it rejoins at the next phase, and
-    every vehicle that started ends in the final ensemble. (Two link-sim processes are two
-    worlds, whose vehicles cannot latch to each other: no latches here, virtual links.)"""
-    out = tmp_path / "run"
-    with Station(4, out) as gcs, \
-            fleet(gcs, 3, "--no-latch", tmp=tmp_path, positions=SPLIT_POSITIONS):
-        lone_argv = lone_vehicle(gcs, tmp_path, "--no-latch")
-        with Program(lone_argv) as lone:
-            gcs.wait_line("phase 1/", 120)
-            stop_for(lone.proc, 1.0)
-            assert gcs.finish(240) == 0, gcs.transcript()
-    assert_fully_linked(out, 4)
-    events = kinds(out)
-    assert events.index("vehicle_lost") < events.index("vehicle_rejoined")
-    assert "vehicle_back" not in events  # it came back healthy: no "not rejoined" note
-    assert any("rejoins the mission" in line for line in gcs.out)
-
-
-def test_with_no_rejoin_a_returning_vehicle_stays_out(tmp_path: Path) -> None:
-    out = tmp_path / "run"
-    with Station(4, out, "--no-rejoin") as gcs, \
-            fleet(gcs, 3, tmp=tmp_path, positions=SPLIT_POSITIONS):
-        lone_argv = lone_vehicle(gcs, tmp_path)
-        with Program(lone_argv) as lone:
-            gcs.wait_line("phase 1/", 120)
-            stop_for(lone.proc, 1.0)
-            assert gcs.finish(240) == 3, gcs.transcript()
-    summary = read_summary(out)
-    assert summary["outcome"] == "partial" and summary["final_ensemble"] == [1, 2, 3]
-    back = [e for e in read_events(out) if e["event"] == "vehicle_back"]
-    assert back and "--no-rejoin" in back[0]["note"]
 
 
 def test_a_killed_demo_leaves_no_fleet_behind(tmp_path: Path) -> None:

@@ -1,0 +1,91 @@
+"""linktest's virtual clock makes a mission a function of its inputs (issue 9).
+
+The same 4-vehicle mission with faults (10 % packet loss on every link, seeded, and vehicle
+2's GPS lost 5 s into phase 1: PX4 lands it, the station's re-engage is refused three times
+and it is dropped) is flown twice on the virtual clock, the second time while another thread
+keeps the CPU busy (so the two runs' wall timing differs). What happened must not differ:
+events.jsonl byte for byte, link-sim's log line for line, and summary.json (its numbers:
+total time, phases, minimum separation, missed ticks, message counts) apart from anything
+measured on the wall clock.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import linktest
+from linktest import Fault, Mission, Outcome, SimFleet
+
+pytestmark = pytest.mark.integration
+
+
+async def faulty_mission(out_dir: Path) -> Outcome:
+    async with SimFleet(count=4, seed=1, loss_pct=10.0) as fleet, \
+            Mission(fleet, out_dir=out_dir) as mission:
+        await mission.until("phase_started", phase=1)
+        await asyncio.sleep(5.0)
+        fleet.vehicle(2).inject(Fault.GPS_LOSS)
+        return await mission.run_to_end(timeout_sim_s=600)
+
+
+def busy(stop: threading.Event) -> None:
+    """Hold the GIL as much as a Python thread can, until told to stop."""
+    n = 0
+    while not stop.is_set():
+        n += 1
+
+
+def without_wall_clock(value: Any) -> Any:
+    """summary.json without the fields measured on the wall clock (their names say so)."""
+    if isinstance(value, dict):
+        return {k: without_wall_clock(v) for k, v in value.items() if "wall" not in k}
+    if isinstance(value, list):
+        return [without_wall_clock(v) for v in value]
+    return value
+
+
+def test_the_same_mission_twice_gives_the_same_events_and_summary(tmp_path: Path) -> None:
+    t0 = time.perf_counter()
+    first = linktest.run(faulty_mission(tmp_path / "first"))
+    quiet_wall_s = time.perf_counter() - t0
+
+    stop = threading.Event()
+    hog = threading.Thread(target=busy, args=(stop,), daemon=True)
+    hog.start()
+    try:
+        t0 = time.perf_counter()
+        second = linktest.run(faulty_mission(tmp_path / "second"))
+        loaded_wall_s = time.perf_counter() - t0
+    finally:
+        stop.set()
+        hog.join()
+
+    # The faults did something (a run that flew nothing would be trivially repeatable).
+    assert first.verdict == "partial", first.reasons
+    assert first.lost_vehicles == [2]
+    assert [f.vehicle for f in first.failsafes] == [2]
+    assert first.summary["mavlink"]["messages_in"] > 1000
+    # The busy thread changed the wall timing (by design) ...
+    assert loaded_wall_s > 1.2 * quiet_wall_s, (quiet_wall_s, loaded_wall_s)
+
+    # ... and nothing else.
+    lines = [(o.run_dir / "events.jsonl").read_text().splitlines() for o in (first, second)]
+    assert len(lines[0]) >= 15
+    assert lines[0] == lines[1]
+    assert [e.to_json() for e in first.events] == [e.to_json() for e in second.events]
+    logs = [(o.run_dir / "link-sim.log").read_text().splitlines() for o in (first, second)]
+    assert logs[0] == logs[1]
+
+    assert first.total_time_s == second.total_time_s
+    assert first.phases == second.phases
+    assert first.min_nonmate_separation_m == second.min_nonmate_separation_m
+    assert first.summary["missed_ticks"] == second.summary["missed_ticks"]
+    summaries = [json.loads((o.run_dir / "summary.json").read_text()) for o in (first, second)]
+    assert without_wall_clock(summaries[0]) == without_wall_clock(summaries[1])

@@ -476,7 +476,10 @@ def _time(r: _Reader, key: str, value: Any, mission: MissionSpec) -> float:
 _VALUE_RANGES: dict[Fault, RangedFloat] = {
     Fault.PACKET_LOSS: PERCENT, Fault.LATENCY: LATENCY_MS,
     Fault.MOTOR_FAILURE: RangedFloat(1, MOTOR_SLOTS, name="motor"),
+    Fault.REBOOT: RangedFloat(0.0, 600.0, "s"),
 }
+#: Faults whose value may be left out (motor 1; a reboot's 3 s of silence).
+_VALUE_OPTIONAL = frozenset({Fault.MOTOR_FAILURE, Fault.REBOOT})
 
 
 def _fault_value(r: _Reader, key: str, kind: Fault, value: Any) -> float | None:
@@ -486,8 +489,8 @@ def _fault_value(r: _Reader, key: str, kind: Fault, value: Any) -> float | None:
             raise r.fail(f"{key}.value", f"{kind.value} takes no value")
         return None
     if value is None:
-        if kind is Fault.MOTOR_FAILURE:
-            return None  # motor 1
+        if kind in _VALUE_OPTIONAL:
+            return None  # link-sim's default
         raise r.fail(f"{key}.value", f"missing: {kind.value} needs a value ({allowed})")
     if kind is Fault.MOTOR_FAILURE:
         return float(r.integer(f"{key}.value", value, RangedInt(1, MOTOR_SLOTS)))

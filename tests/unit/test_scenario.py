@@ -120,6 +120,10 @@ kind = "gps_loss"
 vehicle = "all"
 at_s = 1.5
 clear_at_s = 9
+[[fault]]
+kind = "reboot"
+vehicle = 2
+at_s = 20
 [expect]
 linked = false
 verdict = "failed"
@@ -142,7 +146,8 @@ max_commands_refused = 0
                                         speed_limit_m_s=None, approach_floor_m_s=0.3,
                                         position_sigma_m=0.5, proximity_sigmas=3,
                                         link_on="latch", sweep_m_s=0.4)
-    motor, gps = s.faults
+    motor, gps, reboot = s.faults
+    assert (reboot.kind, reboot.value) == (Fault.REBOOT, None)
     assert (motor.index, motor.kind, motor.vehicle, motor.phase, motor.value) == (
         1, Fault.MOTOR_FAILURE, 3, 2, 4.0)
     assert (gps.index, gps.vehicle, gps.phase, gps.clear_at_s) == (2, None, 1, 9.0)
@@ -254,6 +259,11 @@ BAD = [
     ("a clear before the fault",
      '[[fault]]\nkind = "gps_loss"\nvehicle = 1\nat_s = 3\nclear_at_s = 3\n' + MINIMAL,
      "bad.scenario.toml: fault[1].clear_at_s: must be after at_s (3 s), got 3"),
+    ("a reboot too long",
+     '[[fault]]\nkind = "reboot"\nvehicle = 1\nat_s = 1\nvalue = 601\n' + MINIMAL,
+     "bad.scenario.toml: fault[1].value: must be at most 600, got 601"),
+    ("a reboot undone", '[[fault]]\nkind = "reboot"\nvehicle = 1\nat_s = 1\nclear_at_s = 5\n'
+     + MINIMAL, "bad.scenario.toml: fault[1].clear_at_s: reboot cannot be undone"),
     ("a kill undone", '[[fault]]\nkind = "kill"\nvehicle = 1\nat_s = 1\nclear_at_s = 5\n'
      + MINIMAL, "bad.scenario.toml: fault[1].clear_at_s: kill cannot be undone"),
     ("faults that are not tables", 'fault = ["kill"]\n' + MINIMAL,

@@ -123,3 +123,35 @@ def test_the_failsafe_policy_decides_and_the_verdict_says_so(tmp_path: Path, pol
         assert outcome.left_mission
         assert all("failsafe: left offboard control" in why
                    for why in outcome.left_mission.values())
+
+
+def test_a_gps_loss_is_one_failsafe_and_the_vehicle_leaves_after_offboard_is_refused(
+        tmp_path: Path) -> None:
+    """PX4 without GNSS: after EKF2_NOAID_TOUT its position failsafe descends (LAND) and it
+    refuses OFFBOARD (no position for velocity setpoints): the station tries 3 times, then
+    the vehicle leaves. Once, not a failsafe storm (341 events before the fix)."""
+    async def script(fleet: SimFleet, _mission: Mission) -> None:
+        await asyncio.sleep(5.0)
+        fleet.vehicle(2).inject(Fault.GPS_LOSS)
+
+    outcome, _ = fly(tmp_path, script)
+    assert outcome.verdict == "partial" and outcome.lost_vehicles == [2]
+    assert [(f.vehicle, f.mode) for f in outcome.failsafes] == [(2, "LAND")]
+    assert "not re-engaged after 3 tries" in outcome.left_mission[2]
+    assert [c["result"] for c in outcome.commands_refused
+            if c["command"] == "DO_SET_MODE"] == ["DENIED"] * 3
+
+
+def test_a_vehicle_short_of_a_motor_falls_and_leaves_and_its_mate_pairs_again(
+        tmp_path: Path) -> None:
+    async def script(fleet: SimFleet, _mission: Mission) -> None:
+        await asyncio.sleep(5.0)
+        fleet.vehicle(3).inject(Fault.MOTOR_FAILURE, 1)
+
+    outcome, fleet = fly(tmp_path, script)
+    assert outcome.verdict == "partial" and outcome.lost_vehicles == [3]
+    assert outcome.left_mission[3].startswith("fell: at ")
+    assert fleet.vehicle(3).position_ned_m[2] > -0.5  # on the ground (NED down ~ 0)
+    assert outcome.summary["final_ensemble"] == [1, 2, 4]
+    assert outcome.phases[-1].duration_s is not None
+    assert outcome.total_time_s < 150  # its mate did not wait out the phase timeout (300 s)

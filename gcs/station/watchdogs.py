@@ -64,6 +64,8 @@ REENGAGE_WAIT_S = 2.0
 REJOIN_SETTLE_S = 2.0
 #: How long (simulated s) a vehicle in offboard stays too low before it counts as fallen.
 FALL_CONFIRM_S = 1.0
+#: A vehicle climbing faster than this (m/s) is on its way back up, not fallen.
+CLIMBING_M_S = 0.3
 
 
 def fall_threshold_m(altitude_m: float) -> float:
@@ -249,8 +251,9 @@ class VehicleWatch:
 
     def check_altitude(self, now: float) -> None:
         """A vehicle flying the mission's setpoints (offboard) that stays more than
-        `fall_threshold_m` below the mission altitude for FALL_CONFIRM_S cannot hold it (a
-        motor gone, a crash): it leaves the mission, and its mate pairs again."""
+        `fall_threshold_m` below the mission altitude for FALL_CONFIRM_S, and is not climbing
+        back, cannot hold it (a motor gone, a crash): it leaves the mission, and its mate
+        pairs again."""
         assert self._setpoints is not None
         drop_m = fall_threshold_m(self.cfg.altitude_m)
         for t in self.fleet:
@@ -261,7 +264,8 @@ class VehicleWatch:
                 self._low_since.pop(vid, None)
                 continue
             altitude = self._setpoints.altitude_of(t)
-            if altitude >= self.cfg.altitude_m - drop_m:
+            climbing = fix.vd_m_s < -CLIMBING_M_S  # NED: up is negative (back from a failsafe)
+            if altitude >= self.cfg.altitude_m - drop_m or climbing:
                 self._low_since.pop(vid, None)
                 continue
             since = self._low_since.setdefault(vid, now)

@@ -13,7 +13,8 @@
   runs on the chosen clock: the plugin makes the loop (`linktest.run`), enters the fleet, then
   the mission, runs the test and leaves them. pytest-asyncio (strict mode) keeps the tests
   marked `asyncio`; a test both marked `asyncio` and asking for these fixtures fails in one
-  line, as the two loops cannot both run it.
+  line, as the two loops cannot both run it (and so do ours under pytest-asyncio's
+  `asyncio_mode = auto`, which marks every async test).
 - `*.scenario.toml` files are collected as tests, one item per file (linktest.scenario); a bad
   file or a failed expectation fails its item in one line per problem, with no traceback.
 """
@@ -212,6 +213,9 @@ def pytest_pyfunc_call(pyfuncitem: pytest.Function) -> bool | None:
     if not _ours(pyfuncitem):
         return None
     if pyfuncitem.get_closest_marker("asyncio") is not None:
+        if _asyncio_mode(pyfuncitem.config) == "auto":
+            pytest.fail("pytest-asyncio's asyncio_mode = auto takes every async test: set "
+                        "asyncio_mode = strict to run linktest's tests", pytrace=False)
         pytest.fail("a test on linktest's fixtures runs on linktest's loop: drop "
                     "@pytest.mark.asyncio", pytrace=False)
     func = pyfuncitem.obj
@@ -225,6 +229,14 @@ def pytest_pyfunc_call(pyfuncitem: pytest.Function) -> bool | None:
                 mission_ if isinstance(mission_, Mission) else None),
         _options(pyfuncitem.config).clock)
     return True
+
+
+def _asyncio_mode(config: pytest.Config) -> str | None:
+    """pytest-asyncio's mode (None without pytest-asyncio)."""
+    try:
+        return str(config.getoption("asyncio_mode", None) or config.getini("asyncio_mode"))
+    except ValueError:
+        return None
 
 
 async def _around(test: Coroutine[Any, Any, Any], fleet: SimFleet | None,

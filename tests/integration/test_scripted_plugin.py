@@ -203,6 +203,16 @@ def test_link_connect_is_checked_and_skips_scenarios_with_faults(tmp_path: Path)
     assert "faults need link-sim" in skipped.stdout and re.search(r"1 skipped", skipped.stdout)
 
 
+def test_pytest_asyncio_auto_mode_is_named_in_one_line(tmp_path: Path) -> None:
+    (tmp_path / "test_auto.py").write_text(
+        "import pytest\n\n@pytest.mark.linktest\nasync def test_ours():\n    pass\n")
+    proc = _pytest(tmp_path, "-q", "-o", "asyncio_mode=auto", "--junitxml", "j.xml")
+    assert proc.returncode == 1
+    assert _junit(tmp_path / "j.xml")["test_ours"] == (
+        "failed", "Failed: pytest-asyncio's asyncio_mode = auto takes every async test: set "
+        "asyncio_mode = strict to run linktest's tests")
+
+
 def _link_gcs(cwd: Path, *args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([*LINK_GCS, "test", *args], cwd=cwd, capture_output=True, text=True,
                           timeout=240, check=False)

@@ -590,6 +590,11 @@ async def fly_scenario(scenario: Scenario, out_dir: Path, *, speed: float = 1.0,
         result.failures.append("the mission wrote no outcome")
         return result
     result.failures[:0] = scenario.expect.failures(result.outcome)
+    error = result.outcome.error
+    if error and scenario.expect.verdict != "failed" and not result.failures:
+        # Expectations on what did not happen (no collisions, nobody lost) hold for a
+        # mission that never flew: that is no pass.
+        result.failures.append(f"mission: did not fly to its end: {error}")
     return result
 
 

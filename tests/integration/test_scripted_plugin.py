@@ -203,6 +203,28 @@ def test_link_connect_is_checked_and_skips_scenarios_with_faults(tmp_path: Path)
     assert "faults need link-sim" in skipped.stdout and re.search(r"1 skipped", skipped.stdout)
 
 
+def test_link_connect_flies_what_answers_there(tmp_path: Path) -> None:
+    """Nobody listens at the URL: the fixtures give no fleet and a mission on the URL, and a
+    scenario whose expectations hold for a mission that never flew still fails."""
+    (tmp_path / "nobody.scenario.toml").write_text(
+        "[mission]\npreflight_timeout_s = 1\n[expect]\nmax_collisions = 0\n")
+    (tmp_path / "test_connect.py").write_text(
+        "import pytest\n\n"
+        "@pytest.mark.link_mission(preflight_timeout_s=1)\n"
+        "async def test_on_the_url(sim_fleet, mission):\n"
+        "    assert sim_fleet is None and mission.fleet is None\n"
+        "    outcome = await mission.run_to_end(timeout_sim_s=30)\n"
+        "    assert outcome.verdict == 'failed' and 'heard 0 of 2' in outcome.error\n")
+    proc = _pytest(tmp_path, "-q", "--junitxml", "j.xml", "--link-connect",
+                   "udpin://127.0.0.1:0", "--link-count", "2")
+    results = _junit(tmp_path / "j.xml")
+    assert results["test_on_the_url"] == ("passed", ""), proc.stdout
+    result, message = results["nobody"]
+    assert result == "failed"
+    assert message.startswith("nobody.scenario.toml: mission: did not fly to its end: "
+                              "preflight: heard 0 of 2 vehicles"), message
+
+
 def test_pytest_asyncio_auto_mode_is_named_in_one_line(tmp_path: Path) -> None:
     (tmp_path / "test_auto.py").write_text(
         "import pytest\n\n@pytest.mark.linktest\nasync def test_ours():\n    pass\n")

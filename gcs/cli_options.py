@@ -240,7 +240,8 @@ def build_parser() -> argparse.ArgumentParser:
         "(then nothing flies).",
     )
     test.add_argument("files", type=Path, nargs="+", metavar="FILE",
-                      help="scenario files (TOML)")
+                      help="scenario files (TOML), or directories: the *.scenario.toml "
+                      "files under them")
     for flag, what in (("--link-speed", "fly on the wall clock at this many times real time"),
                        ("--speed", "the same as --link-speed")):
         test.add_argument(flag, dest="speed", type=SPEED, default=None,

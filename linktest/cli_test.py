@@ -1,11 +1,12 @@
 """`link-gcs test FILE...`: fly scenario files without pytest (docs/scenario-files.md).
 
-Every file is read and checked before anything flies; a bad one is one line on stderr naming
-the file and the key, and nothing flies (exit 2). Then each scenario flies, on the virtual
-clock unless `--link-speed X` (the wall clock at X times real time), into its own run
-directory under `--out` (default runs/test-<stamp>/), and gets one line: PASS, FAIL and the
-expectations it missed, or SKIP and why. Exit 0 when every scenario passed (or was skipped),
-1 when one missed an expectation.
+A FILE may be a directory: the `*.scenario.toml` files under it, in name order. Every file is
+read and checked before anything flies; a bad one is one line on stderr naming the file and
+the key, and nothing flies (exit 2). Then each scenario flies, on the virtual clock unless
+`--link-speed X` (the wall clock at X times real time), into its own run directory under
+`--out` (default runs/test-<stamp>/), and gets one line: PASS, FAIL and the expectations it
+missed, or SKIP and why. Exit 0 when every scenario passed (or was skipped), 1 when one
+missed an expectation.
 
 gcs.cli imports this module only when the command runs, so the station does not import
 linktest.
@@ -20,14 +21,21 @@ from pathlib import Path
 
 from gcs.cli_base import EXIT_FAILED, EXIT_OK, EXIT_USAGE, PROG, UserError, say
 from gcs.cli_outdir import default_out
-from linktest.scenario import Scenario, ScenarioError, ScenarioResult, load_scenario, run_scenario
+from linktest.scenario import (
+    SUFFIX,
+    Scenario,
+    ScenarioError,
+    ScenarioResult,
+    load_scenario,
+    run_scenario,
+)
 
 
 def cmd_test(args: argparse.Namespace) -> int:
     """The command's body: its exit status."""
     scenarios: list[Scenario] = []
     bad: list[ScenarioError] = []
-    for path in args.files:
+    for path in _files(args.files, bad):
         try:
             scenarios.append(load_scenario(path, str(path)))
         except ScenarioError as exc:
@@ -54,6 +62,20 @@ def cmd_test(args: argparse.Namespace) -> int:
         say(f"{len(scenarios)} scenario{'s' if len(scenarios) != 1 else ''}: {passed} passed, "
             f"{failed} failed, {skipped} skipped (run directories in {root})")
     return EXIT_FAILED if failed else EXIT_OK
+
+
+def _files(given: list[Path], bad: list[ScenarioError]) -> list[Path]:
+    """The files given, a directory standing for the scenario files under it."""
+    out: list[Path] = []
+    for path in given:
+        if not path.is_dir():
+            out.append(path)
+            continue
+        found = sorted(path.rglob(f"*{SUFFIX}"))
+        if not found:
+            bad.append(ScenarioError(str(path), "", f"a directory without *{SUFFIX} files"))
+        out.extend(found)
+    return out
 
 
 def _run_dirs(root: Path, scenarios: list[Scenario]) -> list[Path]:

@@ -243,7 +243,7 @@ def _link_gcs(cwd: Path, *args: str) -> subprocess.CompletedProcess[str]:
 def test_link_gcs_test_passes_the_examples(tmp_path: Path) -> None:
     files = sorted(EXAMPLES.glob("*.scenario.toml"))
     assert len(files) == 3
-    proc = _link_gcs(tmp_path, *map(str, files), "--out", str(tmp_path / "runs"))
+    proc = _link_gcs(tmp_path, str(EXAMPLES), "--out", str(tmp_path / "runs"))  # a directory
     assert proc.returncode == 0, proc.stdout + proc.stderr
     lines = proc.stdout.splitlines()
     assert [line.split()[0] for line in lines[:3]] == ["PASS"] * 3
@@ -277,3 +277,7 @@ def test_link_gcs_test_refuses_a_bad_file_before_anything_flies(tmp_path: Path) 
     assert proc.stderr.splitlines() == [f"link-gcs: error: {BAD_LINE}"]
     assert proc.stdout == ""
     assert not (suite / "out").exists(), "nothing flies when a file is bad"
+    (tmp_path / "empty").mkdir()
+    empty = _link_gcs(tmp_path, "empty")
+    assert empty.returncode == 2
+    assert empty.stderr == "link-gcs: error: empty: a directory without *.scenario.toml files\n"

@@ -14,7 +14,6 @@ from __future__ import annotations
 import asyncio
 import json
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -35,11 +34,12 @@ async def faulty_mission(out_dir: Path) -> Outcome:
         return await mission.run_to_end(timeout_sim_s=600)
 
 
-def busy(stop: threading.Event) -> None:
-    """Hold the GIL as much as a Python thread can, until told to stop."""
+def busy(stop: threading.Event, spins: list[int]) -> None:
+    """Hold the GIL as much as a Python thread can, until told to stop; count the turns."""
     n = 0
     while not stop.is_set():
         n += 1
+    spins.append(n)
 
 
 def without_wall_clock(value: Any) -> Any:
@@ -52,17 +52,14 @@ def without_wall_clock(value: Any) -> Any:
 
 
 def test_the_same_mission_twice_gives_the_same_events_and_summary(tmp_path: Path) -> None:
-    t0 = time.perf_counter()
     first = linktest.run(faulty_mission(tmp_path / "first"))
-    quiet_wall_s = time.perf_counter() - t0
 
     stop = threading.Event()
-    hog = threading.Thread(target=busy, args=(stop,), daemon=True)
+    spins: list[int] = []
+    hog = threading.Thread(target=busy, args=(stop, spins), daemon=True)
     hog.start()
     try:
-        t0 = time.perf_counter()
         second = linktest.run(faulty_mission(tmp_path / "second"))
-        loaded_wall_s = time.perf_counter() - t0
     finally:
         stop.set()
         hog.join()
@@ -72,8 +69,10 @@ def test_the_same_mission_twice_gives_the_same_events_and_summary(tmp_path: Path
     assert first.lost_vehicles == [2]
     assert [f.vehicle for f in first.failsafes] == [2]
     assert first.summary["mavlink"]["messages_in"] > 1000
-    # The busy thread changed the wall timing (by design) ...
-    assert loaded_wall_s > 1.2 * quiet_wall_s, (quiet_wall_s, loaded_wall_s)
+    # The busy thread really competed with the second run for the interpreter (it changes
+    # the wall timing of everything the loop does; on a machine this loaded the wall time
+    # itself says little) ...
+    assert spins and spins[0] > 1_000_000, spins
 
     # ... and nothing else.
     lines = [(o.run_dir / "events.jsonl").read_text().splitlines() for o in (first, second)]

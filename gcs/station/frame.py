@@ -23,14 +23,20 @@ from gcs.station.vehicles import GlobalFix, LocalFix
 @dataclass
 class OriginEstimate:
     samples: list[tuple[float, float, float]] = field(default_factory=list)
+    _mean: NDArray[np.float64] | None = field(default=None, repr=False, compare=False)
 
     def add(self, offset_ned_m: tuple[float, float, float]) -> None:
         self.samples.append(offset_ned_m)
+        self._mean = None
 
     @property
     def offset_ned_m(self) -> NDArray[np.float64]:
-        mean: NDArray[np.float64] = np.mean(np.array(self.samples), axis=0)
-        return mean
+        """The samples' mean (computed once per new sample: read at every guidance tick)."""
+        if self._mean is None:
+            mean: NDArray[np.float64] = np.mean(np.array(self.samples), axis=0)
+            mean.setflags(write=False)  # shared by every reader
+            self._mean = mean
+        return self._mean
 
 
 class CommonFrame:

@@ -2,8 +2,10 @@
 
 One pymavlink `MAVLink(None, ...)` per peer address, so sequence numbers and partial frames
 never mix between vehicles. Parsing is robust (bad frames are skipped, not raised) and every
-drop is counted. With a signing key every outgoing frame is signed and unsigned or wrongly
-signed incoming frames are dropped and counted.
+drop is counted. Datagrams of valid unsigned frames take a lean path (gcs.mavlink.fastdecode)
+that gives the same messages; everything else goes through pymavlink's parser. With a
+signing key every outgoing frame is signed and unsigned or wrongly signed incoming frames are
+dropped and counted.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs.mavlink.fastdecode import read_datagram
 from linkwire.signing import signing_timestamp
 
 #: The ground station's MAVLink identity (QGroundControl's convention).
@@ -48,6 +51,8 @@ class PeerCodec:
         self.mav: Any = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
         self.stats = CodecStats()
+        #: Unsigned traffic is read by gcs.mavlink.fastdecode first (pymavlink for the rest).
+        self.lean = signing_key is None
         if signing_key is not None:
             sig = self.mav.signing
             sig.secret_key = signing_key
@@ -62,6 +67,11 @@ class PeerCodec:
         key: no signature, or a wrong or replayed one), `mavlink1` (MAVLink 1 frames: the
         station speaks MAVLink 2 only, and they cannot be signed), `truncated`."""
         self.stats.datagrams_in += 1
+        if self.lean:
+            lean = read_datagram(self.mav, data)
+            if lean is not None:
+                self.stats.messages_in += len(lean)
+                return lean
         before = self._signing_failures()
         try:
             msgs = self.mav.parse_buffer(data) or []

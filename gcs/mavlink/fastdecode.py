@@ -1,0 +1,106 @@
+"""A lean reader for the station's everyday datagrams: well-formed, unsigned MAVLink 2 frames.
+
+pymavlink's parser walks a datagram byte by byte and decodes each frame through several
+layers; the station receives ~40 messages a second from every vehicle (68,000 in the
+16-vehicle mission), most of them LOCAL_POSITION_NED. `read_datagram` reads a datagram of
+whole, unsigned, valid MAVLink 2 frames in one pass: for the message types without arrays or
+strings (positions, attitude, heartbeats, ...) it unpacks the payload itself, exactly as
+pymavlink's `MAVLink.decode` does (the same message object, fields, msgbuf and header); any
+other valid frame goes through pymavlink's `decode`. Anything unusual (a MAVLink 1 or signed
+frame, unknown flags, a bad CRC, an unknown id, a truncated frame, trailing bytes) returns
+None, and the caller parses the whole datagram with pymavlink's parser as before, which counts
+what it drops: the lean path never decides about bad input.
+
+tests/unit/test_mavlink_fastdecode.py compares it with pymavlink on every message type the
+station reads and on corrupted datagrams.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+_HEADER = struct.Struct("<BBBBBBBHB")  # magic len incompat compat seq sys comp msgid(lo16, hi8)
+_HEADER_LEN = 10
+_CRC_LEN = 2
+_MAGIC = mavlink.PROTOCOL_MARKER_V2
+
+
+class _Plan:
+    """How to unpack one message type (its struct, field order, CRC extra)."""
+
+    __slots__ = ("cls", "crc_extra", "order", "size", "unpacker")
+
+    def __init__(self, cls: Any) -> None:
+        self.cls = cls
+        self.unpacker: struct.Struct = cls.unpacker
+        self.size = int(cls.unpacker.size)
+        self.order: list[int] = list(cls.orders)
+        self.crc_extra = int(cls.crc_extra)
+
+
+def _plan_of(cls: Any) -> _Plan | None:
+    """A plan for types without arrays or strings (None: pymavlink's decode reads it)."""
+    if sum(cls.lengths) != len(cls.lengths) or "char" in cls.fieldtypes:
+        return None
+    return _Plan(cls)
+
+
+_PLANS: dict[int, _Plan | None] = {
+    msg_id: _plan_of(cls) for msg_id, cls in mavlink.mavlink_map.items()
+}
+
+
+def _crc(frame: bytearray, end: int, extra: int) -> int:
+    """MAVLink's CRC-16/MCRF4XX over frame[1:end] and the type's CRC extra."""
+    crc = mavlink.x25crc(frame[1:end])
+    crc.accumulate(bytes((extra,)))
+    return int(crc.crc)
+
+
+def read_datagram(mav: Any, data: bytes) -> list[Any] | None:
+    """The messages of a datagram of valid unsigned MAVLink 2 frames (None: anything else,
+    for pymavlink's parser to read and count). `mav` is the peer's pymavlink MAVLink, whose
+    `decode` reads the types without a plan."""
+    out: list[Any] = []
+    n = len(data)
+    i = 0
+    while i < n:
+        if n - i < _HEADER_LEN + _CRC_LEN or data[i] != _MAGIC:
+            return None
+        _magic, mlen, incompat, compat, seq, sysid, compid, id_lo, id_hi = \
+            _HEADER.unpack_from(data, i)
+        end = i + _HEADER_LEN + mlen + _CRC_LEN
+        if incompat != 0 or end > n:
+            return None
+        msg_id = id_lo | (id_hi << 16)
+        if msg_id not in _PLANS:
+            return None
+        frame = bytearray(data[i:end])
+        plan = _PLANS[msg_id]
+        if plan is None:
+            try:
+                out.append(mav.decode(frame))
+            except mavlink.MAVError:
+                return None
+            i = end
+            continue
+        crc = frame[-2] | (frame[-1] << 8)
+        if crc != _crc(frame, _HEADER_LEN + mlen, plan.crc_extra):
+            return None
+        payload = frame[_HEADER_LEN:_HEADER_LEN + mlen]
+        if mlen < plan.size:
+            payload.extend(bytes(plan.size - mlen))  # MAVLink 2 trims trailing zeros
+        wire = plan.unpacker.unpack(payload[:plan.size])
+        msg = plan.cls(*[wire[k] for k in plan.order])
+        msg._signed = False
+        msg._msgbuf = frame
+        msg._payload = frame[6:-2]  # pymavlink's own slice, for MAVLink 1 and 2 alike
+        msg._crc = crc
+        msg._header = mavlink.MAVLink_header(msg_id, incompat, compat, mlen, seq, sysid,
+                                             compid)
+        out.append(msg)
+        i = end
+    return out

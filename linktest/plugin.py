@@ -210,6 +210,7 @@ def _ours(item: pytest.Function) -> bool:
 @pytest.hookimpl(tryfirst=True)
 def pytest_pyfunc_call(pyfuncitem: pytest.Function) -> bool | None:
     """Run our async tests on linktest's loop, the fleet and the mission entered around."""
+    __tracebackhide__ = True  # a failure's traceback starts in the test
     if not _ours(pyfuncitem):
         return None
     if pyfuncitem.get_closest_marker("asyncio") is not None:
@@ -241,6 +242,7 @@ def _asyncio_mode(config: pytest.Config) -> str | None:
 
 async def _around(test: Coroutine[Any, Any, Any], fleet: SimFleet | None,
                   mission_: Mission | None) -> None:
+    __tracebackhide__ = True
     async with contextlib.AsyncExitStack() as stack:
         try:
             if fleet is not None:

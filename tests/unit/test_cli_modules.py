@@ -39,7 +39,7 @@ def test_every_cli_module_says_what_it_is_for(module: str) -> None:
 
 
 def test_every_subcommand_is_dispatched(capsys: pytest.CaptureFixture[str]) -> None:
-    for command in ("simulate", "run", "serve", "report"):
+    for command in ("simulate", "run", "serve", "report", "test"):
         with pytest.raises(SystemExit) as done:
             gcs.cli.main([command, "--help"])
         assert done.value.code == 0

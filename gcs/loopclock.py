@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Callable
 
 
 def wall_s() -> float:
@@ -19,3 +20,12 @@ def wall_s() -> float:
         return asyncio.get_running_loop().time()
     except RuntimeError:
         return time.monotonic()
+
+
+def wall_clock() -> Callable[[], float]:
+    """The running loop's clock as a function, for a reader that asks it very often (the
+    station's clock, once per message): the loop's `time` (time.monotonic outside a loop)."""
+    try:
+        return asyncio.get_running_loop().time
+    except RuntimeError:
+        return time.monotonic

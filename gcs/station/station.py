@@ -18,7 +18,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.loopclock import wall_s
+from gcs.loopclock import wall_clock, wall_s
 from gcs.mavlink.forward import Forwarder
 from gcs.mavlink.tlog import TlogWriter
 from gcs.mavlink.transport import MavlinkTransport, VehicleKey
@@ -66,7 +66,12 @@ class StationClock:
             raise ValueError(f"--speed must be a positive number, got {speed}")
         self.speed = speed
         self.follows_vehicles = speed != 1.0
-        self._t0 = wall_s()
+        try:  # read once per message: the loop's own time, without looking the loop up
+            asyncio.get_running_loop()
+            self._wall: Callable[[], float] = wall_clock()
+        except RuntimeError:
+            self._wall = wall_s
+        self._t0 = self._wall()
         self._ref: tuple[float, float] | None = None  # (clock s, wall at that stamp's receipt)
         #: Per vehicle: (its reboot count, clock minus its time since that boot).
         self._offset_s: dict[Any, tuple[int, float]] = {}
@@ -93,10 +98,10 @@ class StationClock:
             self._offset_s[source] = (reboots, now - stamp)
             return
         if self._ref is None or t > self._ref[0]:
-            self._ref = (t, wall_s())
+            self._ref = (t, self._wall())
 
     def now_s(self) -> float:
-        wall = wall_s()
+        wall = self._wall()
         if self._ref is None:
             t = (wall - self._t0) * self.speed
         else:

@@ -11,6 +11,13 @@ check the lean frames byte for byte against pymavlink's.
 Incoming datagrams are parsed by one pymavlink `MAVLink(None, ...)` per channel with robust
 parsing on. Each datagram is parsed on its own: a truncated frame at the end of a datagram is
 dropped, never joined to the next datagram. Every drop is counted by reason in `RxCounters`.
+A lean decoder goes first: a datagram made only of whole, unsigned MAVLink 2 frames with a
+good CRC, each of a message link-sim handles (`LEAN_DECODE_IDS`), is decoded with the message's
+struct directly into the same pymavlink message objects pymavlink's parser would build (fields,
+header, buffers), about five times cheaper. Anything else (a signed channel, a signed or
+MAVLink 1 frame, a bad prefix, CRC or length, a truncated frame, another message id) goes to
+pymavlink whole, so what is counted and dropped stays pymavlink's. Unit tests compare the two
+on every message id of the lean set and on corrupted input.
 """
 
 from __future__ import annotations
@@ -35,6 +42,9 @@ MAVLINK2_MAGIC = mavlink.PROTOCOL_MARKER_V2
 MAVLINK1_MAGIC = mavlink.PROTOCOL_MARKER_V1
 _HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
+#: A MAVLink 2 frame's header (10 bytes) and CRC (2 bytes) around its payload.
+_V2_HEADER_BYTES = 10
+_V2_OVERHEAD_BYTES = _V2_HEADER_BYTES + 2
 #: Largest UDP datagram the channels send; several frames share one datagram, as PX4 does.
 MAX_DATAGRAM_BYTES = 1400
 #: Messages a signed channel still accepts unsigned (PX4's accept_unsigned list).
@@ -45,6 +55,118 @@ UNSIGNED_ALLOWED_IDS = frozenset(
         mavlink.MAVLINK_MSG_ID_COLLISION,
     }
 )
+
+#: The messages the lean decoder decodes itself (every message the autopilots handle,
+#: messages.HANDLERS); any other id goes to pymavlink's parser.
+LEAN_DECODE_IDS = frozenset(
+    {
+        mavlink.MAVLINK_MSG_ID_HEARTBEAT,
+        mavlink.MAVLINK_MSG_ID_COMMAND_LONG,
+        mavlink.MAVLINK_MSG_ID_COMMAND_INT,
+        mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+        mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
+        mavlink.MAVLINK_MSG_ID_SET_MODE,
+        mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST,
+        mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
+        mavlink.MAVLINK_MSG_ID_PARAM_SET,
+        mavlink.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,
+        mavlink.MAVLINK_MSG_ID_TIMESYNC,
+        mavlink.MAVLINK_MSG_ID_PING,
+        mavlink.MAVLINK_MSG_ID_MISSION_COUNT,
+        mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT,
+        mavlink.MAVLINK_MSG_ID_MISSION_ITEM,
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST,
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST,
+        mavlink.MAVLINK_MSG_ID_MISSION_ACK,
+        mavlink.MAVLINK_MSG_ID_MISSION_CLEAR_ALL,
+        mavlink.MAVLINK_MSG_ID_MISSION_SET_CURRENT,
+    }
+)
+
+
+class _LeanType:
+    """What the lean decoder needs of one message type, worked out once from its class."""
+
+    __slots__ = ("arrays", "cls", "crc_extra", "orders", "size", "unpacker")
+
+    def __init__(self, cls: type[Any]) -> None:
+        self.cls = cls
+        self.crc_extra = int(cls.crc_extra)
+        self.unpacker: struct.Struct = cls.unpacker
+        self.size = int(cls.unpacker.size)
+        lengths: list[int] = list(cls.lengths)
+        self.orders: tuple[int, ...] = tuple(cls.orders)
+        #: None without arrays; else per declared field, (first struct item, item count).
+        self.arrays: tuple[tuple[int, int], ...] | None = None
+        if sum(lengths) != len(lengths):
+            self.arrays = tuple((sum(lengths[:o]), lengths[o]) for o in self.orders)
+
+    def fields(self, payload: bytes) -> list[Any]:
+        """The declared fields of a payload, as pymavlink's `MAVLink.decode` makes them: the
+        payload zero-padded (or cut) to the struct's size, arrays as lists, strings with
+        their trailing NULs stripped."""
+        size = self.size
+        if len(payload) != size:
+            payload = payload[:size] if len(payload) > size else (
+                payload + bytes(size - len(payload)))
+        t = self.unpacker.unpack(payload)
+        out: list[Any]
+        if self.arrays is None:
+            out = [t[o] for o in self.orders]
+        else:
+            out = []
+            for tip, count in self.arrays:
+                item = t[tip]
+                out.append(item if count == 1 or isinstance(item, bytes)
+                           else list(t[tip:tip + count]))
+        for i, item in enumerate(out):
+            if isinstance(item, bytes):
+                out[i] = item.rstrip(b"\x00")
+        return out
+
+
+_LEAN_TYPES: dict[int, _LeanType] = {
+    mid: _LeanType(mavlink.mavlink_map[mid]) for mid in LEAN_DECODE_IDS
+}
+
+
+def lean_decode(data: bytes) -> list[Any] | None:
+    """The messages of a datagram of whole, unsigned MAVLink 2 frames of LEAN_DECODE_IDS with
+    good CRCs, built as pymavlink's parser builds them; None when any part of it is not
+    such a frame (the caller hands the whole datagram to pymavlink)."""
+    out: list[Any] = []
+    pos, end = 0, len(data)
+    types = _LEAN_TYPES
+    while pos < end:
+        if data[pos] != MAVLINK2_MAGIC or end - pos < _V2_OVERHEAD_BYTES or data[pos + 2]:
+            return None  # another prefix, a short header, signed or unknown flags
+        mlen = data[pos + 1]
+        stop = pos + mlen + _V2_OVERHEAD_BYTES
+        if stop > end:
+            return None  # truncated
+        mid = data[pos + 7] | (data[pos + 8] << 8) | (data[pos + 9] << 16)
+        lean = types.get(mid)
+        if lean is None:
+            return None
+        frame = data[pos:stop]
+        crc = frame[-2] | (frame[-1] << 8)
+        if crc != _crc_with_extra(frame[1:-2], lean.crc_extra):
+            return None
+        try:
+            m = lean.cls(*lean.fields(frame[_V2_HEADER_BYTES:-2]))
+        except Exception:  # pymavlink would report it as bad data: let it
+            return None
+        msgbuf = bytearray(frame)
+        m._signed = False
+        m._msgbuf = msgbuf
+        m._payload = msgbuf[6:-2]  # sic: pymavlink's offset, the MAVLink 1 header's length
+        m._crc = crc
+        m._header = mavlink.MAVLink_header(mid, 0, frame[3], mlen, frame[4], frame[5],
+                                           frame[6])
+        out.append(m)
+        pos = stop
+    return out
 
 
 def _wire_layout(cls: type[Any]) -> tuple[tuple[int, ...], tuple[bool, ...]]:
@@ -217,6 +339,11 @@ class ChannelCodec:
         """The valid MAVLink 2 messages in one datagram; everything else is counted and dropped."""
         rx = self.rx
         rx.datagrams += 1
+        if self.signing is None:
+            lean = lean_decode(data)
+            if lean is not None:
+                rx.messages += len(lean)
+                return lean
         mav = self._mav
         try:
             parsed = mav.parse_buffer(data) or []

@@ -21,14 +21,9 @@ from pathlib import Path
 
 from gcs.cli_base import EXIT_FAILED, EXIT_OK, EXIT_USAGE, PROG, UserError, say
 from gcs.cli_outdir import default_out
-from linktest.scenario import (
-    SUFFIX,
-    Scenario,
-    ScenarioError,
-    ScenarioResult,
-    load_scenario,
-    run_scenario,
-)
+from linktest.scenario import load_scenario
+from linktest.scenario_run import run_scenario
+from linktest.scenario_spec import SUFFIX, Scenario, ScenarioError, ScenarioResult
 
 
 def cmd_test(args: argparse.Namespace) -> int:

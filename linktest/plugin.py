@@ -36,7 +36,9 @@ import pytest
 from linktest.fleet import SimFleet
 from linktest.mission import Mission
 from linktest.runner import Clock, run
-from linktest.scenario import SUFFIX, ScenarioError, load_scenario, run_scenario
+from linktest.scenario import load_scenario
+from linktest.scenario_run import run_scenario
+from linktest.scenario_spec import SUFFIX, ScenarioError
 
 #: The fixtures that make a test ours (with the `linktest` marker).
 FIXTURES = frozenset({"sim_fleet", "mission", "mission_factory"})

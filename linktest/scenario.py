@@ -7,22 +7,21 @@ an unknown key, a wrong type, a value out of its range, a fault for a vehicle th
 not have or at a negative time is a `ScenarioError`, whose str() is one line naming the file
 and the key (`bad.scenario.toml: fault[2].vehicle: no vehicle 9 in a fleet of 4`).
 
-`fly_scenario` (a coroutine) and `run_scenario` (on a loop of its own, the virtual clock by
-default) fly it on a `SimFleet`, or on real vehicles through connection URLs, inject the
-faults from a background task at their times (simulated seconds after the start of their
-phase, on the station's clock), and return a `ScenarioResult`: the `Outcome` and the failed
-expectations, each one line (`expect.max_total_time_s: 131.2 s > 120 s`).
+`linktest.scenario_run`'s `fly_scenario` (a coroutine) and `run_scenario` (on a loop of its
+own, the virtual clock by default) fly it on a `SimFleet`, or on real vehicles through
+connection URLs, inject the faults from a background task at their times (simulated seconds
+after the start of their phase, on the station's clock), and return a `ScenarioResult`: the
+`Outcome` and the failed expectations, each one line (`expect.max_total_time_s: 131.2 s >
+120 s`). What a checked scenario holds is `linktest.scenario_spec`.
 """
 
 from __future__ import annotations
 
 import argparse
-import asyncio
-import contextlib
 import math
 import tomllib
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, fields
+from collections.abc import Sequence
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +31,6 @@ from gcs.cli_options import (
     DELTA_M,
     K_GAIN,
     MAX_SPEED_M_S,
-    MAX_SYSIDS_PER_NETWORK,
     PERCENT,
     POSITION_SIGMA_M,
     PROXIMITY_SIGMAS,
@@ -43,191 +41,33 @@ from gcs.cli_options import (
 from gcs.guidance import GuidanceParams
 from gcs.guidance.params import LINK_ON
 from gcs.station.watchdogs import FailsafePolicy
-from linktest.fleet import CLEARABLE, Fault, SimFleet
-from linktest.mission import Mission, MissionError, Outcome
-from linktest.runner import Clock, run
+from linktest.fleet import CLEARABLE, Fault
+from linktest.scenario_spec import (
+    AT_S,
+    CAPTURE_DISTANCE_M,
+    COUNT_RANGE,
+    DEFAULT_SPEED_LIMIT_M_S,
+    LATENCY_MS,
+    OFF,
+    SEPARATION_M,
+    SUFFIX,
+    TALLY,
+    VERDICTS,
+    WEIGHT,
+    Expect,
+    FaultSpec,
+    FleetSpec,
+    MissionSpec,
+    Scenario,
+    ScenarioError,
+    toml_bool,
+)
 from linkwire.argtypes import RangedFloat, RangedInt
 from linkwire.positions import PositionsError
 from vehicle_sim.autopilot.failures import MOTOR_SLOTS
 from vehicle_sim.autopilot.registry import PERSONALITIES
 from vehicle_sim.estimator import PRESETS
 from vehicle_sim.positions import load_positions
-
-#: A scenario file's name ends so (pytest collects such files; `link-gcs test` reads them).
-SUFFIX = ".scenario.toml"
-#: The ranges of the numbers the command line does not have.
-CAPTURE_DISTANCE_M = RangedFloat(0.0, 10.0, "m", lo_open=True)
-LATENCY_MS = RangedFloat(0.0, 60_000.0, "ms")
-WEIGHT = RangedFloat(0.0, 1e6)
-AT_S = RangedFloat(0.0, 86_400.0, "s")
-SEPARATION_M = RangedFloat(0.0, 1e6, "m")
-COUNT_RANGE = RangedInt(1, MAX_SYSIDS_PER_NETWORK)
-TALLY = RangedInt(0, 1_000_000)
-VERDICTS = ("linked", "partial", "failed")
-#: The speed limit of the guidance when [guidance] does not set it (as link-gcs run's).
-DEFAULT_SPEED_LIMIT_M_S = 5.0
-#: Words that turn an optional guidance extension off (TOML has no null).
-OFF = "off"
-
-
-class ScenarioError(ValueError):
-    """A scenario file that cannot be flown: `FILE: KEY: what is wrong`, one line."""
-
-    def __init__(self, file: str, key: str, message: str) -> None:
-        self.file, self.key, self.message = file, key, " ".join(message.split())
-        super().__init__(f"{file}: {key}: {self.message}" if key else f"{file}: {self.message}")
-
-
-# --- what a scenario says --------------------------------------------------------------------
-@dataclass(frozen=True)
-class FleetSpec:
-    """[fleet]: the simulated fleet (ignored against real vehicles)."""
-
-    count: int = 4
-    autopilot: str = "px4"
-    seed: int = 1
-    positions: Path | None = None  # resolved against the scenario file's directory
-    latches: bool = True
-    capture_distance_m: float = 0.10
-    estimator_noise: str = "off"
-    loss_pct: float = 0.0
-    latency_ms: float = 0.0
-
-
-@dataclass(frozen=True)
-class MissionSpec:
-    """[mission]: how the station flies (deadlines in simulated seconds)."""
-
-    altitude_m: float = 10.0
-    phase_timeout_s: float = 300.0
-    preflight_timeout_s: float = 60.0
-    lost_timeout_s: float = 3.0
-    on_failsafe: str = "reengage"
-    rejoin: bool = True
-    land: bool = False
-    timeout_s: float = 1200.0  # the whole run's deadline; past it the mission is aborted
-
-
-@dataclass(frozen=True)
-class FaultSpec:
-    """One [[fault]]: `kind` on `vehicle` (None: every vehicle), `at_s` simulated seconds after
-    phase `phase` started; undone at `clear_at_s` when given. `index` counts from 1."""
-
-    index: int
-    kind: Fault
-    vehicle: int | None
-    at_s: float
-    phase: int = 1
-    value: float | None = None
-    clear_at_s: float | None = None
-
-    @property
-    def key(self) -> str:
-        return f"fault[{self.index}]"
-
-    def describe(self) -> str:
-        who = "every vehicle" if self.vehicle is None else f"vehicle {self.vehicle}"
-        amount = "" if self.value is None else f" {self.value:g}"
-        return f"{self.kind.value}{amount} on {who} at phase {self.phase} + {self.at_s:g} s"
-
-
-@dataclass(frozen=True)
-class Expect:
-    """[expect]: what the outcome must be; None: not checked."""
-
-    linked: bool | None = None
-    verdict: str | None = None
-    max_total_time_s: float | None = None
-    min_separation_m: float | None = None
-    lost_vehicles: tuple[int, ...] | None = None
-    max_collisions: int | None = None
-    max_true_collisions: int | None = None
-    phases: int | None = None
-    max_failsafes: int | None = None
-    max_commands_refused: int | None = None
-
-    def failures(self, outcome: Outcome) -> list[str]:
-        """The expectations the outcome misses, one line each."""
-        bad: list[str] = []
-        if self.linked is not None and outcome.linked != self.linked:
-            bad.append(f"expect.linked: {_toml(outcome.linked)}, expected "
-                       f"{_toml(self.linked)}{_why(outcome)}")
-        if self.verdict is not None and outcome.verdict != self.verdict:
-            bad.append(f"expect.verdict: {outcome.verdict!r}, expected {self.verdict!r}"
-                       f"{_why(outcome)}")
-        if self.max_total_time_s is not None and outcome.total_time_s > self.max_total_time_s:
-            bad.append(f"expect.max_total_time_s: {outcome.total_time_s:g} s > "
-                       f"{self.max_total_time_s:g} s")
-        if self.min_separation_m is not None:
-            sep = outcome.min_nonmate_separation_m
-            if sep is None:
-                bad.append("expect.min_separation_m: no separation was measured")
-            elif sep < self.min_separation_m:
-                bad.append(f"expect.min_separation_m: {sep:g} m < {self.min_separation_m:g} m")
-        if self.lost_vehicles is not None and sorted(outcome.lost_vehicles) != sorted(
-                self.lost_vehicles):
-            bad.append(f"expect.lost_vehicles: {sorted(outcome.lost_vehicles)}, expected "
-                       f"{sorted(self.lost_vehicles)}")
-        for name, got in (("max_collisions", outcome.collisions),
-                          ("max_true_collisions", outcome.true_collisions),
-                          ("max_failsafes", len(outcome.failsafes)),
-                          ("max_commands_refused", len(outcome.commands_refused))):
-            most = getattr(self, name)
-            if most is not None and got is not None and got > most:
-                bad.append(f"expect.{name}: {got} > {most}")
-        if self.phases is not None and len(outcome.phases) != self.phases:
-            bad.append(f"expect.phases: {len(outcome.phases)} phases flown, expected "
-                       f"{self.phases}")
-        return bad
-
-
-def _toml(value: bool) -> str:
-    return "true" if value else "false"
-
-
-def _why(outcome: Outcome) -> str:
-    why = outcome.error or "; ".join(outcome.reasons)
-    return f" ({why})" if why else ""
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A checked scenario file."""
-
-    path: Path
-    name: str
-    description: str
-    fleet: FleetSpec
-    mission: MissionSpec
-    guidance: GuidanceParams
-    faults: tuple[FaultSpec, ...]
-    expect: Expect
-    display: str = ""  # the file as messages name it
-
-    @property
-    def file(self) -> str:
-        return self.display or self.path.name
-
-
-@dataclass
-class ScenarioResult:
-    """What flying a scenario gave: the outcome (None when skipped) and the failed
-    expectations (and faults that could not be injected), one line each."""
-
-    scenario: Scenario
-    outcome: Outcome | None
-    failures: list[str] = field(default_factory=list)
-    skipped: str | None = None
-    injected: list[str] = field(default_factory=list)  # "t=... s: fault[1]: ..." lines
-
-    @property
-    def passed(self) -> bool:
-        return self.skipped is None and not self.failures
-
-    @property
-    def run_dir(self) -> Path | None:
-        return None if self.outcome is None else self.outcome.run_dir
-
 
 # --- reading and checking ------------------------------------------------------------------
 _TOP_KEYS = ("description", "fleet", "mission", "guidance", "fault", "expect")
@@ -304,7 +144,7 @@ def _kind(value: Any) -> str:
     name = names.get(type(value), f"a {type(value).__name__}")
     if isinstance(value, dict):
         return name
-    shown = repr(value) if not isinstance(value, bool) else _toml(value)
+    shown = repr(value) if not isinstance(value, bool) else toml_bool(value)
     return f"{name} ({shown[:40]})"
 
 
@@ -541,126 +381,3 @@ def _expect(r: _Reader, raw: Any, fleet: FleetSpec) -> Expect:
     return Expect(**values)
 
 
-# --- flying ---------------------------------------------------------------------------------
-async def fly_scenario(scenario: Scenario, out_dir: Path, *, speed: float = 1.0,
-                       connect: Sequence[str] = (), count: int | None = None,
-                       say: Callable[[str], None] | None = None) -> ScenarioResult:
-    """Fly a scenario in the running loop and check its expectations.
-
-    `speed` is the simulated fleet's pace against the loop's clock (1 on the virtual clock;
-    X on the wall clock at X times real time). With `connect` URLs the station flies those
-    vehicles (`count` of them, default the scenario's fleet count) and a scenario with
-    faults is skipped: only link-sim can inject them."""
-    if connect and scenario.faults:
-        return ScenarioResult(scenario, None, skipped="faults need link-sim")
-    s, m = scenario.fleet, scenario.mission
-    fleet = None if connect else SimFleet(
-        s.count, autopilot=s.autopilot, seed=s.seed, positions=s.positions, speed=speed,
-        latches=s.latches, capture_distance_m=s.capture_distance_m,
-        estimator_noise=s.estimator_noise, loss_pct=s.loss_pct, latency_ms=s.latency_ms)
-    mission = Mission(
-        fleet, out_dir=out_dir, connect=connect,
-        count=(count or s.count) if connect else None, guidance=scenario.guidance,
-        altitude_m=m.altitude_m, land=m.land, phase_timeout_s=m.phase_timeout_s,
-        preflight_timeout_s=m.preflight_timeout_s, lost_timeout_s=m.lost_timeout_s,
-        on_failsafe=m.on_failsafe, rejoin=m.rejoin, say=say)
-    result = ScenarioResult(scenario, None)
-    async with contextlib.AsyncExitStack() as stack:
-        if fleet is not None:
-            await stack.enter_async_context(fleet)
-        try:
-            await stack.enter_async_context(mission)
-        except MissionError:
-            pass  # the station could not start: the outcome (written on the way out) says why
-        else:
-            pending = [asyncio.ensure_future(_inject(
-                f, fleet, mission, result=result, speed=speed, deadline_s=m.timeout_s))
-                       for f in scenario.faults if fleet is not None]
-            try:
-                outcome = await mission.run_to_end(timeout_sim_s=m.timeout_s)
-            finally:
-                for task in pending:
-                    task.cancel()
-                with contextlib.suppress(asyncio.CancelledError):
-                    await asyncio.gather(*pending, return_exceptions=True)
-            result.outcome = outcome
-    if result.outcome is None:
-        result.outcome = mission.outcome
-    if result.outcome is None:  # pragma: no cover - Mission always writes an outcome
-        result.failures.append("the mission wrote no outcome")
-        return result
-    result.failures[:0] = scenario.expect.failures(result.outcome)
-    error = result.outcome.error
-    if error and scenario.expect.verdict != "failed" and not result.failures:
-        # Expectations on what did not happen (no collisions, nobody lost) hold for a
-        # mission that never flew: that is no pass.
-        result.failures.append(f"mission: did not fly to its end: {error}")
-    return result
-
-
-async def _inject(spec: FaultSpec, fleet: SimFleet | None, mission: Mission, *,
-                  result: ScenarioResult, speed: float, deadline_s: float) -> None:
-    """Inject one fault at its time (and clear it at its clear time); what could not be done
-    is a failure line in `result`."""
-    assert fleet is not None
-    step = "not injected"
-    try:
-        started = await mission.until("phase_started", phase=spec.phase,
-                                      timeout_sim_s=deadline_s)
-        await _sleep_until(mission, started.t_s + spec.at_s, speed)
-        _apply(spec, fleet, clear=False)
-        result.injected.append(f"t={_now(mission):.2f} s: {spec.key}: {spec.describe()}")
-        if spec.clear_at_s is not None:
-            step = "not cleared"
-            await _sleep_until(mission, started.t_s + spec.clear_at_s, speed)
-            _apply(spec, fleet, clear=True)
-            result.injected.append(f"t={_now(mission):.2f} s: {spec.key}: cleared")
-        step = ""
-    except MissionError:
-        why = (f"phase {spec.phase} never started" if step == "not injected"
-               else "the mission ended first")
-        result.failures.append(f"{spec.key}: {step}: {why}")
-    except ValueError as exc:
-        result.failures.append(f"{spec.key}: {step}: {exc}")
-    except asyncio.CancelledError:
-        if step:
-            result.failures.append(f"{spec.key}: {step}: the mission ended first")
-        raise
-
-
-def _now(mission: Mission) -> float:
-    return mission.runner.now_s() if mission.runner is not None else math.nan
-
-
-async def _sleep_until(mission: Mission, t_s: float, speed: float) -> None:
-    """Until the station's clock reads t_s (simulated s)."""
-    runner = mission.runner
-    assert runner is not None
-    while (left := t_s - runner.now_s()) > 1e-6:
-        await asyncio.sleep(left / speed)
-
-
-def _apply(spec: FaultSpec, fleet: SimFleet, *, clear: bool) -> None:
-    vehicles = fleet.vehicles if spec.vehicle is None else [fleet.vehicle(spec.vehicle)]
-    for v in vehicles:
-        if v.killed:
-            if spec.vehicle is None:
-                continue
-            raise ValueError(f"vehicle {v.sysid} was killed before")
-        if clear:
-            v.clear(spec.kind)
-        else:
-            v.inject(spec.kind, spec.value)
-
-
-def run_scenario(scenario: Scenario, out_dir: Path, *, clock: Clock | str | None = None,
-                 speed: float | None = None, connect: Sequence[str] = (),
-                 count: int | None = None, say: Callable[[str], None] | None = None
-                 ) -> ScenarioResult:
-    """Fly a scenario on a loop of its own: the virtual clock unless a speed (the wall clock
-    at that pace) or connection URLs (the wall clock, real time) are given."""
-    chosen = Clock(clock) if clock is not None else (
-        Clock.WALL if speed is not None or connect else Clock.VIRTUAL)
-    pace = 1.0 if chosen is Clock.VIRTUAL or speed is None else speed
-    return run(fly_scenario(scenario, out_dir, speed=pace, connect=connect, count=count,
-                            say=say), chosen)

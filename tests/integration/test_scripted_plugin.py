@@ -164,7 +164,7 @@ def test_scenarios_and_async_tests_run_as_tests(tmp_path: Path) -> None:
     header = next(k for k, line in enumerate(lines) if re.fullmatch(r"_+ scenario bad _+", line))
     assert lines[header + 1] == BAD_LINE
     assert lines[header + 2].startswith(("___", "===")), "one line, then the next report"
-    assert "Traceback" not in proc.stdout and "linktest/scenario.py" not in proc.stdout
+    assert "Traceback" not in proc.stdout and "linktest/scenario" not in proc.stdout
     # --link-out: the failed tests' run directories, and only theirs.
     assert sorted(p.name for p in kept.iterdir()) == [
         "slow.scenario.toml_slow", "test_flights.py_test_fails_on_purpose"]

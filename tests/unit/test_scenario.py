@@ -17,12 +17,8 @@ import pytest
 from gcs.guidance import GuidanceParams
 from linktest.fleet import Fault
 from linktest.mission import outcome_of
-from linktest.scenario import (
-    DEFAULT_SPEED_LIMIT_M_S,
-    Expect,
-    ScenarioError,
-    load_scenario,
-)
+from linktest.scenario import load_scenario
+from linktest.scenario_spec import DEFAULT_SPEED_LIMIT_M_S, Expect, ScenarioError
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 #: The smallest good scenario: one expectation.

@@ -57,6 +57,9 @@ class Fault(enum.Enum):
     KILL = "kill"  # the autopilot is gone: its channels close for good
 
 
+#: Faults only link-sim's PX4 answers (its position and battery failsafes; link-sim's
+#: ArduCopter models GUID_TIMEOUT only, so these would change nothing there).
+PX4_ONLY = frozenset({Fault.GPS_LOSS, Fault.LOW_BATTERY})
 #: Faults that `clear` undoes (a reboot and a kill cannot be undone).
 CLEARABLE = frozenset(set(Fault) - {Fault.KILL, Fault.REBOOT})
 #: How long a rebooting autopilot is silent by default (s; PX4 SITL boots in ~2-5 s).
@@ -125,6 +128,9 @@ class SimVehicle:
             raise ValueError(f"sysid {self.sysid} was killed: nothing more to break")
         if self.rebooting:
             raise ValueError(f"sysid {self.sysid} is rebooting: break it once it is back")
+        if fault in PX4_ONLY and self.autopilot.personality.kind is not AutopilotKind.PX4:
+            raise ValueError(f"{fault.value}: link-sim's ArduCopter has no EKF or battery "
+                             "failsafe to answer it (docs/scripted-tests.md, Limits)")
         ap = self.autopilot
         f = ap.failures
         match fault:

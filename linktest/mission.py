@@ -220,6 +220,7 @@ class Mission:
         if kind not in _BEFORE_START:
             self._hold_at_ready = False  # "until X" flies on to X
             self._start_if_ready()
+        what = f"{kind.value} {match}" if match else kind.value
         seen = 0
         loop = asyncio.get_running_loop()
         deadline = loop.time() + self._wall_s(timeout_sim_s)
@@ -229,12 +230,11 @@ class Mission:
                     return e
             seen = len(self.events)
             if self._task is None or self._task.done():
-                raise MissionError(f"the mission ended before {kind.value} {match or ''}: "
-                                    f"{self._why_ended()}".rstrip(": "))
+                raise MissionError(f"the mission ended before {what}: "
+                                   f"{self._why_ended()}".rstrip(": "))
             left = deadline - loop.time()
             if left <= 0:
-                raise MissionError(f"no {kind.value} {match or ''} within "
-                                    f"{timeout_sim_s:g} simulated s")
+                raise MissionError(f"no {what} within {timeout_sim_s:g} simulated s")
             self._changed.clear()
             changed = asyncio.ensure_future(self._changed.wait())
             await asyncio.wait([changed, self._task], timeout=left,

@@ -41,7 +41,7 @@ from gcs.cli_options import (
 from gcs.guidance import GuidanceParams
 from gcs.guidance.params import LINK_ON
 from gcs.station.watchdogs import FailsafePolicy
-from linktest.fleet import CLEARABLE, Fault
+from linktest.fleet import CLEARABLE, PX4_ONLY, Fault
 from linktest.scenario_spec import (
     AT_S,
     CAPTURE_DISTANCE_M,
@@ -275,6 +275,9 @@ def _faults(r: _Reader, raw: Any, fleet: FleetSpec, mission: MissionSpec
                 raise r.fail(f"{key}.{required}", "missing (every [[fault]] needs kind, "
                              "vehicle and at_s)")
         kind = Fault(r.choice(f"{key}.kind", t["kind"], kinds))
+        if kind in PX4_ONLY and fleet.autopilot != "px4":
+            raise r.fail(f"{key}.kind", f"{kind.value}: link-sim's ArduCopter has no EKF or "
+                         "battery failsafe to answer it")
         vehicle: int | None
         if t["vehicle"] == "all":
             vehicle = None

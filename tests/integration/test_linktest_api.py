@@ -207,3 +207,15 @@ def test_mavsdk_connects_to_a_sim_fleets_api_channel_and_injects_a_failure() -> 
 
     before, after = linktest.run(main(), "wall")
     assert before is False and after is True
+
+
+def test_faults_link_sims_ardupilot_cannot_answer_are_refused_not_ignored() -> None:
+    async def main() -> str:
+        async with SimFleet(count=1, autopilot="ardupilot") as fleet:
+            try:
+                fleet.vehicle(1).inject(Fault.GPS_LOSS)
+            except ValueError as exc:
+                return str(exc)
+        return ""
+
+    assert "ArduCopter has no EKF or battery failsafe" in linktest.run(main())

@@ -112,8 +112,9 @@ phase = 2
 at_s = 0
 value = 4
 [[fault]]
-kind = "gps_loss"
+kind = "packet_loss"
 vehicle = "all"
+value = 20
 at_s = 1.5
 clear_at_s = 9
 [[fault]]
@@ -142,11 +143,11 @@ max_commands_refused = 0
                                         speed_limit_m_s=None, approach_floor_m_s=0.3,
                                         position_sigma_m=0.5, proximity_sigmas=3,
                                         link_on="latch", sweep_m_s=0.4)
-    motor, gps, reboot = s.faults
+    motor, loss, reboot = s.faults
     assert (reboot.kind, reboot.value) == (Fault.REBOOT, None)
     assert (motor.index, motor.kind, motor.vehicle, motor.phase, motor.value) == (
         1, Fault.MOTOR_FAILURE, 3, 2, 4.0)
-    assert (gps.index, gps.vehicle, gps.phase, gps.clear_at_s) == (2, None, 1, 9.0)
+    assert (loss.index, loss.vehicle, loss.phase, loss.clear_at_s) == (2, None, 1, 9.0)
     assert s.expect.lost_vehicles == (3, 1) and s.expect.max_true_collisions == 1
 
 
@@ -351,3 +352,12 @@ def test_lost_vehicles_compare_as_sets_and_separation_needs_a_measure() -> None:
     assert Expect(lost_vehicles=(3, 1)).failures(_outcome(lost_vehicles=[1, 3])) == []
     assert Expect(min_separation_m=1.0).failures(_outcome(min_nonmate_separation_m=None)) == [
         "expect.min_separation_m: no separation was measured"]
+
+
+def test_a_px4_only_fault_on_an_ardupilot_fleet_is_refused_before_flying(tmp_path: Path) -> None:
+    text = ('[fleet]\nautopilot = "ardupilot"\n[[fault]]\nkind = "gps_loss"\nvehicle = 1\n'
+            'at_s = 1.0\n' + MINIMAL)
+    with pytest.raises(ScenarioError) as bad:
+        _load(tmp_path, text)
+    assert str(bad.value) == ("bad.scenario.toml: fault[1].kind: gps_loss: link-sim's "
+                              "ArduCopter has no EKF or battery failsafe to answer it")

@@ -141,6 +141,8 @@ class World:
         self.latch_armed: dict[int, int] = {}  # row -> mate row
         self.latch_approach: dict[int, int] = {}  # row -> mate row (exempt, not engaging)
         self._contacts: set[tuple[int, int]] = set()
+        self._cross_group_key = b""  # the groups _cross_group was made for
+        self._cross_group: NDArray[np.bool_] = np.zeros((n, n), dtype=bool)
         self.collisions = 0
         self.events: list[WorldEvent] = []
         self.ticks = 0
@@ -396,31 +398,43 @@ class World:
             return
         pos = self.fleet.pos_ned_m
         release = r * CONTACT_RELEASE_FACTOR
-        north = pos[:, 0]
         # Cheap prefilter on the north axis, then exact distances for the candidates.
-        order = np.argsort(north)
-        gaps = np.diff(north[order])
-        if not self._contacts and (gaps.size == 0 or float(gaps.min()) > release):
+        north = np.sort(pos[:, 0])
+        if not self._contacts and (north.size < 2
+                                   or float((north[1:] - north[:-1]).min()) > release):
             return
         diff = pos[:, None, :] - pos[None, :, :]
         dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-        near = np.argwhere(np.triu(dist < release, k=1))
+        # Pairs i < j of different rigid groups closer than the release distance, row-major.
+        rows, cols = np.nonzero((dist < release) & self._cross_group_pairs())
         group = self.fleet.group
-        exempt = (self._exempt_groups() if self.latch_armed or self.latch_approach
-                  else set())
+        exempt: set[tuple[int, int]] | None = None  # worked out for the first close pair
         still: set[tuple[int, int]] = set()
-        for i, j in near.tolist():
-            if group[i] == group[j]:
-                continue
-            d = float(dist[i, j])
+        for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
             pair = (i, j)
             if pair in self._contacts:
                 still.add(pair)
                 continue
-            if d < r and (int(group[i]), int(group[j])) not in exempt:
+            d = float(dist[i, j])
+            if not d < r:
+                continue
+            if exempt is None:
+                exempt = (self._exempt_groups() if self.latch_armed or self.latch_approach
+                          else set())
+            if (int(group[i]), int(group[j])) not in exempt:
                 still.add(pair)
                 self._collide(i, j, d)
         self._contacts = still
+
+    def _cross_group_pairs(self) -> NDArray[np.bool_]:
+        """(n, n) mask of the pairs i < j whose vehicles are in different rigid groups (kept
+        until a latch or release changes the groups)."""
+        group = self.fleet.group
+        key = group.tobytes()
+        if key != self._cross_group_key:
+            self._cross_group_key = key
+            self._cross_group = np.triu(group[:, None] != group[None, :], k=1)
+        return self._cross_group
 
     def _collide(self, i: int, j: int, d: float) -> None:
         self.collisions += 1

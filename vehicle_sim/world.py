@@ -229,8 +229,7 @@ class World:
         cmd.motors_on = np.array(motors, dtype=bool)
         cmd.att_ref = np.array(att_ref, dtype=np.float64)
         prev = fleet.pos_ned_m.copy() if self.latch_armed else None
-        for _ in range(self.steps_per_tick):
-            fleet.step(cmd)
+        fleet.advance(cmd, self.steps_per_tick)  # the physics steps of the tick in one call
         self._geo = None
         self.ticks += 1
         if prev is not None:

@@ -22,6 +22,7 @@ on every message id of the lean set and on corrupted input.
 
 from __future__ import annotations
 
+import operator
 import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -181,13 +182,24 @@ def _wire_layout(cls: type[Any]) -> tuple[tuple[int, ...], tuple[bool, ...]]:
 
 
 _LAYOUTS: dict[type[Any], tuple[tuple[int, ...], tuple[bool, ...]]] = {}
+#: Per message class without numeric arrays: its fields in wire order, from declaration order.
+_WIRE_ORDER: dict[type[Any], Callable[[Sequence[Any]], tuple[Any, ...]]] = {}
 
 
 def pack_payload(cls: type[Any], fields: Sequence[Any]) -> bytes:
     """The full (untruncated) MAVLink payload of a message given in declaration order."""
+    reorder = _WIRE_ORDER.get(cls)
+    if reorder is not None:
+        payload: bytes = cls.unpacker.pack(*reorder(fields))
+        return payload
     layout = _LAYOUTS.get(cls)
     if layout is None:
         layout = _LAYOUTS[cls] = _wire_layout(cls)
+        order, arrays = layout
+        if not any(arrays):
+            getter = operator.itemgetter(*order)
+            _WIRE_ORDER[cls] = ((lambda f: (getter(f),)) if len(order) == 1 else getter)
+            return pack_payload(cls, fields)
     order, arrays = layout
     wire: list[Any] = []
     for j, is_array in zip(order, arrays, strict=True):
@@ -195,7 +207,7 @@ def pack_payload(cls: type[Any], fields: Sequence[Any]) -> bytes:
             wire.extend(fields[j])
         else:
             wire.append(fields[j])
-    payload: bytes = cls.unpacker.pack(*wire)
+    payload = cls.unpacker.pack(*wire)
     return payload
 
 
@@ -322,16 +334,33 @@ class ChannelCodec:
 
     def encode_datagrams(self, msgs: Sequence[OutMsg]) -> list[bytes]:
         """Frames packed into as few datagrams as fit MAX_DATAGRAM_BYTES."""
+        if self.signing is not None:
+            frames = [self.encode(m) for m in msgs]
+        else:  # encode()'s lean frames, the loop's lookups hoisted
+            frames = []
+            seq, sysid, compid = self.seq, self.sysid, self.compid
+            header_pack, crc_pack = _HEADER.pack, _CRC.pack
+            for m in msgs:
+                payload = m.payload
+                cls = m.cls
+                mid = int(cls.id)
+                header = header_pack(MAVLINK2_MAGIC, len(payload), 0, 0, seq, sysid, compid,
+                                     mid & 0xFFFF, mid >> 16)
+                seq = (seq + 1) & 0xFF
+                crc = _crc_with_extra(header[1:] + payload, int(cls.crc_extra))
+                frames.append(header + payload + crc_pack(crc))
+            self.seq = seq
         out: list[bytes] = []
-        buf = bytearray()
-        for m in msgs:
-            frame = self.encode(m)
-            if buf and len(buf) + len(frame) > MAX_DATAGRAM_BYTES:
-                out.append(bytes(buf))
-                buf = bytearray()
-            buf += frame
-        if buf:
-            out.append(bytes(buf))
+        group: list[bytes] = []
+        size = 0
+        for frame in frames:
+            if group and size + len(frame) > MAX_DATAGRAM_BYTES:
+                out.append(b"".join(group))
+                group, size = [], 0
+            group.append(frame)
+            size += len(frame)
+        if group:
+            out.append(b"".join(group))
         return out
 
     # --- parsing -------------------------------------------------------------------------------
@@ -403,9 +432,13 @@ def _reason_key(reason: str) -> str:
     return " ".join(words) or "bad frame"
 
 
+#: The one-byte strings 0-255 (a message's CRC extra, appended to its CRC'd bytes).
+_BYTE = tuple(bytes((i,)) for i in range(256))
+
+
 def _crc_with_extra(body: bytes, crc_extra: int) -> int:
     if _crc16 is not None:
-        return _crc16(body + bytes((crc_extra,)), 0xFFFF)
+        return _crc16(body + _BYTE[crc_extra], 0xFFFF)
     crc = mavlink.x25crc(body)  # pragma: no cover - depends on the environment
     crc.accumulate(bytes((crc_extra,)))
     return int(crc.crc)

@@ -6,8 +6,9 @@ vectorised vehicle model (`QuadrotorFleet`) at its fixed physics rate until the 
 Time is steps x dt; nothing here reads the wall clock.
 
 World frame: NED about the fleet's home (latitude, longitude, altitude; PX4 SITL's by
-default). GLOBAL_POSITION_INT comes from it through pymap3d, computed for all vehicles at once
-and at most once per tick. Vehicle row k is instance first_instance + k, sysid instance + 1.
+default). GLOBAL_POSITION_INT comes from it through pymap3d's conversion (geodesy.py),
+computed for all vehicles at once and at most once per tick. Vehicle row k is instance
+first_instance + k, sysid instance + 1.
 
 Latches (MAV_CMD_USER_1, see docs/mavlink.md): a vehicle arms its latch towards a mate; the
 latch engages as soon as the two come within the capture distance (checked as the closest
@@ -41,6 +42,7 @@ from vehicle_sim.autopilot.core import Autopilot, AutopilotConfig, VehicleState
 from vehicle_sim.autopilot.personality import Personality
 from vehicle_sim.dynamics import FleetCommand, QuadrotorFleet, VehicleParams
 from vehicle_sim.estimator import Estimator, EstimatorNoise, plus_horizontal
+from vehicle_sim.geodesy import NedToGeodetic
 
 FloatArray = NDArray[np.float64]
 
@@ -138,6 +140,7 @@ class World:
             motors_on=np.zeros(n, dtype=bool),
         )
         self._geo: FloatArray | None = None
+        self._to_geodetic = NedToGeodetic(*cfg.home)  # pymap3d's ned2geodetic, origin kept
         self.latch_armed: dict[int, int] = {}  # row -> mate row
         self.latch_approach: dict[int, int] = {}  # row -> mate row (exempt, not engaging)
         self._contacts: set[tuple[int, int]] = set()
@@ -256,9 +259,8 @@ class World:
 
     # --- geodesy -------------------------------------------------------------------------------
     def _geodetic_all(self, pos: FloatArray) -> FloatArray:
-        lat0, lon0, alt0 = self.cfg.home
-        lat, lon, alt = pymap3d.ned2geodetic(pos[:, 0], pos[:, 1], pos[:, 2], lat0, lon0, alt0)
-        return np.column_stack([lat, lon, alt])
+        """(n, 3) latitude, longitude (deg), altitude (m AMSL) of (n, 3) world NED positions."""
+        return self._to_geodetic(pos)
 
     def geodetic(self, row: int) -> tuple[float, float, float]:
         """(latitude deg, longitude deg, altitude m AMSL) of a vehicle now, as its autopilot

@@ -14,7 +14,7 @@ dropped, never joined to the next datagram. Every drop is counted by reason in `
 A lean decoder goes first: a datagram made only of whole, unsigned MAVLink 2 frames with a
 good CRC, each of a message link-sim handles (`LEAN_DECODE_IDS`), is decoded with the message's
 struct directly into the same pymavlink message objects pymavlink's parser would build (fields,
-header, buffers), about five times cheaper. Anything else (a signed channel, a signed or
+header, buffers), in about half the time. Anything else (a signed channel, a signed or
 MAVLink 1 frame, a bad prefix, CRC or length, a truncated frame, another message id) goes to
 pymavlink whole, so what is counted and dropped stays pymavlink's. Unit tests compare the two
 on every message id of the lean set and on corrupted input.

@@ -86,7 +86,7 @@ def assert_same_message(ours: Any, theirs: Any) -> None:
         a, b = getattr(ours, attr), getattr(theirs, attr)
         assert type(a) is type(b) and a == b, attr
     assert vars(ours._header) == vars(theirs._header)
-    assert set(vars(ours)) == set(vars(theirs))
+    assert list(vars(ours)) == list(vars(theirs))
     assert ours.get_srcSystem() == theirs.get_srcSystem()
     assert ours.get_srcComponent() == theirs.get_srcComponent()
     assert ours.get_seq() == theirs.get_seq()

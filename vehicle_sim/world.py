@@ -139,7 +139,7 @@ class World:
             yaw_cmd_rad=np.zeros(n),
             motors_on=np.zeros(n, dtype=bool),
         )
-        self._geo: FloatArray | None = None
+        self._geo: list[list[float]] | None = None  # geodetic(row) of every row, this tick
         self._to_geodetic = NedToGeodetic(*cfg.home)  # pymap3d's ned2geodetic, origin kept
         self.latch_armed: dict[int, int] = {}  # row -> mate row
         self.latch_approach: dict[int, int] = {}  # row -> mate row (exempt, not engaging)
@@ -212,9 +212,9 @@ class World:
         yaw: list[float] = []
         motors: list[bool] = []
         att_ref: list[tuple[float, float, float]] = []
-        for k, ap in enumerate(self.autopilots):
-            ap.step(t, VehicleState(pos[k], vel[k], att[k], rates[k], ground[k]))
-            c = ap.control
+        for ap, p, v, a, w, g in zip(self.autopilots, pos, vel, att, rates, ground, strict=True):
+            ap.step(t, VehicleState(p, v, a, w, g))
+            c = ap.controller.control  # ap.control, read right after its step
             vel_cmd.append(c.vel_ne_m_s)
             down.append(c.down_m)
             vel_d.append(c.vel_d_m_s)
@@ -265,10 +265,11 @@ class World:
     def geodetic(self, row: int) -> tuple[float, float, float]:
         """(latitude deg, longitude deg, altitude m AMSL) of a vehicle now, as its autopilot
         estimates it (the truth when the estimator noise is off)."""
-        if self._geo is None:
-            self._geo = self._geodetic_all(self.estimated_pos_ned_m())
-        g = self._geo[row]
-        return float(g[0]), float(g[1]), float(g[2])
+        geo = self._geo
+        if geo is None:
+            geo = self._geo = self._geodetic_all(self.estimated_pos_ned_m()).tolist()
+        lat, lon, alt = geo[row]
+        return lat, lon, alt
 
     def estimated_pos_ned_m(self) -> FloatArray:
         """Every vehicle's estimated world-NED position now ((n, 3); the truth, the model's

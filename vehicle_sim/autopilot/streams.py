@@ -96,19 +96,24 @@ class ChannelStreams:
 
     def due(self, t_s: float) -> list[int]:
         """Message ids due at t_s (and advance them)."""
-        if t_s + 1e-9 < self.earliest_s:
+        now = t_s + 1e-9
+        if now < self.earliest_s:
             return []
         out: list[int] = []
         nd = self.next_due_s
+        earliest = math.inf  # _update_earliest's minimum, taken on the way
         for msg_id, due in nd.items():
-            if t_s + 1e-9 >= due:
+            next_due = due
+            if now >= due:
                 out.append(msg_id)
                 iv = self.interval_s[msg_id]
                 next_due = due + iv
-                if next_due <= t_s + 1e-9:  # fell behind (e.g. a jump in time): realign
+                if next_due <= now:  # fell behind (e.g. a jump in time): realign
                     next_due = (math.floor(t_s / iv + 1e-9) + 1) * iv
                 nd[msg_id] = next_due
-        self._update_earliest()
+            if next_due < earliest:  # noqa: PLR1730 - cheaper than min() per id
+                earliest = next_due
+        self.earliest_s = earliest
         return out
 
     def _update_earliest(self) -> None:

@@ -20,8 +20,9 @@ async def test_four_vehicles_link_with_no_contact(mission: Mission) -> None:
     assert outcome.linked and outcome.verdict == "linked"
     assert len(outcome.phases) == outcome.summary["phases_expected"]  # ceil(log2 n)
     assert outcome.collisions == 0 and outcome.true_collisions in (0, None)
-    assert outcome.min_nonmate_separation_m is not None
-    assert outcome.min_nonmate_separation_m > 1.0
+    if len(outcome.summary["vehicles"]) > 2:  # two vehicles are each other's mates
+        assert outcome.min_nonmate_separation_m is not None
+        assert outcome.min_nonmate_separation_m > 1.0
 
 
 @pytest.mark.link_fleet(count=4, seed=3)

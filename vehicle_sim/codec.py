@@ -30,14 +30,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from linkwire.crc import mavlink_crc
 from linkwire.signing import signing_timestamp
-
-try:  # pymavlink's own CRC backend; fall back to its class when fastcrc is absent
-    import fastcrc
-
-    _crc16: Callable[[bytes, int], int] | None = fastcrc.crc16.mcrf4xx
-except ImportError:  # pragma: no cover - depends on the environment
-    _crc16 = None
 
 MAVLINK2_MAGIC = mavlink.PROTOCOL_MARKER_V2
 MAVLINK1_MAGIC = mavlink.PROTOCOL_MARKER_V1
@@ -152,7 +146,7 @@ def lean_decode(data: bytes) -> list[Any] | None:
             return None
         frame = data[pos:stop]
         crc = frame[-2] | (frame[-1] << 8)
-        if crc != _crc_with_extra(frame[1:-2], lean.crc_extra):
+        if crc != mavlink_crc(frame[1:-2], lean.crc_extra):
             return None
         try:
             m = lean.cls(*lean.fields(frame[_V2_HEADER_BYTES:-2]))
@@ -329,7 +323,7 @@ class ChannelCodec:
         )
         self.seq = (self.seq + 1) & 0xFF
         body = header[1:] + payload
-        crc = _crc_with_extra(body, int(cls.crc_extra))
+        crc = mavlink_crc(body, int(cls.crc_extra))
         return header + payload + _CRC.pack(crc)
 
     def encode_datagrams(self, msgs: Sequence[OutMsg]) -> list[bytes]:
@@ -347,7 +341,7 @@ class ChannelCodec:
                 header = header_pack(MAVLINK2_MAGIC, len(payload), 0, 0, seq, sysid, compid,
                                      mid & 0xFFFF, mid >> 16)
                 seq = (seq + 1) & 0xFF
-                crc = _crc_with_extra(header[1:] + payload, int(cls.crc_extra))
+                crc = mavlink_crc(header[1:] + payload, int(cls.crc_extra))
                 frames.append(header + payload + crc_pack(crc))
             self.seq = seq
         out: list[bytes] = []
@@ -433,16 +427,5 @@ def _reason_key(reason: str) -> str:
 
 
 #: The one-byte strings 0-255 (a message's CRC extra, appended to its CRC'd bytes).
-_BYTE = tuple(bytes((i,)) for i in range(256))
-
-
-def _crc_with_extra(body: bytes, crc_extra: int) -> int:
-    if _crc16 is not None:
-        return _crc16(body + _BYTE[crc_extra], 0xFFFF)
-    crc = mavlink.x25crc(body)  # pragma: no cover - depends on the environment
-    crc.accumulate(bytes((crc_extra,)))
-    return int(crc.crc)
-
-
 def _allow_unsigned(_mav: Any, msg_id: int) -> bool:
     return msg_id in UNSIGNED_ALLOWED_IDS

@@ -22,6 +22,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from linkwire.crc import mavlink_crc
+
 _HEADER = struct.Struct("<BBBBBBBHB")  # magic len incompat compat seq sys comp msgid(lo16, hi8)
 _HEADER_LEN = 10
 _CRC_LEN = 2
@@ -53,13 +55,6 @@ _PLANS: dict[int, _Plan | None] = {
 }
 
 
-def _crc(frame: bytearray, end: int, extra: int) -> int:
-    """MAVLink's CRC-16/MCRF4XX over frame[1:end] and the type's CRC extra."""
-    crc = mavlink.x25crc(frame[1:end])
-    crc.accumulate(bytes((extra,)))
-    return int(crc.crc)
-
-
 def read_datagram(mav: Any, data: bytes) -> list[Any] | None:
     """The messages of a datagram of valid unsigned MAVLink 2 frames (None: anything else,
     for pymavlink's parser to read and count). `mav` is the peer's pymavlink MAVLink, whose
@@ -88,7 +83,7 @@ def read_datagram(mav: Any, data: bytes) -> list[Any] | None:
             i = end
             continue
         crc = frame[-2] | (frame[-1] << 8)
-        if crc != _crc(frame, _HEADER_LEN + mlen, plan.crc_extra):
+        if crc != mavlink_crc(bytes(frame[1:_HEADER_LEN + mlen]), plan.crc_extra):
             return None
         payload = frame[_HEADER_LEN:_HEADER_LEN + mlen]
         if mlen < plan.size:

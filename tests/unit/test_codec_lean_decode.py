@@ -11,6 +11,7 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from linkwire.crc import mavlink_crc
 from vehicle_sim import codec
 from vehicle_sim.autopilot.messages import HANDLERS
 from vehicle_sim.codec import LEAN_DECODE_IDS, ChannelCodec, RxCounters, lean_decode
@@ -128,7 +129,7 @@ def test_lean_decode_pads_and_cuts_payloads_as_pymavlink(mid: int) -> None:
     for body in (payload[:1], payload[: max(len(payload) // 2, 1)], payload + b"\x07\x00\x09",
                  b""):
         header = bytes((0xFD, len(body), 0)) + full[3:10]
-        crc = codec._crc_with_extra(header[1:] + body, int(cls.crc_extra))
+        crc = mavlink_crc(header[1:] + body, int(cls.crc_extra))
         frame = header + body + struct.pack("<H", crc)
         (theirs,) = pymavlink_parse(frame)
         if theirs.get_type() == "BAD_DATA":

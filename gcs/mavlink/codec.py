@@ -15,6 +15,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs.mavlink.fastdecode import encode as lean_encode
 from gcs.mavlink.fastdecode import read_datagram
 from linkwire.signing import signing_timestamp
 
@@ -107,8 +108,14 @@ class PeerCodec:
         return good
 
     def encode(self, msg: Any) -> bytes:
+        """One frame of msg, with this peer's next sequence number (MAVLink counts them per
+        link, so a receiver can tell lost frames: PX4 and QGC do)."""
         self.stats.messages_out += 1
-        data: bytes = msg.pack(self.mav)
+        mav = self.mav
+        data = lean_encode(msg, mav.seq, mav.srcSystem, mav.srcComponent) if self.lean else None
+        if data is None:
+            data = bytes(msg.pack(mav))
+        mav.seq = (mav.seq + 1) % 256
         return data
 
     def _signing_failures(self) -> int:

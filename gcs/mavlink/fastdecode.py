@@ -1,4 +1,4 @@
-"""A lean reader for the station's everyday datagrams: well-formed, unsigned MAVLink 2 frames.
+"""A lean reader (and writer) for the station's everyday frames: unsigned MAVLink 2.
 
 pymavlink's parser walks a datagram byte by byte and decodes each frame through several
 layers; the station receives ~40 messages a second from every vehicle (68,000 in the
@@ -11,7 +11,10 @@ frame, unknown flags, a bad CRC, an unknown id, a truncated frame, trailing byte
 None, and the caller parses the whole datagram with pymavlink's parser as before, which counts
 what it drops: the lean path never decides about bad input.
 
-tests/unit/test_mavlink_fastdecode.py compares it with pymavlink on every message type the
+`encode` writes the frames of the same types as pymavlink's `pack` does, byte for byte (the
+station sends ~20 SET_POSITION_TARGET_LOCAL_NED a second to every vehicle).
+
+tests/unit/test_mavlink_fastdecode.py compares both with pymavlink on every message type the
 station reads and on corrupted datagrams.
 """
 
@@ -31,16 +34,18 @@ _MAGIC = mavlink.PROTOCOL_MARKER_V2
 
 
 class _Plan:
-    """How to unpack one message type (its struct, field order, CRC extra)."""
+    """How to unpack and pack one message type (its struct, field orders, CRC extra)."""
 
-    __slots__ = ("cls", "crc_extra", "order", "size", "unpacker")
+    __slots__ = ("cls", "crc_extra", "id_bytes", "order", "size", "unpacker", "wire_names")
 
     def __init__(self, cls: Any) -> None:
         self.cls = cls
         self.unpacker: struct.Struct = cls.unpacker
         self.size = int(cls.unpacker.size)
         self.order: list[int] = list(cls.orders)
+        self.wire_names: list[str] = list(cls.ordered_fieldnames)
         self.crc_extra = int(cls.crc_extra)
+        self.id_bytes = int(cls.id).to_bytes(3, "little")
 
 
 def _plan_of(cls: Any) -> _Plan | None:
@@ -99,3 +104,19 @@ def read_datagram(mav: Any, data: bytes) -> list[Any] | None:
         out.append(msg)
         i = end
     return out
+
+
+def encode(msg: Any, seq: int, sysid: int, compid: int) -> bytes | None:
+    """One unsigned MAVLink 2 frame of `msg`, byte for byte what pymavlink's `msg.pack(mav)`
+    gives with that sequence number and source (trailing zero bytes of the payload trimmed);
+    None for a type without a plan (arrays or strings: pymavlink packs those)."""
+    plan = _PLANS.get(msg.get_msgId())  # not msg.id: STATUSTEXT has a field of that name
+    if plan is None:
+        return None
+    payload = plan.unpacker.pack(*[getattr(msg, name) for name in plan.wire_names])
+    end = len(payload)
+    while end > 1 and payload[end - 1] == 0:
+        end -= 1
+    body = bytes((end, 0, 0, seq, sysid, compid)) + plan.id_bytes + payload[:end]
+    crc = mavlink_crc(body, plan.crc_extra)
+    return bytes((_MAGIC,)) + body + bytes((crc & 0xFF, crc >> 8))

@@ -12,7 +12,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.mavlink.codec import PeerCodec
-from gcs.mavlink.fastdecode import _PLANS, read_datagram
+from gcs.mavlink.fastdecode import _PLANS, encode, read_datagram
 
 _INT_RANGES = {
     "uint8_t": (0, 2**8 - 1), "int8_t": (-(2**7), 2**7 - 1),
@@ -149,3 +149,30 @@ def test_unusual_input_is_left_to_pymavlink_and_counted_as_before(name: str) -> 
 
 def test_the_lean_path_is_off_with_a_signing_key() -> None:
     assert PeerCodec().lean and not PeerCodec(signing_key=bytes(range(32))).lean
+
+
+@pytest.mark.parametrize("zeros_at_end", [False, True])
+def test_every_planned_type_encodes_byte_for_byte_as_pymavlink(zeros_at_end: bool) -> None:
+    rng = random.Random(11)
+    for msg_id in PLANNED:
+        msg = random_message(mavlink.mavlink_map[msg_id], rng, zeros_at_end)
+        seq = rng.randint(0, 255)
+        theirs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        theirs.seq = seq
+        assert encode(msg, seq, 255, 190) == bytes(msg.pack(theirs)), msg_id
+
+
+def test_a_type_with_arrays_or_strings_is_left_to_pymavlink() -> None:
+    text = mavlink.MAVLink_statustext_message(6, b"hello", 0, 0)
+    assert encode(text, 0, 255, 190) is None
+
+
+def test_the_station_numbers_its_frames_per_peer_and_wraps_at_256() -> None:
+    codec, signed = PeerCodec(), PeerCodec(signing_key=bytes(range(32)))
+    heartbeat = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+    text = mavlink.MAVLink_statustext_message(6, b"hello", 0, 0)
+    seqs = [codec.encode(heartbeat if k % 3 else text)[4] for k in range(260)]
+    assert seqs == [k % 256 for k in range(260)]  # it was 0 for every frame
+    assert [signed.encode(heartbeat)[4] for _ in range(3)] == [0, 1, 2]
+    frames = pymavlink_parse(b"".join(codec.encode(heartbeat) for _ in range(3)))
+    assert [m.get_seq() for m in frames] == [4, 5, 6]

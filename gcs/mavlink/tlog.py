@@ -27,10 +27,16 @@ class TlogWriter:
         #: Seconds since the Unix epoch that each record is stamped with.
         self.clock_unix_s = clock_unix_s
 
-    def write(self, data: bytes) -> None:
+    def stamp_us(self) -> int:
+        """Now on the log's clock (microseconds since the Unix epoch)."""
+        return int(self.clock_unix_s() * 1e6)
+
+    def write(self, data: bytes, stamp_us: int | None = None) -> None:
+        """One record, stamped now (or at `stamp_us`: the frames of one datagram share it)."""
         if self._file is None or not data:
             return
-        self._file.write(_STAMP.pack(int(self.clock_unix_s() * 1e6)) + data)
+        when = self.stamp_us() if stamp_us is None else stamp_us
+        self._file.write(_STAMP.pack(when) + data)
 
     def close(self) -> None:
         if self._file is not None:

@@ -230,9 +230,11 @@ class MavlinkTransport:
 
     def _on_datagram(self, network: int, data: bytes, address: Address) -> None:
         peer = self._peer(network, address)
+        tlog = self.tlog
+        received_us = tlog.stamp_us() if tlog is not None else 0
         for msg in peer.codec.parse(data):
-            if self.tlog is not None:
-                self.tlog.write(bytes(msg.get_msgbuf()))
+            if tlog is not None:
+                tlog.write(bytes(msg.get_msgbuf()), received_us)
             sysid = int(msg.get_srcSystem())
             is_gcs = sysid == GCS_SYSID or (
                 msg.get_type() == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_GCS

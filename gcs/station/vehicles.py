@@ -130,19 +130,20 @@ class VehicleTable:
     def handle(self, key: VehicleKey, msg: Any) -> VehicleTrack | None:
         """Update the table from one message; returns the vehicle, or None if ignored."""
         now = self.now_s()
+        kind, autopilot = msg.get_type(), msg.get_srcComponent() == 1
         track = self.vehicles.get(key)
         if track is None:
-            if msg.get_type() != "HEARTBEAT" or msg.get_srcComponent() != 1:
+            if kind != "HEARTBEAT" or not autopilot:
                 return None  # a vehicle is discovered by its autopilot's heartbeat
             track = VehicleTrack(VehicleKey(*key), VehicleKey(*key).vehicle_id)
             self.vehicles[key] = track
         track.last_message_s = now
         stamp = getattr(msg, "time_boot_ms", None)
-        if stamp is not None and msg.get_srcComponent() == 1:
+        if stamp is not None and autopilot:
             self._boot_time(track, int(stamp) / 1000.0)
-        update = self._dispatch.get(msg.get_type())
+        update = self._dispatch.get(kind)
         if update is not None:
-            track.heard_s[msg.get_type()] = now
+            track.heard_s[kind] = now
             update(track, msg, now)
         return track
 
@@ -173,9 +174,11 @@ class VehicleTable:
             t.global_fix = GlobalFix(lat, lon, alt, now)
 
     def _local_position(self, t: VehicleTrack, msg: Any, now: float) -> None:
-        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
-        if all(math.isfinite(v) and abs(v) < 1e6 for v in values):
-            n, e, d, vn, ve, vd = (float(v) for v in values)
+        n, e, d = float(msg.x), float(msg.y), float(msg.z)
+        vn, ve, vd = float(msg.vx), float(msg.vy), float(msg.vz)
+        # abs(NaN) < 1e6 is False, and so is abs(inf) < 1e6: finite and sane in one test
+        if (abs(n) < 1e6 and abs(e) < 1e6 and abs(d) < 1e6 and abs(vn) < 1e6
+                and abs(ve) < 1e6 and abs(vd) < 1e6):
             t.local_fix = LocalFix(n, e, d, vn, ve, vd, now)
 
     def _home(self, t: VehicleTrack, msg: Any, now: float) -> None:

@@ -133,10 +133,14 @@ class SimProcess:
                                      text=True, env=env)
         self.lines: queue.Queue[str] = queue.Queue()
         self.stderr_lines: list[str] = []
-        threading.Thread(target=self._pump, args=(self.proc.stdout, self.lines.put),
-                         daemon=True).start()
-        threading.Thread(target=self._pump, args=(self.proc.stderr, self.stderr_lines.append),
-                         daemon=True).start()
+        self._pumps = [
+            threading.Thread(target=self._pump, args=(self.proc.stdout, self.lines.put),
+                             daemon=True),
+            threading.Thread(target=self._pump,
+                             args=(self.proc.stderr, self.stderr_lines.append), daemon=True),
+        ]
+        for pump in self._pumps:
+            pump.start()
         try:
             self.ready_line = self._wait_line("ready", 20.0)
         except BaseException:
@@ -171,7 +175,15 @@ class SimProcess:
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
         self.proc.wait(timeout=15)
+        self._join_output()
         return self._wait_line("link-sim:", 5.0)
+
+    def _join_output(self) -> None:
+        """Its output is read by threads that a loaded machine may leave behind: once the
+        process is gone its pipes end, and after this every line it wrote is in `lines` /
+        `stderr_lines`."""
+        for pump in self._pumps:
+            pump.join(timeout=10)
 
     def __enter__(self) -> SimProcess:
         return self
@@ -180,6 +192,7 @@ class SimProcess:
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait(timeout=10)
+        self._join_output()
         for s in self.api_socks:
             s.close()
 

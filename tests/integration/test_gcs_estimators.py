@@ -25,8 +25,10 @@ def test_with_the_noise_a_pair_links_on_its_latch_capture_not_on_an_estimate(
             fleet(gcs, 2, "--estimator-noise", "px4-sih", "--capture-distance", f"{CAPTURE_M}",
                   tmp=tmp_path, positions=[[0.0, 0.0], [6.0, 0.0]]) as sim:
         assert gcs.finish(120) == 0, gcs.transcript()
-        captures = [float(m.group(1)) for line in sim.stderr_lines
-                    if (m := re.search(r"latch: vehicles 1 and 2 at ([\d.]+) m", line))]
+    # read once the fleet has stopped and all of its output is in; the world names the pair
+    # in the order its latches met ("vehicles 2 and 1" in a run under two busy loops)
+    captures = [float(m.group(1)) for line in sim.stderr_lines
+                if (m := re.search(r"latch: vehicles (?:1 and 2|2 and 1) at ([\d.]+) m", line))]
     summary = read_summary(out)
     assert summary["linked"] is True
     assert summary["latches"]["physical"] == 1 and summary["latches"]["unengaged"] == 0
@@ -34,7 +36,7 @@ def test_with_the_noise_a_pair_links_on_its_latch_capture_not_on_an_estimate(
     assert summary["guidance"]["position_sigma_m"] == 0.59
     assert summary["guidance"]["sweep_m_s"] == 1.0
     # One capture, made on the true distance within the capture distance ...
-    assert len(captures) == 1 and captures[0] <= CAPTURE_M + 1e-3, captures
+    assert len(captures) == 1 and captures[0] <= CAPTURE_M + 1e-3, sim.stderr_lines
     # ... and the one link declared on it: after the latch's report, by the latch.
     events = read_events(out)
     kinds = [e["event"] for e in events]

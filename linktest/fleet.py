@@ -52,6 +52,7 @@ class Fault(enum.Enum):
     GPS_LOSS = "gps_loss"  # no GNSS data: no fix; PX4 dead-reckons, then fails over
     MOTOR_FAILURE = "motor_failure"  # value: the motor, 1-8 (default 1): no thrust left
     LOW_BATTERY = "low_battery"  # the battery reads empty: PX4's low-battery failsafe
+    WIND = "wind"  # value: m/s, blowing from `from_deg` (0: from the north); linear drag
     REFUSE_LATCH = "refuse_latch"  # MAV_CMD_LATCH answered DENIED
     REBOOT = "reboot"  # value: seconds silent (default 3) with the motors off, then it boots
     KILL = "kill"  # the autopilot is gone: its channels close for good
@@ -122,8 +123,10 @@ class SimVehicle:
         """One of its autopilot's parameters (KeyError: no such parameter)."""
         return self.autopilot.params.get(name)
 
-    def inject(self, fault: Fault, value: float | None = None) -> None:
-        """Break something in this vehicle now (raises ValueError for an absurd value)."""
+    def inject(self, fault: Fault, value: float | None = None, *,
+               from_deg: float = 0.0) -> None:
+        """Break something in this vehicle now (raises ValueError for an absurd value);
+        `from_deg` is where a WIND blows from (degrees clockwise from north)."""
         if self.killed:
             raise ValueError(f"sysid {self.sysid} was killed: nothing more to break")
         if self.rebooting:
@@ -154,6 +157,13 @@ class SimVehicle:
                     ap.params.set("CA_FAILURE_MODE", 1)  # PX4 applies the stop only then
             case Fault.LOW_BATTERY:
                 f.battery_empty = True
+            case Fault.WIND:
+                speed = _in_range(fault, value, 0.0, 40.0)
+                if not math.isfinite(from_deg):
+                    raise ValueError(f"{fault.value}: from_deg must be a number of degrees")
+                towards = math.radians(from_deg + 180.0)  # it blows from there, towards here
+                self.fleet.world.set_wind(self.row, (speed * math.cos(towards),
+                                                     speed * math.sin(towards)))
             case Fault.REFUSE_LATCH:
                 f.latch_refused = True
             case Fault.REBOOT:
@@ -210,6 +220,8 @@ class SimVehicle:
                 f.motor_stop_mask = 0
             case Fault.LOW_BATTERY:
                 f.battery_empty = False
+            case Fault.WIND:
+                self.fleet.world.set_wind(self.row, (0.0, 0.0))
             case Fault.REFUSE_LATCH:
                 f.latch_refused = False
         self.faults.discard(fault)
@@ -338,11 +350,13 @@ class SimFleet:
         raise ValueError(f"no vehicle with sysid {sysid}: this fleet has sysids "
                          f"1-{self.count}")
 
-    def inject(self, fault: Fault, value: float | None = None) -> None:
-        """Break the same thing in every vehicle that is still alive."""
+    def inject(self, fault: Fault, value: float | None = None, *,
+               from_deg: float = 0.0) -> None:
+        """Break the same thing in every vehicle that is still alive (a WIND: the same wind
+        over the whole fleet)."""
         for v in self.vehicles:
             if not v.killed:
-                v.inject(fault, value)
+                v.inject(fault, value, from_deg=from_deg)
 
     def log(self, line: str) -> None:
         self.lines.append(line)

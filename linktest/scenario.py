@@ -71,7 +71,7 @@ from vehicle_sim.positions import load_positions
 
 # --- reading and checking ------------------------------------------------------------------
 _TOP_KEYS = ("description", "fleet", "mission", "guidance", "fault", "expect")
-_FAULT_KEYS = ("at_s", "phase", "vehicle", "kind", "value", "clear_at_s")
+_FAULT_KEYS = ("at_s", "phase", "vehicle", "kind", "value", "clear_at_s", "from_deg")
 _GUIDANCE_RANGES: dict[str, RangedFloat] = {
     "Wa": WEIGHT, "Wr": WEIGHT, "Wf": WEIGHT, "K": K_GAIN, "delta": DELTA_M,
     "speed_limit_m_s": MAX_SPEED_M_S, "approach_floor_m_s": APPROACH_FLOOR_M_S,
@@ -302,9 +302,14 @@ def _faults(r: _Reader, raw: Any, fleet: FleetSpec, mission: MissionSpec
             if clear_at_s <= at_s:
                 raise r.fail(f"{key}.clear_at_s", f"must be after at_s ({at_s:g} s), got "
                              f"{clear_at_s:g}")
+        from_deg = 0.0
+        if "from_deg" in t:
+            if kind is not Fault.WIND:
+                raise r.fail(f"{key}.from_deg", f"only a wind has a direction, not {kind.value}")
+            from_deg = r.number(f"{key}.from_deg", t["from_deg"], DIRECTION_DEG)
         out.append(FaultSpec(index=index, kind=kind, vehicle=vehicle, at_s=at_s, phase=phase,
                              value=_fault_value(r, key, kind, t.get("value")),
-                             clear_at_s=clear_at_s))
+                             clear_at_s=clear_at_s, from_deg=from_deg))
     return tuple(out)
 
 
@@ -316,10 +321,13 @@ def _time(r: _Reader, key: str, value: Any, mission: MissionSpec) -> float:
     return at
 
 
+#: Where a wind blows from, degrees clockwise from north.
+DIRECTION_DEG = RangedFloat(0.0, 360.0, "deg")
 _VALUE_RANGES: dict[Fault, RangedFloat] = {
     Fault.PACKET_LOSS: PERCENT, Fault.LATENCY: LATENCY_MS,
     Fault.MOTOR_FAILURE: RangedFloat(1, MOTOR_SLOTS, name="motor"),
     Fault.REBOOT: RangedFloat(0.0, 600.0, "s"),
+    Fault.WIND: RangedFloat(0.0, 40.0, "m/s"),
 }
 #: Faults whose value may be left out (motor 1; a reboot's 3 s of silence).
 _VALUE_OPTIONAL = frozenset({Fault.MOTOR_FAILURE, Fault.REBOOT})

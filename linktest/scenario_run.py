@@ -131,7 +131,7 @@ def _apply(spec: FaultSpec, fleet: SimFleet, *, clear: bool) -> None:
         if clear:
             v.clear(spec.kind)
         else:
-            v.inject(spec.kind, spec.value)
+            v.inject(spec.kind, spec.value, from_deg=spec.from_deg)
 
 
 def run_scenario(scenario: Scenario, out_dir: Path, *, clock: Clock | str | None = None,

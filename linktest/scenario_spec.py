@@ -83,6 +83,7 @@ class FaultSpec:
     phase: int = 1
     value: float | None = None
     clear_at_s: float | None = None
+    from_deg: float = 0.0  # a wind's direction (where it blows from, clockwise from north)
 
     @property
     def key(self) -> str:

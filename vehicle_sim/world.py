@@ -61,6 +61,11 @@ class CollisionAction(Enum):
     STOP = "stop"  # as LOG, and both vehicles' motors are cut (flight termination)
 
 
+#: Linear drag in wind, N per m/s of air speed: PX4 SIH's SIH_KDV default
+#: (src/modules/simulation/simulator_sih/sih_params.c).
+WIND_DRAG_N_PER_M_S = 1.0
+
+
 @dataclass(frozen=True)
 class WorldConfig:
     """Everything that defines a world except the start positions."""
@@ -239,6 +244,14 @@ class World:
             self._check_latches(prev)
         if self.count > 1:
             self._check_collisions()
+
+    def set_wind(self, row: int, wind_ne_m_s: tuple[float, float]) -> None:
+        """The wind a vehicle flies in from now (north, east, m/s; (0, 0): calm): linear drag
+        against the air's velocity, PX4 SIH's first-order drag SIH_KDV (1 N per m/s) over
+        this airframe's mass (WIND_DRAG_N_PER_M_S). The paper's model has no air: without a
+        wind nothing changes."""
+        drag = WIND_DRAG_N_PER_M_S / self.cfg.vehicle.mass_kg
+        self.fleet.set_wind(row, (float(wind_ne_m_s[0]), float(wind_ne_m_s[1])), drag)
 
     def reboot(self, row: int) -> Autopilot:
         """Boot a new autopilot for this vehicle now (a reboot's end): its clock from zero,

@@ -155,3 +155,22 @@ def test_a_vehicle_short_of_a_motor_falls_and_leaves_and_its_mate_pairs_again(
     assert outcome.summary["final_ensemble"] == [1, 2, 4]
     assert outcome.phases[-1].duration_s is not None
     assert outcome.total_time_s < 150  # its mate did not wait out the phase timeout (300 s)
+
+
+def test_a_steady_wind_over_the_fleet_drifts_it_and_it_still_links(tmp_path: Path) -> None:
+    """1.5 m/s from the west on every vehicle from phase 1 on: each drifts downwind (the paper's
+    P velocity loop leaves D w / (Kv + D), ~0.1 m/s), all alike, so the pairs link as in calm
+    air and the fleet ends east of where the calm run ends."""
+    async def gust(fleet: SimFleet, _mission: Mission) -> None:
+        fleet.inject(Fault.WIND, 1.5, from_deg=270.0)
+
+    calm, calm_fleet = fly(tmp_path / "calm", nothing)
+    windy, windy_fleet = fly(tmp_path / "windy", gust)
+    assert_fully_linked(windy, 4)
+    assert len(windy.phases) == len(calm.phases)
+    assert "injected wind 1.5" in "\n".join(windy_fleet.lines)
+
+    def mean_east_m(fleet: SimFleet) -> float:
+        return sum(float(v.position_ned_m[1]) for v in fleet.vehicles) / len(fleet.vehicles)
+
+    assert mean_east_m(windy_fleet) > mean_east_m(calm_fleet) + 2.0

@@ -250,3 +250,43 @@ def test_an_attitude_reference_is_flown_past_the_velocity_loops_tilt() -> None:
         assert abs(math.degrees(fleet.att_rad[1, 0])) < 0.5  # no reference: level hover
         assert abs(fleet.pos_ned_m[0, 2] + 10.0) < 0.5  # the altitude loop holds 10 m
     np.testing.assert_allclose(fleets[0].att_rad, fleets[1].att_rad, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("way", ["compiled", "numpy"])
+@pytest.mark.parametrize("wind_m_s", [1.5, 5.0])
+def test_a_hovering_vehicle_in_wind_drifts_as_the_p_loop_and_u_max_allow(
+        way: str, wind_m_s: float) -> None:
+    """Linear drag D against the air. Held (D w within u_max): Kv (0 - v) + D (w - v) = 0, so
+    a vehicle told to hover drifts downwind at D w / (Kv + D) (the paper's P velocity loop;
+    PX4's integrator would hold it). Beyond u_max (Table 1's 1.7 m/s2: above ~2.2 m/s of
+    wind) its tilt cannot hold: u_max = D (w - v), it drifts at w - u_max / D. Its calm
+    neighbour does not move."""
+    if way == "compiled" and not kernel.AVAILABLE:
+        pytest.skip("numba is not installed")
+    fleet = hovering_fleet(2)
+    drag = 1.0 / P.mass_kg
+    fleet.set_wind(0, (0.0, wind_m_s), drag)  # blowing towards the east
+    fleet.set_wind(1, (0.0, 0.0), drag)  # calm: no drag at all
+    cmd = FleetCommand.hold(2, fleet.pos_ned_m[:, 2])
+    for _ in range(round(15.0 * P.physics_rate_hz)):
+        if way == "compiled":
+            fleet.advance(cmd, 1)
+        else:
+            fleet.step_numpy(cmd)
+    held = drag * wind_m_s / (P.kv_1_s + drag)
+    steady = held if P.kv_1_s * held <= P.u_max_m_s2 else wind_m_s - P.u_max_m_s2 / drag
+    assert (wind_m_s > 2.2) == (steady != held)
+    assert fleet.vel_ned_m_s[0, 1] == pytest.approx(steady, rel=0.03)
+    assert abs(fleet.vel_ned_m_s[0, 0]) < 1e-3
+    assert np.all(fleet.vel_ned_m_s[1] == 0.0) and fleet.drag_1_s[1] == 0.0
+
+
+def test_without_wind_the_model_is_the_papers_bit_for_bit() -> None:
+    a, b = hovering_fleet(3), hovering_fleet(3)
+    b.set_wind(1, (0.0, 0.0), 0.77)  # calm: a no-op
+    cmd = FleetCommand.hold(3, a.pos_ned_m[:, 2])
+    cmd.vel_ne_cmd_m_s = np.array([[1.0, 0.0], [0.0, -2.0], [0.5, 0.5]])
+    for fleet in (a, b):
+        fleet.advance(cmd, 200)
+    assert np.array_equal(a.pos_ned_m, b.pos_ned_m) and np.array_equal(a.vel_ned_m_s,
+                                                                       b.vel_ned_m_s)

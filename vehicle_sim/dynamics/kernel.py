@@ -57,6 +57,8 @@ def step_fleet(  # noqa: PLR0917 - a flat signature is what numba compiles best
     n_steps: int,
     thrust_out: Arr,
     accel_cmd_out: Arr,
+    wind_ne: Arr,
+    drag: Arr,
 ) -> None:
     """Advance every vehicle n_steps times by dt, in place.
 
@@ -143,6 +145,9 @@ def step_fleet(  # noqa: PLR0917 - a flat signature is what numba compiles best
             acc[i, 0] = (cf_st * cp + sf * sp) * t_over_m
             acc[i, 1] = (cf_st * sp - sf * cp) * t_over_m
             acc[i, 2] = (cf * ct) * t_over_m + g
+            if drag[i] > 0.0:  # wind: linear drag against the air's velocity
+                acc[i, 0] += drag[i] * (wind_ne[i, 0] - vel[i, 0])
+                acc[i, 1] += drag[i] * (wind_ne[i, 1] - vel[i, 1])
             thrust_out[i] = -thrust
         if latched:
             group_sum[:, :] = 0.0

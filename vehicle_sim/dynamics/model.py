@@ -152,6 +152,10 @@ class QuadrotorFleet:
         self.att_err_prev = np.zeros((n, 3))  # the controller starts from a zero error
         self.thrust_n = np.zeros(n)  # last step's thrust magnitude, N (>= 0)
         self.accel_cmd_ne_m_s2 = np.zeros((n, 2))  # last step's eq. 16 output u
+        #: Wind (north, east, m/s) and each vehicle's linear drag (1/s) in it: 0 (the paper's
+        #: model, no air) unless a wind is set (`set_wind`).
+        self.wind_ne_m_s = np.zeros((n, 2))
+        self.drag_1_s = np.zeros(n)
         self.group = np.arange(n)  # rigid group (latch) of each vehicle
         self._latched = False
         self._group_average: FloatArray | None = None  # (N, N) averaging matrix, cached
@@ -164,6 +168,12 @@ class QuadrotorFleet:
             p.kp_roll, p.kp_pitch, p.kp_yaw, p.ki_roll, p.ki_pitch, p.kd_roll, p.kd_pitch,
             p.kd_yaw, p.ixx_kg_m2, p.iyy_kg_m2, p.izz_kg_m2,
         ])
+
+    def set_wind(self, row: int, wind_ne_m_s: tuple[float, float], drag_1_s: float) -> None:
+        """The wind one vehicle flies in (north, east, m/s; (0, 0): calm, no drag)."""
+        calm = wind_ne_m_s[0] == 0.0 and wind_ne_m_s[1] == 0.0
+        self.wind_ne_m_s[row] = wind_ne_m_s
+        self.drag_1_s[row] = 0.0 if calm else drag_1_s
 
     @property
     def count(self) -> int:
@@ -223,7 +233,7 @@ class QuadrotorFleet:
             as_f64(cmd.vel_d_cmd_m_s, np.float64), as_f64(cmd.yaw_cmd_rad, np.float64),
             as_f64(cmd.motors_on, np.bool_), self._att_ref(cmd), self._kernel_gains, dt,
             int(n_steps),
-            self.thrust_n, self.accel_cmd_ne_m_s2,
+            self.thrust_n, self.accel_cmd_ne_m_s2, self.wind_ne_m_s, self.drag_1_s,
         )
         self.steps += int(n_steps)
         self.time_s = self.steps * dt
@@ -317,6 +327,10 @@ class QuadrotorFleet:
         acc[:, 2] = cf * ct
         acc *= t_over_m[:, None]
         acc[:, 2] += g
+        windy = self.drag_1_s > 0.0
+        if windy.any():  # wind: linear drag against the air's velocity
+            acc[windy, :2] += self.drag_1_s[windy, None] * (
+                self.wind_ne_m_s[windy] - vel[windy, :2])
         if self._latched:
             acc = self._group_mean(acc)
         acc *= dt

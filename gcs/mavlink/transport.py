@@ -275,28 +275,27 @@ class MavlinkTransport:
 
     def send(self, key: VehicleKey, msg: Any) -> bool:
         """Send to one vehicle; False when no route to it is known yet."""
-        route = self._route(key)
-        if route is None:
+        network, _ = key
+        address = self.routes.get(key)
+        if address is None or network >= len(self._transports):
             return False
-        self._send_to(*route, msg)
+        self._send_to(network, address, msg)
         return True
 
     def send_frame(self, key: VehicleKey, frame: bytes) -> bool:
         """Send an already encoded frame (one a second ground station sent, forwarded) to
         one vehicle's route; False when no route to it is known."""
-        route = self._route(key)
-        if route is None:
-            return False
-        self._send_bytes(*route, frame)
-        return True
-
-    def _route(self, key: VehicleKey) -> tuple[int, Address] | None:
-        """(network, address) of a vehicle, when known and on a transport of this station."""
         network, _ = key
         address = self.routes.get(key)
         if address is None or network >= len(self._transports):
-            return None
-        return network, address
+            return False
+        if self.tlog is not None:
+            self.tlog.write(frame)
+        try:
+            self._transports[network].sendto(frame, address)
+        except OSError:
+            self.send_errors += 1
+        return True
 
     def broadcast(self, msg: Any) -> None:
         """Send to every known vehicle's address and to the udpout addresses, never to a
@@ -307,10 +306,7 @@ class MavlinkTransport:
                 self._send_to(network, address, msg)
 
     def _send_to(self, network: int, address: Address, msg: Any) -> None:
-        self._send_bytes(network, address, self._peer(network, address).codec.encode(msg))
-
-    def _send_bytes(self, network: int, address: Address, data: bytes) -> None:
-        """Log and send one datagram (a send error is counted, never raised)."""
+        data = self._peer(network, address).codec.encode(msg)
         if self.tlog is not None:
             self.tlog.write(data)
         try:

@@ -11,11 +11,10 @@ check the lean frames byte for byte against pymavlink's.
 Incoming datagrams are parsed by one pymavlink `MAVLink(None, ...)` per channel with robust
 parsing on. Each datagram is parsed on its own: a truncated frame at the end of a datagram is
 dropped, never joined to the next datagram. Every drop is counted by reason in `RxCounters`.
-A lean decoder goes first (linkwire.lean, shared with the station): a datagram made only of
-whole, unsigned MAVLink 2 frames with a good CRC, each of a message link-sim handles
-(`LEAN_DECODE_IDS`), is decoded with the message's struct directly into the same pymavlink
-message objects pymavlink's parser would build (fields, header, buffers), in about half the
-time. Anything else (a signed channel, a signed or
+A lean decoder goes first: a datagram made only of whole, unsigned MAVLink 2 frames with a
+good CRC, each of a message link-sim handles (`LEAN_DECODE_IDS`), is decoded with the message's
+struct directly into the same pymavlink message objects pymavlink's parser would build (fields,
+header, buffers), in about half the time. Anything else (a signed channel, a signed or
 MAVLink 1 frame, a bad prefix, CRC or length, a truncated frame, another message id) goes to
 pymavlink whole, so what is counted and dropped stays pymavlink's. Unit tests compare the two
 on every message id of the lean set and on corrupted input.
@@ -23,22 +22,24 @@ on every message id of the lean set and on corrupted input.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import operator
+import struct
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from linkwire.lean import (
-    decode_frames,
-    lean_types,
-    pack_payload,
-    truncated,
-)
-from linkwire.lean import frame as lean_frame
+from linkwire.crc import mavlink_crc
 from linkwire.signing import signing_timestamp
 
+MAVLINK2_MAGIC = mavlink.PROTOCOL_MARKER_V2
 MAVLINK1_MAGIC = mavlink.PROTOCOL_MARKER_V1
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+#: A MAVLink 2 frame's header (10 bytes) and CRC (2 bytes) around its payload.
+_V2_HEADER_BYTES = 10
+_V2_OVERHEAD_BYTES = _V2_HEADER_BYTES + 2
 #: Largest UDP datagram the channels send; several frames share one datagram, as PX4 does.
 MAX_DATAGRAM_BYTES = 1400
 #: Messages a signed channel still accepts unsigned (PX4's accept_unsigned list).
@@ -79,13 +80,129 @@ LEAN_DECODE_IDS = frozenset(
 )
 
 
-_LEAN_TYPES = lean_types(LEAN_DECODE_IDS)
+class _LeanType:
+    """What the lean decoder needs of one message type, worked out once from its class."""
+
+    __slots__ = ("arrays", "cls", "crc_extra", "orders", "size", "unpacker")
+
+    def __init__(self, cls: type[Any]) -> None:
+        self.cls = cls
+        self.crc_extra = int(cls.crc_extra)
+        self.unpacker: struct.Struct = cls.unpacker
+        self.size = int(cls.unpacker.size)
+        lengths: list[int] = list(cls.lengths)
+        self.orders: tuple[int, ...] = tuple(cls.orders)
+        #: None without arrays; else per declared field, (first struct item, item count).
+        self.arrays: tuple[tuple[int, int], ...] | None = None
+        if sum(lengths) != len(lengths):
+            self.arrays = tuple((sum(lengths[:o]), lengths[o]) for o in self.orders)
+
+    def fields(self, payload: bytes) -> list[Any]:
+        """The declared fields of a payload, as pymavlink's `MAVLink.decode` makes them: the
+        payload zero-padded (or cut) to the struct's size, arrays as lists, strings with
+        their trailing NULs stripped."""
+        size = self.size
+        if len(payload) != size:
+            payload = payload[:size] if len(payload) > size else (
+                payload + bytes(size - len(payload)))
+        t = self.unpacker.unpack(payload)
+        out: list[Any]
+        if self.arrays is None:
+            out = [t[o] for o in self.orders]
+        else:
+            out = []
+            for tip, count in self.arrays:
+                item = t[tip]
+                out.append(item if count == 1 or isinstance(item, bytes)
+                           else list(t[tip:tip + count]))
+        for i, item in enumerate(out):
+            if isinstance(item, bytes):
+                out[i] = item.rstrip(b"\x00")
+        return out
+
+
+_LEAN_TYPES: dict[int, _LeanType] = {
+    mid: _LeanType(mavlink.mavlink_map[mid]) for mid in LEAN_DECODE_IDS
+}
 
 
 def lean_decode(data: bytes) -> list[Any] | None:
-    """The messages of a datagram of whole, unsigned, valid MAVLink 2 frames of
-    LEAN_DECODE_IDS, as pymavlink's parser builds them (linkwire.lean); None otherwise."""
-    return decode_frames(data, _LEAN_TYPES)
+    """The messages of a datagram of whole, unsigned MAVLink 2 frames of LEAN_DECODE_IDS with
+    good CRCs, built as pymavlink's parser builds them; None when any part of it is not
+    such a frame (the caller hands the whole datagram to pymavlink)."""
+    out: list[Any] = []
+    pos, end = 0, len(data)
+    types = _LEAN_TYPES
+    while pos < end:
+        if data[pos] != MAVLINK2_MAGIC or end - pos < _V2_OVERHEAD_BYTES or data[pos + 2]:
+            return None  # another prefix, a short header, signed or unknown flags
+        mlen = data[pos + 1]
+        stop = pos + mlen + _V2_OVERHEAD_BYTES
+        if stop > end:
+            return None  # truncated
+        mid = data[pos + 7] | (data[pos + 8] << 8) | (data[pos + 9] << 16)
+        lean = types.get(mid)
+        if lean is None:
+            return None
+        frame = data[pos:stop]
+        crc = frame[-2] | (frame[-1] << 8)
+        if crc != mavlink_crc(frame[1:-2], lean.crc_extra):
+            return None
+        try:
+            m = lean.cls(*lean.fields(frame[_V2_HEADER_BYTES:-2]))
+        except Exception:  # pymavlink would report it as bad data: let it
+            return None
+        msgbuf = bytearray(frame)
+        m._signed = False
+        m._msgbuf = msgbuf
+        m._payload = msgbuf[6:-2]  # sic: pymavlink's offset, the MAVLink 1 header's length
+        m._crc = crc
+        m._header = mavlink.MAVLink_header(mid, 0, frame[3], mlen, frame[4], frame[5],
+                                           frame[6])
+        out.append(m)
+        pos = stop
+    return out
+
+
+def _wire_layout(cls: type[Any]) -> tuple[tuple[int, ...], tuple[bool, ...]]:
+    """Declaration index of each wire-order field, and whether it is a numeric array."""
+    names: list[str] = list(cls.fieldnames)
+    order = tuple(names.index(n) for n in cls.ordered_fieldnames)
+    # array_lengths follows the wire order, fieldtypes the declaration order
+    arrays = tuple(
+        cls.array_lengths[w] > 0 and cls.fieldtypes[j] != "char" for w, j in enumerate(order)
+    )
+    return order, arrays
+
+
+_LAYOUTS: dict[type[Any], tuple[tuple[int, ...], tuple[bool, ...]]] = {}
+#: Per message class without numeric arrays: its fields in wire order, from declaration order.
+_WIRE_ORDER: dict[type[Any], Callable[[Sequence[Any]], tuple[Any, ...]]] = {}
+
+
+def pack_payload(cls: type[Any], fields: Sequence[Any]) -> bytes:
+    """The full (untruncated) MAVLink payload of a message given in declaration order."""
+    reorder = _WIRE_ORDER.get(cls)
+    if reorder is not None:
+        payload: bytes = cls.unpacker.pack(*reorder(fields))
+        return payload
+    layout = _LAYOUTS.get(cls)
+    if layout is None:
+        layout = _LAYOUTS[cls] = _wire_layout(cls)
+        order, arrays = layout
+        if not any(arrays):
+            getter = operator.itemgetter(*order)
+            _WIRE_ORDER[cls] = ((lambda f: (getter(f),)) if len(order) == 1 else getter)
+            return pack_payload(cls, fields)
+    order, arrays = layout
+    wire: list[Any] = []
+    for j, is_array in zip(order, arrays, strict=True):
+        if is_array:
+            wire.extend(fields[j])
+        else:
+            wire.append(fields[j])
+    payload = cls.unpacker.pack(*wire)
+    return payload
 
 
 class OutMsg:
@@ -106,7 +223,8 @@ class OutMsg:
     def payload(self) -> bytes:
         """The payload with MAVLink 2's trailing-zero truncation (at least one byte)."""
         if self._payload is None:
-            self._payload = truncated(pack_payload(self.cls, self.fields))
+            full = pack_payload(self.cls, self.fields)
+            self._payload = full.rstrip(b"\x00") or full[:1]
         return self._payload
 
     def to_message(self) -> Any:
@@ -196,20 +314,35 @@ class ChannelCodec:
             frame: bytes = msg.to_message().pack(self._mav)
             self.seq = (self.seq + 1) & 0xFF
             return frame
-        data = lean_frame(msg.cls, msg.payload, self.seq, self.sysid, self.compid)
+        payload = msg.payload
+        cls = msg.cls
+        mid = int(cls.id)
+        header = _HEADER.pack(
+            MAVLINK2_MAGIC, len(payload), 0, 0, self.seq, self.sysid, self.compid,
+            mid & 0xFFFF, mid >> 16,
+        )
         self.seq = (self.seq + 1) & 0xFF
-        return data
+        body = header[1:] + payload
+        crc = mavlink_crc(body, int(cls.crc_extra))
+        return header + payload + _CRC.pack(crc)
 
     def encode_datagrams(self, msgs: Sequence[OutMsg]) -> list[bytes]:
         """Frames packed into as few datagrams as fit MAX_DATAGRAM_BYTES."""
         if self.signing is not None:
             frames = [self.encode(m) for m in msgs]
-        else:  # encode()'s lean frames
+        else:  # encode()'s lean frames, the loop's lookups hoisted
             frames = []
             seq, sysid, compid = self.seq, self.sysid, self.compid
+            header_pack, crc_pack = _HEADER.pack, _CRC.pack
             for m in msgs:
-                frames.append(lean_frame(m.cls, m.payload, seq, sysid, compid))
+                payload = m.payload
+                cls = m.cls
+                mid = int(cls.id)
+                header = header_pack(MAVLINK2_MAGIC, len(payload), 0, 0, seq, sysid, compid,
+                                     mid & 0xFFFF, mid >> 16)
                 seq = (seq + 1) & 0xFF
+                crc = mavlink_crc(header[1:] + payload, int(cls.crc_extra))
+                frames.append(header + payload + crc_pack(crc))
             self.seq = seq
         out: list[bytes] = []
         group: list[bytes] = []

@@ -69,7 +69,7 @@ class PeerCodec:
         station speaks MAVLink 2 only, and they cannot be signed), `truncated`."""
         self.stats.datagrams_in += 1
         if self.lean:
-            lean = read_datagram(data)
+            lean = read_datagram(self.mav, data)
             if lean is not None:
                 self.stats.messages_in += len(lean)
                 return lean

@@ -3,49 +3,120 @@
 pymavlink's parser walks a datagram byte by byte and decodes each frame through several
 layers; the station receives ~40 messages a second from every vehicle (68,000 in the
 16-vehicle mission), most of them LOCAL_POSITION_NED. `read_datagram` reads a datagram of
-whole, unsigned, valid MAVLink 2 frames in one pass with linkwire.lean (the decoder link-sim
-uses too), into exactly the message objects pymavlink's parser builds. Anything unusual (a
-MAVLink 1 or signed frame, unknown flags, a bad CRC, an unknown id, a truncated frame,
-trailing bytes) returns None, and the caller parses the whole datagram with pymavlink's
-parser as before, which counts what it drops: the lean path never decides about bad input.
+whole, unsigned, valid MAVLink 2 frames in one pass: for the message types without arrays or
+strings (positions, attitude, heartbeats, ...) it unpacks the payload itself, exactly as
+pymavlink's `MAVLink.decode` does (the same message object, fields, msgbuf and header); any
+other valid frame goes through pymavlink's `decode`. Anything unusual (a MAVLink 1 or signed
+frame, unknown flags, a bad CRC, an unknown id, a truncated frame, trailing bytes) returns
+None, and the caller parses the whole datagram with pymavlink's parser as before, which counts
+what it drops: the lean path never decides about bad input.
 
-`encode` writes the frames of the types without arrays or strings as pymavlink's `pack` does,
-byte for byte (the station sends ~20 SET_POSITION_TARGET_LOCAL_NED a second to every
-vehicle).
+`encode` writes the frames of the same types as pymavlink's `pack` does, byte for byte (the
+station sends ~20 SET_POSITION_TARGET_LOCAL_NED a second to every vehicle).
 
-tests/unit/test_mavlink_fastdecode.py compares both with pymavlink on every message type and
-on corrupted datagrams.
+tests/unit/test_mavlink_fastdecode.py compares both with pymavlink on every message type the
+station reads and on corrupted datagrams.
 """
 
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from linkwire.lean import decode_frames, frame, lean_types, pack_payload, truncated
+from linkwire.crc import mavlink_crc
 
-#: Every message type of the dialect: the station reads whatever its vehicles send.
-#: The types `encode` writes itself: without arrays or strings.
-PLAIN_IDS = frozenset(
-    msg_id for msg_id, cls in mavlink.mavlink_map.items()
-    if sum(cls.lengths) == len(cls.lengths) and "char" not in cls.fieldtypes)
-_TYPES = lean_types(PLAIN_IDS)
+_HEADER = struct.Struct("<BBBBBBBHB")  # magic len incompat compat seq sys comp msgid(lo16, hi8)
+_HEADER_LEN = 10
+_CRC_LEN = 2
+_MAGIC = mavlink.PROTOCOL_MARKER_V2
 
 
-def read_datagram(data: bytes) -> list[Any] | None:
+class _Plan:
+    """How to unpack and pack one message type (its struct, field orders, CRC extra)."""
+
+    __slots__ = ("cls", "crc_extra", "id_bytes", "order", "size", "unpacker", "wire_names")
+
+    def __init__(self, cls: Any) -> None:
+        self.cls = cls
+        self.unpacker: struct.Struct = cls.unpacker
+        self.size = int(cls.unpacker.size)
+        self.order: list[int] = list(cls.orders)
+        self.wire_names: list[str] = list(cls.ordered_fieldnames)
+        self.crc_extra = int(cls.crc_extra)
+        self.id_bytes = int(cls.id).to_bytes(3, "little")
+
+
+def _plan_of(cls: Any) -> _Plan | None:
+    """A plan for types without arrays or strings (None: pymavlink's decode reads it)."""
+    if sum(cls.lengths) != len(cls.lengths) or "char" in cls.fieldtypes:
+        return None
+    return _Plan(cls)
+
+
+_PLANS: dict[int, _Plan | None] = {
+    msg_id: _plan_of(cls) for msg_id, cls in mavlink.mavlink_map.items()
+}
+
+
+def read_datagram(mav: Any, data: bytes) -> list[Any] | None:
     """The messages of a datagram of valid unsigned MAVLink 2 frames (None: anything else,
-    for pymavlink's parser to read and count)."""
-    return decode_frames(data, _TYPES)
+    for pymavlink's parser to read and count). `mav` is the peer's pymavlink MAVLink, whose
+    `decode` reads the types without a plan."""
+    out: list[Any] = []
+    n = len(data)
+    i = 0
+    while i < n:
+        if n - i < _HEADER_LEN + _CRC_LEN or data[i] != _MAGIC:
+            return None
+        _magic, mlen, incompat, compat, seq, sysid, compid, id_lo, id_hi = \
+            _HEADER.unpack_from(data, i)
+        end = i + _HEADER_LEN + mlen + _CRC_LEN
+        if incompat != 0 or end > n:
+            return None
+        msg_id = id_lo | (id_hi << 16)
+        if msg_id not in _PLANS:
+            return None
+        frame = bytearray(data[i:end])
+        plan = _PLANS[msg_id]
+        if plan is None:
+            try:
+                out.append(mav.decode(frame))
+            except mavlink.MAVError:
+                return None
+            i = end
+            continue
+        crc = frame[-2] | (frame[-1] << 8)
+        if crc != mavlink_crc(bytes(frame[1:_HEADER_LEN + mlen]), plan.crc_extra):
+            return None
+        payload = frame[_HEADER_LEN:_HEADER_LEN + mlen]
+        if mlen < plan.size:
+            payload.extend(bytes(plan.size - mlen))  # MAVLink 2 trims trailing zeros
+        wire = plan.unpacker.unpack(payload[:plan.size])
+        msg = plan.cls(*[wire[k] for k in plan.order])
+        msg._signed = False
+        msg._msgbuf = frame
+        msg._payload = frame[6:-2]  # pymavlink's own slice, for MAVLink 1 and 2 alike
+        msg._crc = crc
+        msg._header = mavlink.MAVLink_header(msg_id, incompat, compat, mlen, seq, sysid,
+                                             compid)
+        out.append(msg)
+        i = end
+    return out
 
 
 def encode(msg: Any, seq: int, sysid: int, compid: int) -> bytes | None:
     """One unsigned MAVLink 2 frame of `msg`, byte for byte what pymavlink's `msg.pack(mav)`
     gives with that sequence number and source (trailing zero bytes of the payload trimmed);
-    None for a type with arrays or strings (pymavlink packs those)."""
-    msg_id = msg.get_msgId()  # not msg.id: STATUSTEXT has a field of that name
-    if msg_id not in PLAIN_IDS:
+    None for a type without a plan (arrays or strings: pymavlink packs those)."""
+    plan = _PLANS.get(msg.get_msgId())  # not msg.id: STATUSTEXT has a field of that name
+    if plan is None:
         return None
-    cls = type(msg)
-    payload = truncated(pack_payload(cls, [getattr(msg, name) for name in cls.fieldnames]))
-    return frame(cls, payload, seq, sysid, compid)
+    payload = plan.unpacker.pack(*[getattr(msg, name) for name in plan.wire_names])
+    end = len(payload)
+    while end > 1 and payload[end - 1] == 0:
+        end -= 1
+    body = bytes((end, 0, 0, seq, sysid, compid)) + plan.id_bytes + payload[:end]
+    crc = mavlink_crc(body, plan.crc_extra)
+    return bytes((_MAGIC,)) + body + bytes((crc & 0xFF, crc >> 8))

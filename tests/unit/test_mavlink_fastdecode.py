@@ -1,7 +1,7 @@
-"""gcs.mavlink.fastdecode (linkwire.lean) against pymavlink: for every message type the same
-message (type, fields, msgbuf, payload, CRC, header) as pymavlink's parser gives for the same
-bytes, and the same frames as pymavlink's pack; anything unusual refused (None), so that
-pymavlink's parser reads and counts it exactly as before."""
+"""gcs.mavlink.fastdecode against pymavlink: for every message type it unpacks itself, the
+same message (type, fields, msgbuf, payload, CRC, header) as pymavlink's parser gives for the
+same bytes; other valid frames through pymavlink's decode; anything unusual refused (None),
+so that pymavlink's parser reads and counts it exactly as before."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.mavlink.codec import PeerCodec
-from gcs.mavlink.fastdecode import PLAIN_IDS, encode, read_datagram
+from gcs.mavlink.fastdecode import _PLANS, encode, read_datagram
 
 _INT_RANGES = {
     "uint8_t": (0, 2**8 - 1), "int8_t": (-(2**7), 2**7 - 1),
@@ -53,7 +53,7 @@ def same(a: Any, b: Any) -> None:
     assert a.get_signed() == b.get_signed()
 
 
-PLANNED = sorted(PLAIN_IDS)
+PLANNED = sorted(msg_id for msg_id, plan in _PLANS.items() if plan is not None)
 
 
 def test_the_station_s_everyday_messages_have_a_plan() -> None:
@@ -69,7 +69,7 @@ def test_every_planned_type_decodes_as_pymavlink_decodes_it(zeros_at_end: bool) 
     sender = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
     for msg_id in PLANNED:
         data = random_message(mavlink.mavlink_map[msg_id], rng, zeros_at_end).pack(sender)
-        ours = read_datagram(data)
+        ours = read_datagram(mavlink.MAVLink(None), data)
         theirs = pymavlink_parse(data)
         assert ours is not None and len(ours) == 1 == len(theirs), msg_id
         same(ours[0], theirs[0])
@@ -85,7 +85,7 @@ def test_a_datagram_of_several_frames_with_a_string_type_among_them() -> None:
                                               [1.0, 0.0, 0.0, 0.0], 0, 0, 0, 0),
     ]
     data = b"".join(m.pack(sender) for m in msgs)
-    ours = read_datagram(data)
+    ours = read_datagram(mavlink.MAVLink(None), data)
     theirs = pymavlink_parse(data)
     assert ours is not None and len(ours) == len(theirs) == 4
     for a, b in zip(ours, theirs, strict=True):
@@ -140,7 +140,7 @@ BAD = {
 def test_unusual_input_is_left_to_pymavlink_and_counted_as_before(name: str) -> None:
     data = BAD[name]
     if data:
-        assert read_datagram(data) is None
+        assert read_datagram(mavlink.MAVLink(None), data) is None
     lean, plain = PeerCodec(), PeerCodec()
     plain.lean = False
     assert [m.to_dict() for m in lean.parse(data)] == [m.to_dict() for m in plain.parse(data)]

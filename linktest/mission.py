@@ -233,13 +233,14 @@ class Mission:
                 raise MissionError(f"the mission ended before {what}: "
                                    f"{self._why_ended()}".rstrip(": "))
             left = deadline - loop.time()
-            if left <= 0:
-                raise MissionError(f"no {what} within {timeout_sim_s:g} simulated s")
             self._changed.clear()
             changed = asyncio.ensure_future(self._changed.wait())
-            await asyncio.wait([changed, self._task], timeout=left,
-                               return_when=asyncio.FIRST_COMPLETED)
+            done, _ = await asyncio.wait([changed, self._task], timeout=max(left, 0.0),
+                                         return_when=asyncio.FIRST_COMPLETED)
             changed.cancel()
+            if not done:  # the timer fired (not `left <= 0`: a float left below the
+                # clock's resolution would fire the timer at once, forever)
+                raise MissionError(f"no {what} within {timeout_sim_s:g} simulated s")
 
     def _why_ended(self) -> str:
         if self._task is not None and self._task.done() and not self._task.cancelled():

@@ -179,7 +179,11 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def __init__(self) -> None:
         super().__init__()
-        self._now_s = time.monotonic()
+        # A fixed epoch, not time.monotonic(): the clock's float spacing (and so every
+        # rounding of a deadline or a tick) must not depend on how long the machine has
+        # been up. From uptime 2^14 s on, a monotonic start made `until` spin forever and
+        # changed the 16-vehicle run's events.
+        self._now_s = 0.0
         self.ledger = DatagramLedger()
         self.threads_pending = 0
         self._selector: selectors.BaseSelector = _FastForwardSelector(self._selector, self)

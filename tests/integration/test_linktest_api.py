@@ -123,14 +123,14 @@ def test_a_refused_latch_fails_the_mission_and_names_the_refusals(tmp_path: Path
     assert {c["result"] for c in outcome.commands_refused} == {"DENIED"}
 
 
-@pytest.mark.xfail(reason="known bug, open (closing note of 2026-12-17): since 17:50 this "
-                   "test hangs until pytest's timeout on a tree that passed it twice before; "
-                   "cause not found yet", strict=False)
-@pytest.mark.timeout(60)
+# 40,000 s in: the clock's float spacing is 16x coarser than at 0 (a deadline's float rest
+# below it once made `until` spin forever, from machine uptime 2^14 s on).
+@pytest.mark.parametrize("start_sim_s", [0.0, 40_000.0])
 def test_until_a_mission_that_ended_says_why_and_a_deadline_is_in_simulated_seconds(
-        tmp_path: Path) -> None:
+        tmp_path: Path, start_sim_s: float) -> None:
     async def main() -> list[str]:
         said: list[str] = []
+        await asyncio.sleep(start_sim_s)
         async with SimFleet(count=2, seed=1) as fleet, \
                 Mission(fleet, out_dir=tmp_path / "run") as mission:
             try:

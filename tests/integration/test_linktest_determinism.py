@@ -13,6 +13,9 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
+import subprocess
+import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -88,3 +91,19 @@ def test_the_same_mission_twice_gives_the_same_events_and_summary(tmp_path: Path
     assert first.summary["missed_ticks"] == second.summary["missed_ticks"]
     summaries = [json.loads((o.run_dir / "summary.json").read_text()) for o in (first, second)]
     assert without_wall_clock(summaries[0]) == without_wall_clock(summaries[1])
+
+
+def test_another_process_gives_the_same_events(tmp_path: Path) -> None:
+    # Nothing of the process may leak in: not the machine's uptime (the virtual clock once
+    # started at time.monotonic(), and the 16-vehicle run's events changed at uptime 2^14 s),
+    # not str hashing (another PYTHONHASHSEED), not what was imported or run before.
+    here = linktest.run(faulty_mission(tmp_path / "here"))
+    script = ("import sys, asyncio; from pathlib import Path; import linktest; "
+              "from tests.integration.test_linktest_determinism import faulty_mission; "
+              "linktest.run(faulty_mission(Path(sys.argv[1])))")
+    env = {**os.environ, "PYTHONHASHSEED": "4242"}
+    subprocess.run([sys.executable, "-c", script, str(tmp_path / "there")], check=True,
+                   env=env, cwd=Path(__file__).resolve().parents[2], timeout=300)
+    there = (tmp_path / "there" / "events.jsonl").read_text().splitlines()
+    assert here.verdict == "partial"
+    assert (here.run_dir / "events.jsonl").read_text().splitlines() == there

@@ -27,6 +27,14 @@ def test_a_long_sleep_takes_no_wall_time_and_moves_the_clock_exactly() -> None:
     assert t1 - t0 == pytest.approx(1000.0, abs=1e-6)
 
 
+def test_the_clock_starts_at_zero_whatever_the_machine_uptime() -> None:
+    # Not at time.monotonic(): float rounding of every deadline would depend on the uptime.
+    async def main() -> float:
+        return asyncio.get_running_loop().time()
+
+    assert run(main()) == 0.0
+
+
 def test_tasks_wake_in_the_order_of_their_timers() -> None:
     async def main() -> list[tuple[str, float]]:
         loop = asyncio.get_running_loop()

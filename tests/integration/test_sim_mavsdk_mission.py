@@ -3,8 +3,11 @@ upload, download and clear of the mission, fence and rally lists over UDP; a mis
 its end and the return after it; a QGroundControl plan imported and uploaded.
 
 As in test_sim_mavsdk.py, MAVSDK listens on its own port (bound first) and the fleet's API link
-sends there; --speed 5 keeps the vehicle's protocol timers (250 ms retries, simulated) well
-above MAVSDK's wall-clock replies.
+sends there. The transfers alone run at --speed 1, as PX4 SITL does: the vehicle's protocol
+timers are simulated (PX4's 250 ms item retry), and at 5x its 50 ms of wall time were, on a
+loaded machine, shorter than MAVSDK's reply. It then sent the item twice, the vehicle acked the
+second copy too (PX4 acks a repeated last item: its ACK may have been lost), and MAVSDK, which
+does not look at an ACK's mission type, took that ACK for its next upload (PROTOCOL_ERROR).
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ def raw_waypoint(seq: int, north_m: float, alt_m: float) -> MissionItem:
 async def test_mission_fence_and_rally_round_trip_through_mavsdk() -> None:
     async with mavsdk() as m:
         port = await listen_udp(m)
-        with SimProcess("--speed", "5", count=1, api_base=port) as sim:
+        with SimProcess("--speed", "1", count=1, api_base=port) as sim:
             system = await m.first_autopilot(timeout_s=10)
             assert system is not None
             raw, fence = MissionRawAsync(system), GeofenceAsync(system)
@@ -136,7 +139,7 @@ def qgc_plan() -> str:
 async def test_an_imported_qgroundcontrol_plan_uploads_all_three_lists() -> None:
     async with mavsdk() as m:
         port = await listen_udp(m)
-        with SimProcess("--speed", "5", count=1, api_base=port) as sim:
+        with SimProcess("--speed", "1", count=1, api_base=port) as sim:
             system = await m.first_autopilot(timeout_s=10)
             assert system is not None
             raw = MissionRawAsync(system)

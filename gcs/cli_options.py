@@ -234,7 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
         "test",
         help="fly scenario files (NAME.scenario.toml) and check their expectations",
         description="Read and check every scenario file (docs/scenario-files.md), then fly "
-        "each on link-sim in process, on the virtual clock unless --link-speed is given, "
+        "each on link-sim in process, on the virtual clock unless --link-speed is given "
+        "(or on the vehicles at --connect URL, in real time), "
         "and print one line per file: PASS, FAIL and the expectations it missed, or SKIP. "
         "Exit 0 when all pass, 1 when one misses an expectation, 2 when a file is bad "
         "(then nothing flies).",
@@ -247,6 +248,14 @@ def build_parser() -> argparse.ArgumentParser:
         test.add_argument(flag, dest="speed", type=SPEED, default=None,
                           help=range_help(what, SPEED, "the virtual clock: as fast as the "
                                           "CPU, deterministic"))
+    test.add_argument("--connect", "--link-connect", dest="connect", action="append",
+                      default=None, metavar="URL",
+                      help="fly the vehicles at this URL instead of link-sim (real PX4 or "
+                      "ArduPilot SITL, or vehicles), in real time; repeatable, as run's "
+                      "--connect; scenarios with faults are skipped")
+    test.add_argument("--count", "--link-count", dest="count", type=RUN_COUNT, default=None,
+                      help=range_help("vehicles to fly with --connect", RUN_COUNT,
+                                      "each scenario's fleet count"))
     test.add_argument("--out", type=Path, default=None, metavar="DIR",
                       help="where the run directories go, one per scenario (default "
                       "runs/test-*)")

@@ -5,7 +5,10 @@ read and checked before anything flies; a bad one is one line on stderr naming t
 the key, and nothing flies (exit 2). Then each scenario flies, on the virtual clock unless
 `--link-speed X` (the wall clock at X times real time), into its own run directory under
 `--out` (default runs/test-<stamp>/), and gets one line: PASS, FAIL and the expectations it
-missed, or SKIP and why. Exit 0 when every scenario passed (or was skipped), 1 when one
+missed, or SKIP and why. With `--connect URL...` (and `--count N`, default each scenario's
+fleet count) the station flies the vehicles there instead (real SITL or vehicles, in real
+time, the station's progress lines shown); a scenario with faults is skipped, since only
+link-sim can inject them. Exit 0 when every scenario passed (or was skipped), 1 when one
 missed an expectation.
 
 gcs.cli imports this module only when the command runs, so the station does not import
@@ -20,7 +23,9 @@ import time
 from pathlib import Path
 
 from gcs.cli_base import EXIT_FAILED, EXIT_OK, EXIT_USAGE, PROG, UserError, say
+from gcs.cli_options import MAX_SYSIDS_PER_NETWORK
 from gcs.cli_outdir import default_out
+from gcs.mavlink.urls import UrlError, parse_url
 from linktest.scenario import load_scenario
 from linktest.scenario_run import run_scenario
 from linktest.scenario_spec import SUFFIX, Scenario, ScenarioError, ScenarioResult
@@ -28,6 +33,8 @@ from linktest.scenario_spec import SUFFIX, Scenario, ScenarioError, ScenarioResu
 
 def cmd_test(args: argparse.Namespace) -> int:
     """The command's body: its exit status."""
+    connect: list[str] = args.connect or []
+    _check_connect(connect, args.count, args.speed)
     scenarios: list[Scenario] = []
     bad: list[ScenarioError] = []
     for path in _files(args.files, bad):
@@ -44,7 +51,9 @@ def cmd_test(args: argparse.Namespace) -> int:
     failed = skipped = 0
     for scenario, out in zip(scenarios, dirs, strict=True):
         started = time.perf_counter()
-        result = run_scenario(scenario, out, speed=args.speed)
+        # Real vehicles fly for minutes: the station's own lines show how far it got.
+        result = run_scenario(scenario, out, speed=args.speed, connect=connect,
+                              count=args.count, say=say if connect and not args.quiet else None)
         line = _line(result, time.perf_counter() - started)
         if result.skipped is not None:
             skipped += 1
@@ -57,6 +66,22 @@ def cmd_test(args: argparse.Namespace) -> int:
         say(f"{len(scenarios)} scenario{'s' if len(scenarios) != 1 else ''}: {passed} passed, "
             f"{failed} failed, {skipped} skipped (run directories in {root})")
     return EXIT_FAILED if failed else EXIT_OK
+
+
+def _check_connect(connect: list[str], count: int | None, speed: float | None) -> None:
+    """--connect's URLs and its company, refused in one line before anything flies."""
+    if count is not None and not connect:
+        raise UserError("--count needs --connect URL (link-sim flies each scenario's count)")
+    if connect and speed is not None:
+        raise UserError("--link-speed is link-sim's pace; --connect flies in real time")
+    for url in connect:
+        try:
+            parse_url(url)
+        except UrlError as exc:
+            raise UserError(f"--connect: {exc}") from None
+    if count is not None and count > MAX_SYSIDS_PER_NETWORK * len(connect):
+        raise UserError(f"--count {count}: at most {MAX_SYSIDS_PER_NETWORK} vehicles per "
+                        "--connect URL (a network's sysids)")
 
 
 def _files(given: list[Path], bad: list[ScenarioError]) -> list[Path]:

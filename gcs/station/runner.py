@@ -394,7 +394,8 @@ class MissionRunner:
             self.state = StationState.READY
             if not self.start_event.is_set():
                 self.record(Ready(self.now_s(), vehicles=[t.vehicle_id for t in self.fleet]))
-                self.say("ready: waiting for a start command")
+                if not self.start_event.is_set():  # a listener (linktest) may start it at once
+                    self.say("ready: waiting for a start command")
             await self.start_event.wait()
             if self.abort_requested is not None:
                 raise MissionError(f"not started: {self.abort_requested}")

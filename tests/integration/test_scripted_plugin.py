@@ -142,19 +142,25 @@ def _junit(path: Path) -> dict[str, tuple[str, str]]:
     return out
 
 
+#: What _suite's tests give: name -> passed/failed.
+SUITE_RESULTS = {
+    "good": "passed", "slow": "failed", "killed": "passed", "bad": "failed",
+    "test_links": "passed", "test_a_killed_vehicle_is_lost": "passed",
+    "test_fails_on_purpose": "failed", "test_the_factory_makes_more": "passed",
+    "test_an_hour_on_the_virtual_clock": "passed",
+    "test_pytest_asyncio_keeps_its_own": "passed", "test_both_loops_is_refused": "failed",
+}
+#: What --link-out keeps of them: the failed flights' run directories.
+KEPT = ["slow.scenario.toml_slow", "test_flights.py_test_fails_on_purpose"]
+
+
 def test_scenarios_and_async_tests_run_as_tests(tmp_path: Path) -> None:
     suite = _suite(tmp_path)
     kept = tmp_path / "kept"
     proc = _pytest(suite, "--junitxml", str(tmp_path / "j.xml"), "--link-out", str(kept))
     assert proc.returncode == 1, proc.stdout + proc.stderr
     results = _junit(tmp_path / "j.xml")
-    assert {n: r for n, (r, _m) in results.items()} == {
-        "good": "passed", "slow": "failed", "killed": "passed", "bad": "failed",
-        "test_links": "passed", "test_a_killed_vehicle_is_lost": "passed",
-        "test_fails_on_purpose": "failed", "test_the_factory_makes_more": "passed",
-        "test_an_hour_on_the_virtual_clock": "passed",
-        "test_pytest_asyncio_keeps_its_own": "passed", "test_both_loops_is_refused": "failed",
-    }
+    assert {n: r for n, (r, _m) in results.items()} == SUITE_RESULTS
     assert results["bad"][1] == BAD_LINE
     assert re.fullmatch(r"slow\.scenario\.toml: expect\.max_total_time_s: [\d.]+ s > 10 s",
                         results["slow"][1]), results["slow"][1]
@@ -166,10 +172,22 @@ def test_scenarios_and_async_tests_run_as_tests(tmp_path: Path) -> None:
     assert lines[header + 2].startswith(("___", "===")), "one line, then the next report"
     assert "Traceback" not in proc.stdout and "linktest/scenario" not in proc.stdout
     # --link-out: the failed tests' run directories, and only theirs.
-    assert sorted(p.name for p in kept.iterdir()) == [
-        "slow.scenario.toml_slow", "test_flights.py_test_fails_on_purpose"]
+    assert sorted(p.name for p in kept.iterdir()) == KEPT
     assert (kept / "slow.scenario.toml_slow" / "slow" / "summary.json").is_file()
     assert (kept / "test_flights.py_test_fails_on_purpose" / "mission" / "events.jsonl").is_file()
+
+
+def test_xdist_spreads_them_over_workers_with_the_same_results(tmp_path: Path) -> None:
+    suite = _suite(tmp_path)
+    kept = tmp_path / "kept"
+    proc = _pytest(suite, "-n", "2", "--junitxml", str(tmp_path / "j.xml"),
+                   "--link-out", str(kept))
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "2 workers" in proc.stdout, proc.stdout
+    results = _junit(tmp_path / "j.xml")
+    assert {n: r for n, (r, _m) in results.items()} == SUITE_RESULTS
+    assert results["bad"][1] == BAD_LINE
+    assert sorted(p.name for p in kept.iterdir()) == KEPT
 
 
 def test_k_selects_a_scenario_and_x_stops_at_the_first_failure(tmp_path: Path) -> None:

@@ -248,14 +248,17 @@ def build_parser() -> argparse.ArgumentParser:
         test.add_argument(flag, dest="speed", type=SPEED, default=None,
                           help=range_help(what, SPEED, "the virtual clock: as fast as the "
                                           "CPU, deterministic"))
-    test.add_argument("--connect", "--link-connect", dest="connect", action="append",
-                      default=None, metavar="URL",
-                      help="fly the vehicles at this URL instead of link-sim (real PX4 or "
-                      "ArduPilot SITL, or vehicles), in real time; repeatable, as run's "
-                      "--connect; scenarios with faults are skipped")
-    test.add_argument("--count", "--link-count", dest="count", type=RUN_COUNT, default=None,
-                      help=range_help("vehicles to fly with --connect", RUN_COUNT,
-                                      "each scenario's fleet count"))
+    # one flag each, as --link-speed and --speed: argparse then names the one given
+    for flag, what in (("--connect", "fly the vehicles at this URL instead of link-sim (real "
+                        "PX4 or ArduPilot SITL, or vehicles), in real time; repeatable, as "
+                        "run's --connect; scenarios with faults are skipped"),
+                       ("--link-connect", "the same as --connect")):
+        test.add_argument(flag, dest="connect", action="append", default=None, metavar="URL",
+                          help=what)
+    for flag, what in (("--count", "vehicles to fly with --connect"),
+                       ("--link-count", "the same as --count")):
+        test.add_argument(flag, dest="count", type=RUN_COUNT, default=None,
+                          help=range_help(what, RUN_COUNT, "each scenario's fleet count"))
     test.add_argument("--out", type=Path, default=None, metavar="DIR",
                       help="where the run directories go, one per scenario (default "
                       "runs/test-*)")

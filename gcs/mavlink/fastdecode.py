@@ -87,13 +87,15 @@ def read_datagram(mav: Any, data: bytes) -> list[Any] | None:
                 return None
             i = end
             continue
-        crc = frame[-2] | (frame[-1] << 8)
-        if crc != mavlink_crc(bytes(frame[1:_HEADER_LEN + mlen]), plan.crc_extra):
+        crc = data[end - 2] | (data[end - 1] << 8)
+        payload_at = i + _HEADER_LEN
+        if crc != mavlink_crc(data[i + 1:payload_at + mlen], plan.crc_extra):
             return None
-        payload = frame[_HEADER_LEN:_HEADER_LEN + mlen]
-        if mlen < plan.size:
-            payload.extend(bytes(plan.size - mlen))  # MAVLink 2 trims trailing zeros
-        wire = plan.unpacker.unpack(payload[:plan.size])
+        if mlen >= plan.size:  # unpacked in place (extra bytes of a newer dialect ignored)
+            wire = plan.unpacker.unpack_from(data, payload_at)
+        else:  # MAVLink 2 trims trailing zeros
+            wire = plan.unpacker.unpack(data[payload_at:payload_at + mlen]
+                                        + bytes(plan.size - mlen))
         msg = plan.cls(*[wire[k] for k in plan.order])
         msg._signed = False
         msg._msgbuf = frame

@@ -40,7 +40,7 @@ from linkwire.latch import LatchAction
 from linkwire.modes import AutopilotKind
 from vehicle_sim.autopilot.core import Autopilot, AutopilotConfig, VehicleState
 from vehicle_sim.autopilot.personality import Personality
-from vehicle_sim.dynamics import FleetCommand, QuadrotorFleet, VehicleParams
+from vehicle_sim.dynamics import FleetCommand, QuadrotorFleet, VehicleParams, kernel
 from vehicle_sim.estimator import Estimator, EstimatorNoise, plus_horizontal
 from vehicle_sim.geodesy import NedToGeodetic
 
@@ -54,6 +54,9 @@ MAX_SYSID = 254
 _NO_REF = (math.nan, math.nan, math.nan)
 #: A contact ends when the pair is this factor beyond the collision radius (hysteresis).
 CONTACT_RELEASE_FACTOR = 1.2
+#: The compiled collision search's candidates reach this factor beyond the distance asked
+#: for: its sums may round otherwise than numpy's, whose distances decide.
+CANDIDATE_MARGIN = 1.0 + 1e-9
 
 
 class CollisionAction(Enum):
@@ -151,6 +154,9 @@ class World:
         self._contacts: set[tuple[int, int]] = set()
         self._cross_group_key = b""  # the groups _cross_group was made for
         self._cross_group: NDArray[np.bool_] = np.zeros((n, n), dtype=bool)
+        pairs = n * (n - 1) // 2  # kernel.close_pairs' output: rows and columns
+        self._close: tuple[NDArray[np.int64], NDArray[np.int64]] = (
+            np.empty(pairs, dtype=np.int64), np.empty(pairs, dtype=np.int64))
         self.collisions = 0
         self.events: list[WorldEvent] = []
         self.ticks = 0
@@ -411,35 +417,54 @@ class World:
         r = self.cfg.collision_radius_m
         if r <= 0:
             return
-        pos = self.fleet.pos_ned_m
-        release = r * CONTACT_RELEASE_FACTOR
-        # Cheap prefilter on the north axis, then exact distances for the candidates.
-        north = np.sort(pos[:, 0])
-        if not self._contacts and (north.size < 2
-                                   or float((north[1:] - north[:-1]).min()) > release):
+        close = self._close_pairs(r * CONTACT_RELEASE_FACTOR)
+        if not close and not self._contacts:
             return
-        diff = pos[:, None, :] - pos[None, :, :]
-        dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-        # Pairs i < j of different rigid groups closer than the release distance, row-major.
-        rows, cols = np.nonzero((dist < release) & self._cross_group_pairs())
-        group = self.fleet.group
+        group = self.fleet.group.tolist()
         exempt: set[tuple[int, int]] | None = None  # worked out for the first close pair
         still: set[tuple[int, int]] = set()
-        for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
+        for i, j, d in close:
             pair = (i, j)
             if pair in self._contacts:
                 still.add(pair)
                 continue
-            d = float(dist[i, j])
             if not d < r:
                 continue
             if exempt is None:
                 exempt = (self._exempt_groups() if self.latch_armed or self.latch_approach
                           else set())
-            if (int(group[i]), int(group[j])) not in exempt:
+            if (group[i], group[j]) not in exempt:
                 still.add(pair)
                 self._collide(i, j, d)
         self._contacts = still
+
+    def _close_pairs(self, within_m: float) -> list[tuple[int, int, float]]:
+        """The pairs i < j of vehicles of different rigid groups closer than within_m (true
+        positions), row-major, with their distance (m), as numpy's all-pairs distance matrix
+        gives it. With numba, a compiled loop (kernel.py) finds the candidates, a hair wider
+        (CANDIDATE_MARGIN) so that no rounding of theirs drops one, and numpy works out only
+        their distances; else the whole matrix, after a cheap prefilter."""
+        pos = self.fleet.pos_ned_m
+        if kernel.AVAILABLE:
+            rows, cols = self._close
+            k = kernel.close_pairs(pos, self.fleet.group, within_m * CANDIDATE_MARGIN,
+                                   rows, cols)
+            if k == 0:
+                return []
+            rows, cols = rows[:k], cols[:k]
+            diff = pos[rows] - pos[cols]
+            dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))  # the matrix's own sums
+        else:
+            # Cheap prefilter on the north axis, then exact distances for the candidates.
+            north = np.sort(pos[:, 0])
+            if north.size < 2 or float((north[1:] - north[:-1]).min()) > within_m:
+                return []
+            diff_all = pos[:, None, :] - pos[None, :, :]
+            matrix = np.sqrt(np.einsum("ijk,ijk->ij", diff_all, diff_all))
+            rows, cols = np.nonzero((matrix < within_m) & self._cross_group_pairs())
+            dist = matrix[rows, cols]
+        return [(i, j, d) for i, j, d in zip(rows.tolist(), cols.tolist(), dist.tolist(),
+                                             strict=True) if d < within_m]
 
     def _cross_group_pairs(self) -> NDArray[np.bool_]:
         """(n, n) mask of the pairs i < j whose vehicles are in different rigid groups (kept

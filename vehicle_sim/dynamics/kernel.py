@@ -5,8 +5,14 @@ small fleet its cost is numpy's per-call overhead (about 150 calls a step), so t
 writes the same operations as one loop over vehicles and steps, compiled once (cached on
 disk) by numba. The tests hold the two to agree to 1e-9 over long random manoeuvres.
 
-If numba cannot be imported, `AVAILABLE` is False and the fleet uses the numpy step.
-Set LINK_SIM_NO_JIT=1 to force the numpy step.
+`close_pairs` is the world's collision search (vehicle_sim/world.py) compiled the same way:
+the pairs of vehicles of different rigid groups closer than a distance, in one loop instead
+of the dozen numpy calls of a pairwise distance matrix, which cost a 16-vehicle fleet more
+than the search itself, at every tick (the world works out the few candidates' distances
+with numpy, as before).
+
+If numba cannot be imported, `AVAILABLE` is False and the fleet uses the numpy step (and the
+world its numpy search). Set LINK_SIM_NO_JIT=1 to force both.
 """
 
 from __future__ import annotations
@@ -21,11 +27,11 @@ from numpy.typing import NDArray
 
 Arr = NDArray[Any]
 
-def _no_jit(*_args: Any, **_kwargs: Any) -> Callable[[Callable[..., None]], Callable[..., None]]:
+def _no_jit(*_args: Any, **_kwargs: Any) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     return lambda fn: fn
 
 
-_jit: Callable[..., Callable[[Callable[..., None]], Callable[..., None]]] = _no_jit
+_jit: Callable[..., Callable[[Callable[..., Any]], Callable[..., Any]]] = _no_jit
 AVAILABLE = False
 if os.environ.get("LINK_SIM_NO_JIT") != "1":
     try:
@@ -169,3 +175,24 @@ def step_fleet(  # noqa: PLR0917 - a flat signature is what numba compiles best
                 if not motors_on[i]:
                     att[i, 0] = att[i, 1] = 0.0
                     rates[i, 0] = rates[i, 1] = rates[i, 2] = 0.0
+
+
+@_jit(cache=True, fastmath=False, nogil=True)
+def close_pairs(pos: Arr, group: Arr, within_m: float, rows: Arr, cols: Arr) -> int:
+    """The pairs i < j of vehicles of different rigid groups closer than within_m, row-major:
+    their rows and columns written to the front of rows and cols (each n (n - 1) / 2 long);
+    returns how many there are."""
+    n = pos.shape[0]
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            if group[i] == group[j]:
+                continue
+            dn = pos[i, 0] - pos[j, 0]
+            de = pos[i, 1] - pos[j, 1]
+            dd = pos[i, 2] - pos[j, 2]
+            if math.sqrt(dn * dn + de * de + dd * dd) < within_m:
+                rows[k] = i
+                cols[k] = j
+                k += 1
+    return k

@@ -44,19 +44,19 @@ _BLOCK_ENTRIES = 1 << 17
 
 
 def _inverse_sq_distance_blocks(
-    r: FloatArray, m: NDArray[np.intp], *, clamp_negative: bool
+    rc: FloatArray, m: NDArray[np.intp], *, clamp_negative: bool
 ) -> Iterator[tuple[slice, FloatArray]]:
     """Yield (rows, w) with w[a, k] = ||r_i - r_k||^-2 for i = rows.start + a and every
     obstacle k of i (k != i, k != mates[i]), and w = 0 for the others.
 
-    Squared distances come from the Gram matrix (one BLAS product per block), with the
-    positions centred first so that |r|^2 stays small and the subtraction stays exact
-    to ~1e-12 m^2 over kilometre-wide flocks. Only coincident agents can round to a tiny
-    negative d^2; clamp_negative makes their w +inf instead of hugely negative (the potential
-    needs the sign; the gradient squares w and skips this pass).
+    rc are the positions centred on their mean (r - c, which eq. 13 needs too): squared
+    distances come from their Gram matrix (one BLAS product per block), on which |r - c|^2
+    stays small and the subtraction stays exact to ~1e-12 m^2 over kilometre-wide flocks.
+    Only coincident agents can round to a tiny negative d^2; clamp_negative makes their w
+    +inf instead of hugely negative (the potential needs the sign; the gradient squares w
+    and skips this pass).
     """
-    n = r.shape[0]
-    rc = r - r.mean(axis=0)
+    n = rc.shape[0]
     sq = np.einsum("ij,ij->i", rc, rc)
     rows_per_block = max(1, _BLOCK_ENTRIES // n)
     for start in range(0, n, rows_per_block):
@@ -78,8 +78,9 @@ def _inverse_sq_distance_blocks(
 
 def _mate_offsets(r: FloatArray, m: NDArray[np.intp]) -> FloatArray:
     """r_i - r_mate(i), zero for agents without a mate."""
-    has_mate = (m != NO_MATE)[:, None]
-    return np.where(has_mate, r - r[np.where(m == NO_MATE, 0, m)], 0.0)
+    offsets: FloatArray = r - r[m]  # NO_MATE (-1) reads the last row: those rows are zeroed
+    offsets[m == NO_MATE] = 0.0
+    return offsets
 
 
 def potential(
@@ -97,14 +98,15 @@ def potential(
     r, m = _check(positions, mates)
     if r.shape[0] == 0:
         return np.zeros(0)
-    centre = r.mean(axis=0) if centre_ne_m is None else np.asarray(centre_ne_m, dtype=np.float64)
+    centred = r - r.mean(axis=0)
+    to_centre = (centred if centre_ne_m is None
+                 else r - np.asarray(centre_ne_m, dtype=np.float64))
     to_mate = _mate_offsets(r, m)
     v1 = 0.5 * params.Wa * np.einsum("ij,ij->i", to_mate, to_mate)
     v2 = np.empty(r.shape[0])
-    for rows, w in _inverse_sq_distance_blocks(r, m, clamp_negative=True):
+    for rows, w in _inverse_sq_distance_blocks(centred, m, clamp_negative=True):
         v2[rows] = w.sum(axis=1)
     v2 *= 0.5 * params.Wr
-    to_centre = r - centre
     v3 = 0.5 * params.Wf * np.einsum("ij,ij->i", to_centre, to_centre)
     result: FloatArray = v1 + v2 + v3
     return result
@@ -119,13 +121,14 @@ def potential_gradient(
         return np.zeros((0, 2))
     repulsion = np.empty_like(r)
     r_and_one = np.column_stack([r, np.ones(r.shape[0])])
-    for rows, inv_d2 in _inverse_sq_distance_blocks(r, m, clamp_negative=False):
+    to_centre = r - r.mean(axis=0)
+    for rows, inv_d2 in _inverse_sq_distance_blocks(to_centre, m, clamp_negative=False):
         w4 = np.square(inv_d2, out=inv_d2)  # ||r_i - r_k||^-4
         # sum_k w_ik (r_i - r_k) = r_i * sum_k w_ik - (w @ r)_i: one product gives both sums
         sums = w4 @ r_and_one
         repulsion[rows] = r[rows] * sums[:, 2:3] - sums[:, :2]
     grad: FloatArray = (
-        params.Wa * _mate_offsets(r, m) - params.Wr * repulsion + params.Wf * (r - r.mean(axis=0))
+        params.Wa * _mate_offsets(r, m) - params.Wr * repulsion + params.Wf * to_centre
     )
     return grad
 

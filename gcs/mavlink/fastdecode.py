@@ -20,7 +20,9 @@ station reads and on corrupted datagrams.
 
 from __future__ import annotations
 
+import operator
 import struct
+from collections.abc import Callable
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -36,14 +38,23 @@ _MAGIC = mavlink.PROTOCOL_MARKER_V2
 class _Plan:
     """How to unpack and pack one message type (its struct, field orders, CRC extra)."""
 
-    __slots__ = ("cls", "crc_extra", "id_bytes", "order", "size", "unpacker", "wire_names")
+    __slots__ = ("cls", "crc_extra", "declared_fields", "id_bytes", "size", "unpacker",
+                 "wire_fields")
 
     def __init__(self, cls: Any) -> None:
         self.cls = cls
         self.unpacker: struct.Struct = cls.unpacker
         self.size = int(cls.unpacker.size)
-        self.order: list[int] = list(cls.orders)
-        self.wire_names: list[str] = list(cls.ordered_fieldnames)
+        order: list[int] = list(cls.orders)
+        #: The unpacked (wire order) values in declaration order, as a tuple.
+        self.declared_fields: Callable[[tuple[Any, ...]], tuple[Any, ...]] = (
+            operator.itemgetter(*order) if len(order) > 1
+            else lambda wire: (wire[order[0]],))
+        names: list[str] = list(cls.ordered_fieldnames)
+        #: A message's field values in wire order, as a tuple.
+        self.wire_fields: Callable[[Any], tuple[Any, ...]] = (
+            operator.attrgetter(*names) if len(names) > 1
+            else lambda msg: (getattr(msg, names[0]),))
         self.crc_extra = int(cls.crc_extra)
         self.id_bytes = int(cls.id).to_bytes(3, "little")
 
@@ -96,7 +107,7 @@ def read_datagram(mav: Any, data: bytes) -> list[Any] | None:
         else:  # MAVLink 2 trims trailing zeros
             wire = plan.unpacker.unpack(data[payload_at:payload_at + mlen]
                                         + bytes(plan.size - mlen))
-        msg = plan.cls(*[wire[k] for k in plan.order])
+        msg = plan.cls(*plan.declared_fields(wire))
         msg._signed = False
         msg._msgbuf = frame
         msg._payload = frame[6:-2]  # pymavlink's own slice, for MAVLink 1 and 2 alike
@@ -115,7 +126,7 @@ def encode(msg: Any, seq: int, sysid: int, compid: int) -> bytes | None:
     plan = _PLANS.get(msg.get_msgId())  # not msg.id: STATUSTEXT has a field of that name
     if plan is None:
         return None
-    payload = plan.unpacker.pack(*[getattr(msg, name) for name in plan.wire_names])
+    payload = plan.unpacker.pack(*plan.wire_fields(msg))
     end = len(payload)
     while end > 1 and payload[end - 1] == 0:
         end -= 1

@@ -83,7 +83,8 @@ LEAN_DECODE_IDS = frozenset(
 class _LeanType:
     """What the lean decoder needs of one message type, worked out once from its class."""
 
-    __slots__ = ("arrays", "cls", "crc_extra", "orders", "size", "unpacker")
+    __slots__ = ("arrays", "cls", "crc_extra", "declared", "has_text", "orders", "size",
+                 "unpacker")
 
     def __init__(self, cls: type[Any]) -> None:
         self.cls = cls
@@ -92,10 +93,16 @@ class _LeanType:
         self.size = int(cls.unpacker.size)
         lengths: list[int] = list(cls.lengths)
         self.orders: tuple[int, ...] = tuple(cls.orders)
+        #: Without arrays: the unpacked (wire order) items in declaration order, as a tuple.
+        self.declared: Callable[[tuple[Any, ...]], tuple[Any, ...]] = (
+            operator.itemgetter(*self.orders) if len(self.orders) > 1
+            else lambda t: (t[self.orders[0]],))
         #: None without arrays; else per declared field, (first struct item, item count).
         self.arrays: tuple[tuple[int, int], ...] | None = None
         if sum(lengths) != len(lengths):
             self.arrays = tuple((sum(lengths[:o]), lengths[o]) for o in self.orders)
+        #: Whether a field is a string (char[]: bytes, their trailing NULs stripped).
+        self.has_text = "char" in cls.fieldtypes
 
     def fields(self, payload: bytes) -> list[Any]:
         """The declared fields of a payload, as pymavlink's `MAVLink.decode` makes them: the
@@ -108,7 +115,9 @@ class _LeanType:
         t = self.unpacker.unpack(payload)
         out: list[Any]
         if self.arrays is None:
-            out = [t[o] for o in self.orders]
+            out = list(self.declared(t))
+            if not self.has_text:
+                return out
         else:
             out = []
             for tip, count in self.arrays:

@@ -24,10 +24,13 @@ from gcs.station.vehicles import GlobalFix, LocalFix
 class OriginEstimate:
     samples: list[tuple[float, float, float]] = field(default_factory=list)
     _mean: NDArray[np.float64] | None = field(default=None, repr=False, compare=False)
+    _mean_floats: tuple[float, float, float] | None = field(default=None, repr=False,
+                                                            compare=False)
 
     def add(self, offset_ned_m: tuple[float, float, float]) -> None:
         self.samples.append(offset_ned_m)
         self._mean = None
+        self._mean_floats = None
 
     @property
     def offset_ned_m(self) -> NDArray[np.float64]:
@@ -37,6 +40,14 @@ class OriginEstimate:
             mean.setflags(write=False)  # shared by every reader
             self._mean = mean
         return self._mean
+
+    @property
+    def offset_ned_floats_m(self) -> tuple[float, float, float]:
+        """The same mean as Python floats (for one vehicle's position, cheaper than numpy)."""
+        if self._mean_floats is None:
+            n, e, d = self.offset_ned_m.tolist()
+            self._mean_floats = (n, e, d)
+        return self._mean_floats
 
 
 class CommonFrame:
@@ -58,11 +69,8 @@ class CommonFrame:
 
     def to_common(self, vehicle_id: int, local_fix: LocalFix) -> NDArray[np.float64]:
         """(north, east, down) of the vehicle in the common frame."""
-        off = self.origins[vehicle_id].offset_ned_m
-        ned: NDArray[np.float64] = np.array(
-            [local_fix.north_m, local_fix.east_m, local_fix.down_m]
-        ) + off
-        return ned
+        n, e, d = self.origins[vehicle_id].offset_ned_floats_m
+        return np.array([local_fix.north_m + n, local_fix.east_m + e, local_fix.down_m + d])
 
     def local_down_for(self, vehicle_id: int, common_down_m: float) -> float:
         """The vehicle's LOCAL_POSITION_NED z that puts it at a common-frame down."""

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Callable
 
 
 def wall_s() -> float:
@@ -21,11 +20,3 @@ def wall_s() -> float:
     except RuntimeError:
         return time.monotonic()
 
-
-def wall_clock() -> Callable[[], float]:
-    """The running loop's clock as a function, for a reader that asks it very often (the
-    station's clock, once per message): the loop's `time` (time.monotonic outside a loop)."""
-    try:
-        return asyncio.get_running_loop().time
-    except RuntimeError:
-        return time.monotonic

@@ -18,7 +18,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.loopclock import wall_clock, wall_s
+from gcs.loopclock import wall_s
 from gcs.mavlink.forward import Forwarder
 from gcs.mavlink.tlog import TlogWriter
 from gcs.mavlink.transport import MavlinkTransport, VehicleKey
@@ -66,9 +66,11 @@ class StationClock:
             raise ValueError(f"--speed must be a positive number, got {speed}")
         self.speed = speed
         self.follows_vehicles = speed != 1.0
-        try:  # read once per message: the loop's own time, without looking the loop up
-            asyncio.get_running_loop()
-            self._wall: Callable[[], float] = wall_clock()
+        # Read once per message: the running loop's own time, without looking the loop up
+        # each time; outside a loop, wall_s (which looks for one at every call).
+        self._wall: Callable[[], float]
+        try:
+            self._wall = asyncio.get_running_loop().time
         except RuntimeError:
             self._wall = wall_s
         self._t0 = self._wall()

@@ -323,36 +323,19 @@ class ChannelCodec:
             frame: bytes = msg.to_message().pack(self._mav)
             self.seq = (self.seq + 1) & 0xFF
             return frame
-        payload = msg.payload
-        cls = msg.cls
-        mid = int(cls.id)
-        header = _HEADER.pack(
-            MAVLINK2_MAGIC, len(payload), 0, 0, self.seq, self.sysid, self.compid,
-            mid & 0xFFFF, mid >> 16,
-        )
+        frame = _unsigned_frame(msg, self.seq, self.sysid, self.compid)
         self.seq = (self.seq + 1) & 0xFF
-        body = header[1:] + payload
-        crc = mavlink_crc(body, int(cls.crc_extra))
-        return header + payload + _CRC.pack(crc)
+        return frame
 
     def encode_datagrams(self, msgs: Sequence[OutMsg]) -> list[bytes]:
         """Frames packed into as few datagrams as fit MAX_DATAGRAM_BYTES."""
         if self.signing is not None:
             frames = [self.encode(m) for m in msgs]
-        else:  # encode()'s lean frames, the loop's lookups hoisted
-            frames = []
+        else:  # encode()'s frames, without a method call and its lookups per message
             seq, sysid, compid = self.seq, self.sysid, self.compid
-            header_pack, crc_pack = _HEADER.pack, _CRC.pack
-            for m in msgs:
-                payload = m.payload
-                cls = m.cls
-                mid = int(cls.id)
-                header = header_pack(MAVLINK2_MAGIC, len(payload), 0, 0, seq, sysid, compid,
-                                     mid & 0xFFFF, mid >> 16)
-                seq = (seq + 1) & 0xFF
-                crc = mavlink_crc(header[1:] + payload, int(cls.crc_extra))
-                frames.append(header + payload + crc_pack(crc))
-            self.seq = seq
+            frames = [_unsigned_frame(m, (seq + k) & 0xFF, sysid, compid)
+                      for k, m in enumerate(msgs)]
+            self.seq = (seq + len(frames)) & 0xFF
         out: list[bytes] = []
         group: list[bytes] = []
         size = 0
@@ -435,6 +418,16 @@ def _reason_key(reason: str) -> str:
     return " ".join(words) or "bad frame"
 
 
-#: The one-byte strings 0-255 (a message's CRC extra, appended to its CRC'd bytes).
+def _unsigned_frame(msg: OutMsg, seq: int, sysid: int, compid: int) -> bytes:
+    """One unsigned MAVLink 2 frame of msg (its payload already truncated)."""
+    payload = msg.payload
+    cls = msg.cls
+    mid = int(cls.id)
+    header = _HEADER.pack(MAVLINK2_MAGIC, len(payload), 0, 0, seq, sysid, compid,
+                          mid & 0xFFFF, mid >> 16)
+    crc = mavlink_crc(header[1:] + payload, int(cls.crc_extra))
+    return header + payload + _CRC.pack(crc)
+
+
 def _allow_unsigned(_mav: Any, msg_id: int) -> bool:
     return msg_id in UNSIGNED_ALLOWED_IDS

@@ -31,15 +31,13 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.crc import mavlink_crc
+from linkwire.lean import HEADER_BYTES, as_parsed, read_frames
 from linkwire.signing import signing_timestamp
 
 MAVLINK2_MAGIC = mavlink.PROTOCOL_MARKER_V2
 MAVLINK1_MAGIC = mavlink.PROTOCOL_MARKER_V1
 _HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
-#: A MAVLink 2 frame's header (10 bytes) and CRC (2 bytes) around its payload.
-_V2_HEADER_BYTES = 10
-_V2_OVERHEAD_BYTES = _V2_HEADER_BYTES + 2
 #: Largest UDP datagram the channels send; several frames share one datagram, as PX4 does.
 MAX_DATAGRAM_BYTES = 1400
 #: Messages a signed channel still accepts unsigned (PX4's accept_unsigned list).
@@ -139,38 +137,23 @@ def lean_decode(data: bytes) -> list[Any] | None:
     """The messages of a datagram of whole, unsigned MAVLink 2 frames of LEAN_DECODE_IDS with
     good CRCs, built as pymavlink's parser builds them; None when any part of it is not
     such a frame (the caller hands the whole datagram to pymavlink)."""
-    out: list[Any] = []
-    pos, end = 0, len(data)
-    types = _LEAN_TYPES
-    while pos < end:
-        if data[pos] != MAVLINK2_MAGIC or end - pos < _V2_OVERHEAD_BYTES or data[pos + 2]:
-            return None  # another prefix, a short header, signed or unknown flags
-        mlen = data[pos + 1]
-        stop = pos + mlen + _V2_OVERHEAD_BYTES
-        if stop > end:
-            return None  # truncated
-        mid = data[pos + 7] | (data[pos + 8] << 8) | (data[pos + 9] << 16)
-        lean = types.get(mid)
-        if lean is None:
-            return None
-        frame = data[pos:stop]
-        crc = frame[-2] | (frame[-1] << 8)
-        if crc != mavlink_crc(frame[1:-2], lean.crc_extra):
-            return None
-        try:
-            m = lean.cls(*lean.fields(frame[_V2_HEADER_BYTES:-2]))
-        except Exception:  # pymavlink would report it as bad data: let it
-            return None
-        msgbuf = bytearray(frame)
-        m._signed = False
-        m._msgbuf = msgbuf
-        m._payload = msgbuf[6:-2]  # sic: pymavlink's offset, the MAVLink 1 header's length
-        m._crc = crc
-        m._header = mavlink.MAVLink_header(mid, 0, frame[3], mlen, frame[4], frame[5],
-                                           frame[6])
-        out.append(m)
-        pos = stop
-    return out
+    return read_frames(data, _decode_frame)
+
+
+def _decode_frame(data: bytes, i: int, end: int, mid: int, header: tuple[int, ...]) -> Any:
+    """One frame of the datagram (at data[i:end]), or None: another id, a bad CRC."""
+    lean = _LEAN_TYPES.get(mid)
+    if lean is None:
+        return None
+    frame = data[i:end]
+    crc = frame[-2] | (frame[-1] << 8)
+    if crc != mavlink_crc(frame[1:-2], lean.crc_extra):
+        return None
+    try:
+        m = lean.cls(*lean.fields(frame[HEADER_BYTES:-2]))
+    except Exception:  # pymavlink would report it as bad data: let it
+        return None
+    return as_parsed(m, bytearray(frame), mid, header, crc)
 
 
 def _wire_layout(cls: type[Any]) -> tuple[tuple[int, ...], tuple[bool, ...]]:

@@ -3,7 +3,8 @@
 pymavlink's parser walks a datagram byte by byte and decodes each frame through several
 layers; the station receives ~40 messages a second from every vehicle (68,000 in the
 16-vehicle mission), most of them LOCAL_POSITION_NED. `read_datagram` reads a datagram of
-whole, unsigned, valid MAVLink 2 frames in one pass: for the message types without arrays or
+whole, unsigned, valid MAVLink 2 frames in one pass (linkwire.lean's frame walk, which
+link-sim's reader shares): for the message types without arrays or
 strings (positions, attitude, heartbeats, ...) it unpacks the payload itself, exactly as
 pymavlink's `MAVLink.decode` does (the same message object, fields, msgbuf and header); any
 other valid frame goes through pymavlink's `decode`. Anything unusual (a MAVLink 1 or signed
@@ -20,6 +21,7 @@ station reads and on corrupted datagrams.
 
 from __future__ import annotations
 
+import functools
 import operator
 import struct
 from collections.abc import Callable
@@ -28,11 +30,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.crc import mavlink_crc
-
-_HEADER = struct.Struct("<BBBBBBBHB")  # magic len incompat compat seq sys comp msgid(lo16, hi8)
-_HEADER_LEN = 10
-_CRC_LEN = 2
-_MAGIC = mavlink.PROTOCOL_MARKER_V2
+from linkwire.lean import HEADER_BYTES, MAGIC, as_parsed, read_frames
 
 
 class _Plan:
@@ -75,48 +73,32 @@ def read_datagram(mav: Any, data: bytes) -> list[Any] | None:
     """The messages of a datagram of valid unsigned MAVLink 2 frames (None: anything else,
     for pymavlink's parser to read and count). `mav` is the peer's pymavlink MAVLink, whose
     `decode` reads the types without a plan."""
-    out: list[Any] = []
-    n = len(data)
-    i = 0
-    while i < n:
-        if n - i < _HEADER_LEN + _CRC_LEN or data[i] != _MAGIC:
+    return read_frames(data, functools.partial(_decode_frame, mav=mav))
+
+
+def _decode_frame(data: bytes, i: int, end: int, msg_id: int, header: tuple[int, ...], *,
+                  mav: Any) -> Any:
+    """One frame of the datagram (at data[i:end]), or None: an unknown id, a bad CRC."""
+    if msg_id not in _PLANS:
+        return None
+    frame = bytearray(data[i:end])
+    plan = _PLANS[msg_id]
+    if plan is None:
+        try:
+            return mav.decode(frame)
+        except mavlink.MAVError:
             return None
-        _magic, mlen, incompat, compat, seq, sysid, compid, id_lo, id_hi = \
-            _HEADER.unpack_from(data, i)
-        end = i + _HEADER_LEN + mlen + _CRC_LEN
-        if incompat != 0 or end > n:
-            return None
-        msg_id = id_lo | (id_hi << 16)
-        if msg_id not in _PLANS:
-            return None
-        frame = bytearray(data[i:end])
-        plan = _PLANS[msg_id]
-        if plan is None:
-            try:
-                out.append(mav.decode(frame))
-            except mavlink.MAVError:
-                return None
-            i = end
-            continue
-        crc = data[end - 2] | (data[end - 1] << 8)
-        payload_at = i + _HEADER_LEN
-        if crc != mavlink_crc(data[i + 1:payload_at + mlen], plan.crc_extra):
-            return None
-        if mlen >= plan.size:  # unpacked in place (extra bytes of a newer dialect ignored)
-            wire = plan.unpacker.unpack_from(data, payload_at)
-        else:  # MAVLink 2 trims trailing zeros
-            wire = plan.unpacker.unpack(data[payload_at:payload_at + mlen]
-                                        + bytes(plan.size - mlen))
-        msg = plan.cls(*plan.declared_fields(wire))
-        msg._signed = False
-        msg._msgbuf = frame
-        msg._payload = frame[6:-2]  # pymavlink's own slice, for MAVLink 1 and 2 alike
-        msg._crc = crc
-        msg._header = mavlink.MAVLink_header(msg_id, incompat, compat, mlen, seq, sysid,
-                                             compid)
-        out.append(msg)
-        i = end
-    return out
+    crc = data[end - 2] | (data[end - 1] << 8)
+    payload_at = i + HEADER_BYTES
+    mlen = header[1]
+    if crc != mavlink_crc(data[i + 1:payload_at + mlen], plan.crc_extra):
+        return None
+    if mlen >= plan.size:  # unpacked in place (extra bytes of a newer dialect ignored)
+        wire = plan.unpacker.unpack_from(data, payload_at)
+    else:  # MAVLink 2 trims trailing zeros
+        wire = plan.unpacker.unpack(data[payload_at:payload_at + mlen]
+                                    + bytes(plan.size - mlen))
+    return as_parsed(plan.cls(*plan.declared_fields(wire)), frame, msg_id, header, crc)
 
 
 def encode(msg: Any, seq: int, sysid: int, compid: int) -> bytes | None:
@@ -132,4 +114,4 @@ def encode(msg: Any, seq: int, sysid: int, compid: int) -> bytes | None:
         end -= 1
     body = bytes((end, 0, 0, seq, sysid, compid)) + plan.id_bytes + payload[:end]
     crc = mavlink_crc(body, plan.crc_extra)
-    return bytes((_MAGIC,)) + body + bytes((crc & 0xFF, crc >> 8))
+    return bytes((MAGIC,)) + body + bytes((crc & 0xFF, crc >> 8))

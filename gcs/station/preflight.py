@@ -2,7 +2,8 @@
 frame they are flown in.
 
 - `wait_for_fleet`: the autopilots heard (compid 1 heartbeats), until `count` of them are, or
-  the preflight timeout names who is missing. That wait counts wall seconds (the loop's
+  the preflight timeout names who is missing (a second source of a sysid heard meanwhile
+  fails it at once). That wait counts wall seconds (the loop's
   clock): a fleet still starting has no simulated time yet, so `--speed 10` must not make a
   60 s wait 6 s of a process's start-up;
 - `wait_until_ready`: every message the mission reads asked for (gcs.station.streams: PX4
@@ -67,6 +68,7 @@ class Preflight:
         deadline_wall_s = wall_s() + cfg.preflight_timeout_s
         while True:
             known = sorted(k for k, t in table.vehicles.items() if t.autopilot is not None)
+            refuse_conflicts(self.station, [table.vehicles[k] for k in known], "preflight")
             if len(known) >= cfg.count:
                 return [table.vehicles[k] for k in known]
             if wall_s() > deadline_wall_s:

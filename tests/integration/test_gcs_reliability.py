@@ -207,18 +207,19 @@ def test_a_spoofer_in_flight_is_reported_and_gets_nothing(tmp_path: Path) -> Non
 
 
 def test_two_fleets_with_the_same_sysids_fail_preflight_in_one_line(tmp_path: Path) -> None:
-    """Both fleets start together (neither waits for the other's ready line), so the second
-    source of sysids 1 and 2 is heard before the vehicles fly offboard (in preflight, or
-    during the climb on a loaded machine): the mission fails in one line, never linked."""
+    """Two fleets of sysids 1 and 2 for a station that waits for 3 vehicles: whichever fleet
+    the station hears first, it is still waiting for the fleet when the second source of
+    sysids 1 and 2 is heard (however late that fleet starts on a loaded machine), and the
+    mission fails in one line, never having armed anything."""
     out = tmp_path / "run"
-    with Station(2, out) as gcs:
+    with Station(3, out) as gcs:
         argv = [*LINK_SIM, "fleet", "--count", "2", "--speed", f"{SPEED:g}", "--gcs-port",
                 str(gcs.port), "--gcs-local-base-port", "0", "--no-api-links"]
         with Program(argv), Program([*argv, "--seed", "5"]):
             assert gcs.finish(120) == 1, gcs.transcript()
     errors = [line for line in gcs.err if line.strip()]
     assert len(errors) == 1, gcs.transcript()
-    assert re.search(r"(preflight|take-off): two sources claim vehicle sysid [12]: ", errors[0])
+    assert re.search(r"preflight: two sources claim vehicle sysid [12]: ", errors[0])
     assert "Traceback" not in gcs.transcript()
     summary = read_summary(out)
     assert summary["linked"] is False and summary["outcome"] == "failed"

@@ -31,9 +31,8 @@ from gcs.mavlink.urls import Endpoint, EndpointMode, parse_url
 from gcs.mission.events import EVENT_CLASSES, EventKind, Failsafe, MissionEvent
 from gcs.report.recorder import RunRecorder, in_progress_summary, recording_edge
 from gcs.report.rundir import build_failed_summary
-from gcs.station.config import RunConfig, RunResult
+from gcs.station.config import FailsafePolicy, RunConfig, RunResult
 from gcs.station.runner import MissionRunner, run_mission
-from gcs.station.watchdogs import FailsafePolicy
 from linktest.errors import FleetInUseError, NotEnteredError
 from linktest.fleet import SimFleet
 

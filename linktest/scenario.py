@@ -40,7 +40,7 @@ from gcs.cli_options import (
 )
 from gcs.guidance import GuidanceParams
 from gcs.guidance.params import LINK_ON
-from gcs.station.watchdogs import FailsafePolicy
+from gcs.station.config import FailsafePolicy
 from linktest.fleet import CLEARABLE, PX4_ONLY, Fault
 from linktest.scenario_spec import (
     AT_S,

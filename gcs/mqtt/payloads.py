@@ -126,7 +126,7 @@ def _vehicle_snapshot(runner: MissionRunner, t: VehicleTrack) -> dict[str, Any]:
         pos = [round(float(x), 3) for x in setpoints.common_ned(t)]
         f = t.local_fix
         vel = [round(f.vn_m_s, 3), round(f.ve_m_s, 3), round(f.vd_m_s, 3)]
-    link = "lost" if t.lost else ("held" if t.vehicle_id in runner.fleet_watch.held else "ok")
+    link = "lost" if t.lost else ("held" if t.vehicle_id in runner.supervisor.held else "ok")
     return {
         "id": t.vehicle_id, "sysid": t.sysid, "network": t.key.network,
         "autopilot": t.autopilot.value if t.autopilot else None,

@@ -1,8 +1,10 @@
-"""What a MAVLink mission is asked to do (`RunConfig`), what it gives back (`RunResult`), and
-how it fails (`MissionError`): the runner's contract with `link-gcs` and its edges."""
+"""What a MAVLink mission is asked to do (`RunConfig`, with its `FailsafePolicy`), what it
+gives back (`RunResult`), and how it fails (`MissionError`): the runner's contract with
+`link-gcs` and its edges."""
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -16,7 +18,14 @@ from gcs.mission.controller import TickSample
 from gcs.station.commands import command_name, result_name
 from gcs.station.station import Station
 from gcs.station.vehicles import VehicleTrack
-from gcs.station.watchdogs import FailsafePolicy
+
+
+class FailsafePolicy(enum.Enum):
+    """What the station does when a vehicle leaves offboard control mid-mission."""
+
+    REENGAGE = "reengage"  # stream setpoints, switch back; drop it after `failsafe_tries`
+    DROP = "drop"  # take it out of the mission at once (its mate pairs again)
+    ABORT = "abort"  # end the mission: HOLD for everyone, a failed verdict
 
 
 class MissionError(Exception):

@@ -12,15 +12,16 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
-from typing import Any, Protocol
+from typing import Any
 
 from gcs.mavlink.transport import Address, VehicleKey
-from gcs.mission import LinkingController, MissionEvent
+from gcs.mission import MissionEvent
 from gcs.mission.events import CollisionReported, DuplicateSysid, RouteChanged
 from gcs.station.latches import LatchCoordinator
 from gcs.station.operator import StationState
 from gcs.station.preflight import conflict_text
 from gcs.station.station import Station
+from gcs.station.supervisor import FleetSupervisor
 from gcs.station.vehicles import VehicleTrack
 
 #: A vehicle's own collision report (link-sim's STATUSTEXT).
@@ -33,28 +34,17 @@ _REFUSING = (StationState.CONNECTING, StationState.PREFLIGHT, StationState.READY
              StationState.TAKING_OFF)
 
 
-class Mission(Protocol):
-    """What the sightings read of the mission."""
-
-    @property
-    def fleet(self) -> list[VehicleTrack]: ...
-    @property
-    def state(self) -> StationState: ...
-    @property
-    def controller(self) -> LinkingController | None: ...
-    @property
-    def latching(self) -> LatchCoordinator | None: ...
-
-
 class Sightings:
     """The mission's reports from the transport and the vehicles; counts the collisions the
     vehicles reported and their contacts meant to happen (docking)."""
 
-    def __init__(self, station: Station, mission: Mission,
+    def __init__(self, station: Station, mission: FleetSupervisor,
                  record: Callable[[MissionEvent], None]) -> None:
         self.station = station
         self.mission = mission
         self.record = record
+        #: The latches, from the first phase on (their pairs are meant to meet).
+        self.latching: LatchCoordinator | None = None
         self.collisions_reported = 0
         #: Each collision the vehicles reported (vehicles, distance_m, t_s), for the verdict.
         self.reported: list[dict[str, Any]] = []
@@ -104,7 +94,7 @@ class Sightings:
         (mates are meant to meet): the members the latch is sent to, members of one agent,
         or members of two agents mated in the current phase (two merging ensembles: the
         paper's linked pair becomes one vehicle). Contacts of anyone else are collisions."""
-        latching = self.mission.latching
+        latching = self.latching
         if latching is not None and frozenset((a, b)) in latching.docking:
             return True
         ctrl = self.mission.controller

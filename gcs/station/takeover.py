@@ -8,7 +8,7 @@
   with another station heard on their links. Vehicles left hovering by a station that has
   gone are flown on, said once. A station only heard (QGC watching) over a fleet on the
   ground is named in a warning and the mission goes on.
-- In flight (`OtherStationWatch.check`, every guidance tick): each other station is reported
+- In flight (gcs.station.supervisor, every guidance tick): each other station is reported
   once when heard and once more when seen commanding the mission's vehicles (an
   OTHER_GROUND_STATION event and a console line), and the `--on-failsafe` policy acts on a
   commanding one: `abort` ends the mission, `drop` takes the vehicles it commanded out of it,
@@ -20,22 +20,15 @@
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.loopclock import wall_s
-from gcs.mission import MissionEvent
-from gcs.mission.events import OtherGroundStation
 from gcs.station.config import MissionError, first_ten
 from gcs.station.others import OtherStation
 from gcs.station.station import Station
 from gcs.station.vehicles import VehicleTrack
-from gcs.station.watchdogs import FailsafePolicy
 from linkwire.modes import AutopilotKind
-
-if TYPE_CHECKING:
-    from gcs.station.runner import RunConfig
 
 log = logging.getLogger(__name__)
 
@@ -121,72 +114,3 @@ def refuse_taken_now(station: Station, fleet: list[VehicleTrack], step: str) -> 
     text = taken_fleet_text(station, fleet, step)
     if text is not None:
         raise MissionError(text)
-
-
-class Mission(Protocol):
-    """What the watch reads and tells of the mission."""
-
-    @property
-    def fleet(self) -> list[VehicleTrack]: ...
-    def record(self, event: MissionEvent) -> None: ...
-    def request_abort(self, reason: str) -> None: ...
-
-
-class Leave(Protocol):
-    def __call__(self, t: VehicleTrack, now: float, reason: str) -> None: ...
-
-
-class OtherStationWatch:
-    """Reports other ground stations in flight and applies the failsafe policy to one that
-    commands the mission's vehicles."""
-
-    def __init__(self, cfg: RunConfig, station: Station, mission: Mission, leave: Leave) -> None:
-        self.cfg = cfg
-        self.station = station
-        self.mission = mission
-        self.leave = leave
-
-    def check(self, now: float) -> None:
-        """Every guidance tick: what is new among the other stations."""
-        fleet = self.mission.fleet
-        keys = {t.key for t in fleet if not t.lost}
-        self.station.others.reattribute(self.station.transport.routes)
-        for other in self.station.others.take_news():
-            text = other.describe(self.station.name)
-            ours = other.commanded & keys or (not other.commanded
-                                              and any(k.network == other.network for k in keys))
-            action = "reported"
-            if other.commanding and ours:
-                action = self._act(other, text, now)
-            self.mission.record(OtherGroundStation(
-                now, station=text, network=other.network, sysid=other.sysid,
-                compid=other.compid, addresses=[list(a) for a in other.addresses],
-                via=sorted(k.vehicle_id for k in other.via),
-                commanded=sorted(k.vehicle_id for k in other.commanded),
-                commanding=other.commanding, action=action))
-            what = ("is commanding the vehicles" if other.commanding and ours
-                    else "is on the links")
-            log.warning("[%7.1f s] another %s %s (%s)", now, text, what,
-                        _ACTION_TEXT[action])
-
-    def _act(self, other: OtherStation, text: str, now: float) -> str:
-        policy = self.cfg.on_failsafe
-        if policy is FailsafePolicy.ABORT:
-            self.mission.request_abort(f"another {text} is commanding the vehicles "
-                                       "(--on-failsafe abort)")
-            return "abort"
-        if policy is FailsafePolicy.DROP:
-            for t in self.mission.fleet:
-                if t.key in other.commanded:
-                    self.leave(t, now, f"taken by another {text}")
-            return "drop"
-        return "reengage"
-
-
-_ACTION_TEXT = {
-    "reported": "watching only: it is reported again if it commands them",
-    "abort": "--on-failsafe abort: the mission ends",
-    "drop": "--on-failsafe drop: the vehicles it commanded leave the mission",
-    "reengage": "--on-failsafe reengage: a vehicle it takes out of offboard is taken back "
-                "once, then left to it",
-}

@@ -40,6 +40,7 @@ from gcs.mqtt.payloads import (
     will_payload,
 )
 from gcs.mqtt.urls import DEFAULT_PREFIX, MqttUrlError, Scheme, parse_broker_url
+from gcs.station.others import OtherStations
 from gcs.station.runner import MissionRunner, RunConfig, StationState
 
 # --- broker URLs ------------------------------------------------------------------------------
@@ -336,7 +337,8 @@ def test_the_fleet_snapshot_reads_the_controllers_public_distances(tmp_path: Pat
     position yet."""
     clock = SimpleNamespace(now_s=lambda: 2.5)
     station: Any = SimpleNamespace(clock=clock, table=SimpleNamespace(),
-                                   transport=SimpleNamespace())
+                                   transport=SimpleNamespace(), name=str,
+                                   others=OtherStations(255, 190))
     runner = MissionRunner(RunConfig(count=2, endpoints=(Endpoint(EndpointMode.LISTEN, "h", 0),),
                                      out_dir=tmp_path), station)
     ctrl = runner.controller = LinkingController([1, 2], GuidanceParams())

@@ -49,10 +49,12 @@ MAX_JUMP_S = 2.0
 
 
 class StationClock:
-    """Simulated seconds since the station started.
+    """The mission's clock: simulated seconds since the fleet was first heard.
 
-    At --speed 1 (real vehicles) it is the wall clock. At any other speed it follows the
-    simulated time that the mission's vehicles stamp on their messages (time_boot_ms):
+    It stands at 0 while the station waits for its fleet (that wait is a wall-clock one, said
+    in wall seconds), and starts with the first message a vehicle that moves it stamped. At
+    --speed 1 (real vehicles) it then runs with the wall clock. At any other speed it follows
+    the simulated time that the mission's vehicles stamp on their messages (time_boot_ms):
     each vehicle's stamps are mapped onto the clock by an offset fixed at its first message
     and again after each reboot the vehicle table saw (so fleets booted at different times, and
     a rebooted vehicle, agree), the clock runs at
@@ -61,7 +63,9 @@ class StationClock:
     then only the mission's), and a stamp more than MAX_JUMP_S ahead is
     counted in `jumps` and re-based, not followed: one datagram cannot throw the clock ahead.
     A fleet that cannot keep up with the asked speed slows the mission down instead of
-    starving it of fresh telemetry; a stalled fleet stops it.
+    starving it of fresh telemetry; a stalled fleet stops it. A simulated fleet's clock and
+    this one then agree to within the wait for its first message (link-sim says its own
+    `t=` since it started).
     """
 
     def __init__(self, speed: float) -> None:
@@ -76,8 +80,9 @@ class StationClock:
             self._wall = asyncio.get_running_loop().time
         except RuntimeError:
             self._wall = wall_s
-        self._t0 = self._wall()
         self._ref: tuple[float, float] | None = None  # (clock s, wall at that stamp's receipt)
+        #: The wall time (the loop's clock) at which the clock started (None: not yet).
+        self.started_wall_s: float | None = None
         #: Per vehicle: (its reboot count, clock minus its time since that boot).
         self._offset_s: dict[Any, tuple[int, float]] = {}
         self._last = 0.0
@@ -90,6 +95,10 @@ class StationClock:
         often the vehicle table saw that vehicle's boot time go back; `received_wall_s` when
         the kernel received it (the loop's clock; None: now). A stamp read late from a queue
         is then placed at its receipt, not at its reading."""
+        if self._ref is None:  # the fleet's first message: the clock starts at 0
+            wall = self._wall()
+            self.started_wall_s = wall if received_wall_s is None else min(received_wall_s, wall)
+            self._ref = (0.0, self.started_wall_s)
         if not self.follows_vehicles:
             return
         stamp = time_boot_ms / 1000.0
@@ -112,7 +121,9 @@ class StationClock:
     def now_s(self) -> float:
         wall = self._wall()
         if self._ref is None:
-            t = (wall - self._t0) * self.speed
+            t = 0.0  # waiting for the fleet
+        elif not self.follows_vehicles:
+            t = self._ref[0] + (wall - self._ref[1])
         else:
             at_s, received = self._ref
             t = at_s + min((wall - received) * self.speed, MAX_LEAD_S)
@@ -204,9 +215,18 @@ class Station:
             forwarder = self.forwarder
             self.transport.on_vehicle_frame = lambda _key, frame: forwarder.vehicle_frame(frame)
         self.tlog = tlog
+        self._started_unix_s: float | None = None
         if tlog is not None:  # the log's durations are the mission's (simulated) seconds
-            started_unix_s = time.time()
-            tlog.clock_unix_s = lambda: started_unix_s + self.clock.now_s()
+            tlog.clock_unix_s = self._tlog_unix_s
+
+    def _tlog_unix_s(self) -> float:
+        """A tlog record's time: the Unix time at which the clock started, plus the clock."""
+        started_wall = self.clock.started_wall_s
+        if started_wall is None:
+            return time.time()
+        if self._started_unix_s is None:
+            self._started_unix_s = time.time() - (wall_s() - started_wall)
+        return self._started_unix_s + self.clock.now_s()
 
     def position_age_s(self, key: VehicleKey) -> float:
         """How old (simulated s: wall s since the kernel received it x speed) the vehicle's

@@ -23,7 +23,6 @@ from typing import Any
 from gcs.loopclock import wall_s
 from gcs.mission import MissionEvent
 from gcs.mission.events import EndConfirmed, Hold, Landed, OffboardEntered, TakeoffComplete
-from gcs.station.autopilots import offboard_mode
 from gcs.station.commands import CommandError
 from gcs.station.config import MissionError, RunConfig, first_ten
 from gcs.station.frame import CommonFrame
@@ -31,7 +30,6 @@ from gcs.station.preflight import refuse_conflicts
 from gcs.station.setpoints import Setpoints
 from gcs.station.station import Station
 from gcs.station.vehicles import VehicleTrack
-from linkwire.modes import AutopilotKind
 
 log = logging.getLogger(__name__)
 
@@ -93,8 +91,8 @@ class Flight:
         armed_ack_s: dict[int, float] = {}
 
         async def one(t: VehicleTrack) -> None:
-            if t.autopilot is AutopilotKind.ARDUPILOT:  # ArduCopter: GUIDED, arm, then take off
-                await st.set_mode(t.key, offboard_mode(AutopilotKind.ARDUPILOT))
+            if t.profile.takes_off_in_offboard:  # ArduCopter: GUIDED, arm, then take off
+                await st.set_mode(t.key, t.profile.offboard_mode())
             await st.arm(t.key)
             armed_ack_s[t.vehicle_id] = clock.now_s()
             await st.takeoff(t, amsl, cfg.altitude_m)
@@ -137,8 +135,8 @@ class Flight:
             await clock.sleep(1.0 / self.cfg.rate_hz)
 
         async def one(t: VehicleTrack) -> None:
-            if t.autopilot is AutopilotKind.PX4:
-                await self.station.set_mode(t.key, offboard_mode(AutopilotKind.PX4))
+            if not t.profile.takes_off_in_offboard:  # PX4: OFFBOARD once setpoints stream
+                await self.station.set_mode(t.key, t.profile.offboard_mode())
 
         stream = asyncio.create_task(self.stream_hold(fleet, setpoints))
         try:

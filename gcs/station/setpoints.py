@@ -2,9 +2,9 @@
 vehicle to fly, a horizontal velocity at the mission's altitude.
 
 Every setpoint is SET_POSITION_TARGET_LOCAL_NED in the vehicle's own local frame; the
-mission's positions are in the common frame (gcs.station.frame), fixed at preflight. PX4
-takes "velocity xy + position z"; ArduCopter rejects that mix, so it gets a climb rate from
-its altitude error instead (ARDUPILOT_ALT_GAIN_1_S, at most ARDUPILOT_MAX_VD_M_S).
+mission's positions are in the common frame (gcs.station.frame), fixed at preflight. How a
+firmware holds the altitude while it flies a horizontal velocity is its profile's
+(`Profile.velocity_setpoint`, gcs.station.profiles).
 """
 
 from __future__ import annotations
@@ -15,11 +15,6 @@ from numpy.typing import NDArray
 from gcs.station.frame import CommonFrame
 from gcs.station.station import Station
 from gcs.station.vehicles import VehicleTrack
-from linkwire.modes import AutopilotKind
-
-#: ArduCopter's climb-rate loop from the altitude error (it rejects "velocity xy + position z").
-ARDUPILOT_ALT_GAIN_1_S = 1.0
-ARDUPILOT_MAX_VD_M_S = 1.5
 
 
 class Setpoints:
@@ -57,12 +52,9 @@ class Setpoints:
 
     def velocity(self, t: VehicleTrack, vel_ne: tuple[float, float]) -> None:
         """Fly north/east at vel_ne (m/s), holding the mission's altitude."""
-        z_target = self._target_local_down(t)
-        vd = 0.0
-        if t.autopilot is AutopilotKind.ARDUPILOT and t.local_fix is not None:
-            vd = float(np.clip(ARDUPILOT_ALT_GAIN_1_S * (z_target - t.local_fix.down_m),
-                               -ARDUPILOT_MAX_VD_M_S, ARDUPILOT_MAX_VD_M_S))
-        self.station.send_velocity(t, vel_ne, z_target, vd)
+        down_now = t.local_fix.down_m if t.local_fix is not None else None
+        setpoint = t.profile.velocity_setpoint(vel_ne, self._target_local_down(t), down_now)
+        self.station.send_velocity(t, setpoint)
 
     def hold(self, t: VehicleTrack) -> None:
         """Stay where it is, at the mission's altitude (zero velocity)."""

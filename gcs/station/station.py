@@ -25,12 +25,11 @@ from gcs.mavlink.forward import Forwarder
 from gcs.mavlink.tlog import TlogWriter
 from gcs.mavlink.transport import Address, MavlinkTransport, VehicleKey
 from gcs.mavlink.urls import Endpoint, EndpointMode
-from gcs.station.autopilots import MASK_VEL_ONLY, MASK_VEL_XY_POS_Z, ModeRequest, hold_mode
 from gcs.station.commands import CommandClient
 from gcs.station.others import OtherStations
+from gcs.station.profiles import ModeRequest, VelocitySetpoint
 from gcs.station.vehicles import VehicleTable, VehicleTrack
 from linkwire.latch import MAV_CMD_LATCH, LatchAction
-from linkwire.modes import AutopilotKind
 
 #: COMMAND_LONG retry interval, simulated seconds, and its floor in wall seconds (loopback and
 #: the fleet's step must answer within it; MAVSDK retries after 0.5 s of wall time).
@@ -335,16 +334,16 @@ class Station:
         await self.commands.send(key, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
 
     async def takeoff(self, track: VehicleTrack, altitude_amsl_m: float, rel_alt_m: float) -> None:
-        """PX4: param7 is an AMSL altitude; ArduCopter: a relative one."""
+        """Its firmware says whether param7 is the AMSL or the relative altitude."""
         nan = math.nan
-        alt = altitude_amsl_m if track.autopilot is AutopilotKind.PX4 else rel_alt_m
+        alt = track.profile.takeoff_altitude_m(altitude_amsl_m, rel_alt_m)
         await self.commands.send(
             track.key, mavlink.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, alt
         )
 
     async def hold(self, track: VehicleTrack) -> None:
         if track.autopilot is not None:
-            await self.set_mode(track.key, hold_mode(track.autopilot))
+            await self.set_mode(track.key, track.profile.hold_mode())
 
     async def land(self, track: VehicleTrack) -> None:
         nan = math.nan
@@ -360,25 +359,13 @@ class Station:
                     mavlink.MAV_RESULT_TEMPORARILY_REJECTED, mavlink.MAV_RESULT_DENIED),
         )
 
-    def send_velocity(
-        self,
-        track: VehicleTrack,
-        vel_ne_m_s: tuple[float, float],
-        local_down_target_m: float,
-        vd_m_s: float = 0.0,
-    ) -> bool:
-        """One SET_POSITION_TARGET_LOCAL_NED, addressed to this vehicle only.
-
-        PX4: velocity north/east with the altitude held by position (mask 3555). ArduCopter:
-        full velocity (mask 3527) with the caller's vd from the altitude error.
-        """
+    def send_velocity(self, track: VehicleTrack, setpoint: VelocitySetpoint) -> bool:
+        """One SET_POSITION_TARGET_LOCAL_NED, addressed to this vehicle only (its profile
+        built the setpoint: `Profile.velocity_setpoint`)."""
         time_boot_ms = int(self.clock.now_s() * 1000) & 0xFFFFFFFF
-        if track.autopilot is AutopilotKind.ARDUPILOT:
-            mask, z, vz = MASK_VEL_ONLY, 0.0, vd_m_s
-        else:
-            mask, z, vz = MASK_VEL_XY_POS_Z, local_down_target_m, 0.0
+        vn, ve = setpoint.vel_ne_m_s
         msg = mavlink.MAVLink_set_position_target_local_ned_message(
-            time_boot_ms, track.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, mask,
-            0.0, 0.0, z, vel_ne_m_s[0], vel_ne_m_s[1], vz, 0.0, 0.0, 0.0, 0.0, 0.0,
+            time_boot_ms, track.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, setpoint.type_mask,
+            0.0, 0.0, setpoint.local_down_m, vn, ve, setpoint.vd_m_s, 0.0, 0.0, 0.0, 0.0, 0.0,
         )
         return self.transport.send(track.key, msg)

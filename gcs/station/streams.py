@@ -24,7 +24,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from gcs.station.commands import CommandError, result_name
 from gcs.station.station import Station
 from gcs.station.vehicles import VehicleTrack
-from linkwire.modes import AutopilotKind
 
 log = logging.getLogger(__name__)
 
@@ -100,7 +99,7 @@ class StreamRequests:
             except CommandError:
                 asked.note(name, "SET_MESSAGE_INTERVAL: no answer")
                 refused = unanswered = True
-        if t.autopilot is AutopilotKind.ARDUPILOT and (refused or asked.legacy_sent):
+        if t.profile.legacy_stream_fallback and (refused or asked.legacy_sent):
             self._legacy(t, asked, names or tuple(self.rates_hz))
         await self.ask_one_shot(t)
 

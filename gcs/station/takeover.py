@@ -32,7 +32,6 @@ from gcs.station.others import OtherStation
 from gcs.station.station import Station
 from gcs.station.vehicles import VehicleTrack
 from gcs.station.watchdogs import FailsafePolicy
-from linkwire.modes import AutopilotKind
 
 if TYPE_CHECKING:
     from gcs.station.runner import RunConfig
@@ -54,7 +53,7 @@ def flown_text(t: VehicleTrack) -> str | None:
         why.append("armed")
     if t.landed_state in AIRBORNE_STATES:
         why.append("airborne")
-    if t.autopilot is AutopilotKind.PX4 and t.in_offboard:
+    if t.in_offboard and t.profile.offboard_means_streaming:
         why.append(f"in {t.mode}")
     return " and ".join(why) or None
 
@@ -85,7 +84,7 @@ def taken_fleet_text(station: Station, fleet: list[VehicleTrack], step: str) -> 
         return None
     heard = [o for o in station.others.stations.values()
              if o.via & keys or any(o.network == k.network for k in keys)]
-    streamed = any(t.autopilot is AutopilotKind.PX4 and t.in_offboard for t, _ in found)
+    streamed = any(t.in_offboard and t.profile.offboard_means_streaming for t, _ in found)
     if not heard and not streamed:
         return None
     vehicles = first_ten(f"{t.name} {why}" for t, why in found)

@@ -17,7 +17,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.mavlink.transport import VehicleKey
-from gcs.station.autopilots import is_hold, is_offboard, mode_name
+from gcs.station.profiles import Profile, profile_for
 from linkwire.latch import LATCH_REPORT_NAME
 from linkwire.modes import AutopilotKind
 
@@ -92,16 +92,24 @@ class VehicleTrack:
         return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
     @property
+    def profile(self) -> Profile:
+        """What the station does for its firmware (gcs.station.profiles). Known from its
+        first autopilot heartbeat on, so for every vehicle of a fleet; LookupError before."""
+        if self.autopilot is None:
+            raise LookupError(f"{self.name}: its autopilot is not known yet")
+        return profile_for(self.autopilot)
+
+    @property
     def mode(self) -> str:
-        return mode_name(self.autopilot, self.custom_mode) if self.autopilot else "unknown"
+        return self.profile.mode_name(self.custom_mode) if self.autopilot else "unknown"
 
     @property
     def in_offboard(self) -> bool:
-        return self.autopilot is not None and is_offboard(self.autopilot, self.custom_mode)
+        return self.autopilot is not None and self.profile.is_offboard(self.custom_mode)
 
     @property
     def in_hold(self) -> bool:
-        return self.autopilot is not None and is_hold(self.autopilot, self.custom_mode)
+        return self.autopilot is not None and self.profile.is_hold(self.custom_mode)
 
     @property
     def last_statustext(self) -> str | None:

@@ -43,7 +43,6 @@ from gcs.mission.events import (
     VehicleHeld,
     VehicleRejoined,
 )
-from gcs.station.autopilots import offboard_mode
 from gcs.station.commands import CommandError
 from gcs.station.setpoints import Setpoints
 from gcs.station.station import Station
@@ -403,7 +402,7 @@ class VehicleWatch:
                     self._setpoints.hold(t)
                     await clock.sleep(1.0 / self.cfg.rate_hz)
             with contextlib.suppress(CommandError):
-                await self.station.set_mode(t.key, offboard_mode(t.autopilot))
+                await self.station.set_mode(t.key, t.profile.offboard_mode())
             deadline = clock.now_s() + REENGAGE_WAIT_S
             while clock.now_s() < deadline and not (t.in_offboard and t.armed):
                 await clock.sleep(0.1)

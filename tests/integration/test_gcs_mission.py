@@ -22,7 +22,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.guidance import select_mates
-from gcs.station.autopilots import MASK_VEL_ONLY, MASK_VEL_XY_POS_Z
+from gcs.station.profiles.ardupilot import MASK_VEL_ONLY
+from gcs.station.profiles.px4 import MASK_VEL_XY_POS_Z
 from linkwire.modes import PX4Mode
 from tests.integration.gcs_fixtures import (
     LINK_DEMO,

@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from gcs.station.autopilots import mode_name
+from gcs.station.profiles import profile_for
 from linkwire.modes import AutopilotKind
 from tests.integration.gcs_fixtures import Station, fleet
 from tests.integration.mqtt_fixtures import (
@@ -100,10 +100,10 @@ def test_pause_resume_abort_mid_phase_leaves_every_vehicle_in_hold(broker: Mosqu
                 rc = station.finish()
                 assert rc == 1, station.transcript()  # aborted, not linked: exit 1, not 130
                 # after the station has gone: each vehicle's next heartbeat says HOLD, armed
-                ended = time.monotonic()
+                ended, px4 = time.monotonic(), profile_for(AutopilotKind.PX4)
                 for i, obs in enumerate(observers, start=1):
                     hb = obs.first_after(ended)
-                    assert mode_name(AutopilotKind.PX4, hb.custom_mode) == "HOLD", (i, hb)
+                    assert px4.mode_name(hb.custom_mode) == "HOLD", (i, hb)
                     assert hb.base_mode & 128  # MAV_MODE_FLAG_SAFETY_ARMED: hovering, not landed
             finally:
                 for obs in observers:

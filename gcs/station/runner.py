@@ -50,7 +50,6 @@ from gcs.mission.events import PreflightOk, Ready, VerdictReached
 from gcs.mission.verdict import judge, judge_run
 from gcs.report.console import lines_to
 from gcs.report.rundir import linking_time_s
-from gcs.station.autopilots import offboard_mode
 from gcs.station.commands import CommandError
 from gcs.station.config import (
     FailsafePolicy,
@@ -300,9 +299,8 @@ class MissionRunner:
     async def _switch_back(self, t: VehicleTrack) -> None:
         """A re-engage's mode switch (OFFBOARD, GUIDED); the supervisor then waits for the
         heartbeat that shows it."""
-        assert t.autopilot is not None
         with contextlib.suppress(CommandError):
-            await self.station.set_mode(t.key, offboard_mode(t.autopilot))
+            await self.station.set_mode(t.key, t.profile.offboard_mode())
         self.supervisor.mode_switch_done(t.vehicle_id, self.station.clock.now_s())
 
     async def _settle_latches(self) -> None:

@@ -198,6 +198,7 @@ class MissionRunner:
     async def discover(self) -> None:
         """The first `count` autopilots heard are the fleet (the others are ignored)."""
         cfg = self.cfg
+        waited_from_wall_s = wall_s()
         known = await self.checks.wait_for_fleet()
         self.supervisor.fleet = known[: cfg.count]
         self.station.clock_keys = {t.key for t in self.fleet}
@@ -206,8 +207,9 @@ class MissionRunner:
         if len(known) > cfg.count:
             extra = ", ".join(t.name for t in known[cfg.count:])
             log.info("flying the first %d vehicles; ignoring %s", cfg.count, extra)
-        self.say(f"connected: {len(self.fleet)} vehicles ("
-                 f"{', '.join(sorted({t.autopilot.value for t in self.fleet if t.autopilot}))})")
+        autopilots = ", ".join(sorted({t.autopilot.value for t in self.fleet if t.autopilot}))
+        self.say(f"connected: {len(self.fleet)} vehicles ({autopilots}) after "
+                 f"{wall_s() - waited_from_wall_s:.1f} s (wall)")
 
     async def preflight(self) -> None:
         """Every vehicle ready; the common frame at the first one's home."""

@@ -2,7 +2,7 @@
 vehicle, the command and the reason (its latest STATUSTEXT when it sent one).
 
 A retry repeats the command with `confirmation` incremented, as the MAVLink command protocol
-asks, after a timeout that grows by `backoff` per try up to `max_attempt_timeout_s`. This
+asks, after a timeout that grows by `backoff` per try up to `max_attempt_timeout_wall_s`. This
 client waits in wall seconds (asyncio.wait_for); the station (gcs.station.station) gives it
 timeouts scaled to the fleet's simulated time: 1 s, 1.5 s, 2 s, 2 s ... of simulated time
 divided by --speed, never under 0.1 s of wall time, so that a fast fleet's autopilot timers
@@ -55,17 +55,17 @@ class CommandClient:
         last_statustext: Callable[[VehicleKey], str | None],
         *,
         attempts: int = 15,
-        attempt_timeout_s: float = 1.0,
+        attempt_timeout_wall_s: float = 1.0,
         backoff: float = 1.5,
-        max_attempt_timeout_s: float = 2.0,
+        max_attempt_timeout_wall_s: float = 2.0,
     ) -> None:
         self._send = send
         self._name = vehicle_name
         self._statustext = last_statustext
         self.attempts = attempts
-        self.attempt_timeout_s = attempt_timeout_s
+        self.attempt_timeout_wall_s = attempt_timeout_wall_s
         self.backoff = backoff
-        self.max_attempt_timeout_s = max(max_attempt_timeout_s, attempt_timeout_s)
+        self.max_attempt_timeout_wall_s = max(max_attempt_timeout_wall_s, attempt_timeout_wall_s)
         self._pending: dict[tuple[VehicleKey, int], asyncio.Future[int]] = {}
         #: Every answer but ACCEPTED (even one the caller takes): vehicle, command, result.
         self.refused: list[tuple[VehicleKey, int, int]] = []
@@ -97,7 +97,7 @@ class CommandClient:
         if previous is not None and not previous.done():
             previous.cancel()
         self._pending[slot] = fut
-        timeout_s, waited_s = self.attempt_timeout_s, 0.0
+        timeout_wall_s, waited_wall_s = self.attempt_timeout_wall_s, 0.0
         try:
             for confirmation in range(tries):
                 msg = mavlink.MAVLink_command_long_message(
@@ -108,16 +108,17 @@ class CommandClient:
                         f"{self._name(key)}: no route to send {command_name(command)}"
                     )
                 try:
-                    result = await asyncio.wait_for(asyncio.shield(fut), timeout_s)
+                    result = await asyncio.wait_for(asyncio.shield(fut), timeout_wall_s)
                     break
                 except TimeoutError:
-                    waited_s += timeout_s
-                    timeout_s = min(timeout_s * self.backoff, self.max_attempt_timeout_s)
+                    waited_wall_s += timeout_wall_s
+                    timeout_wall_s = min(timeout_wall_s * self.backoff,
+                                         self.max_attempt_timeout_wall_s)
                     continue
             else:
                 raise CommandError(
                     f"{self._name(key)} did not acknowledge {command_name(command)} "
-                    f"({tries} tries, {waited_s:.1f} s wall)"
+                    f"({tries} tries, {waited_wall_s:.1f} s wall)"
                 )
         finally:
             if self._pending.get(slot) is fut:

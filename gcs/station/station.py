@@ -108,14 +108,14 @@ class StationClock:
             if known is not None:
                 self.rebased += 1
             return
-        t = stamp + known[1]
-        if t > now + MAX_JUMP_S:
+        clock_s = stamp + known[1]
+        if clock_s > now + MAX_JUMP_S:
             self.jumps += 1
             self._offset_s[source] = (reboots, now - stamp)
             return
-        if self._ref is None or t > self._ref[0]:
+        if self._ref is None or clock_s > self._ref[0]:
             wall = self._wall()
-            self._ref = (t, wall if received_wall_s is None else min(received_wall_s, wall))
+            self._ref = (clock_s, wall if received_wall_s is None else min(received_wall_s, wall))
 
     def now_s(self) -> float:
         wall = self._wall()
@@ -201,8 +201,8 @@ class Station:
             ),
             # Retries in the vehicles' (simulated) time: a fast fleet's autopilot timers, such
             # as PX4's 10 s auto-disarm after arming, run at its speed too.
-            attempt_timeout_s=max(COMMAND_RETRY_S / speed, COMMAND_RETRY_MIN_WALL_S),
-            max_attempt_timeout_s=max(COMMAND_RETRY_MAX_S / speed, COMMAND_RETRY_MIN_WALL_S),
+            attempt_timeout_wall_s=max(COMMAND_RETRY_S / speed, COMMAND_RETRY_MIN_WALL_S),
+            max_attempt_timeout_wall_s=max(COMMAND_RETRY_MAX_S / speed, COMMAND_RETRY_MIN_WALL_S),
         )
         self._heartbeat_task: asyncio.Task[None] | None = None
         #: The second ground station the fleet's traffic is forwarded to (--forward), if any.

@@ -1,7 +1,7 @@
 """MAVLink's frame checksum (CRC-16/MCRF4XX over the frame after its magic byte, then the
 message type's CRC extra), as pymavlink computes it: with `fastcrc` when it is installed (the
 backend pymavlink itself prefers), else pymavlink's own class. Both programs' lean MAVLink
-codecs use it (vehicle_sim/codec.py, gcs/mavlink/fastdecode.py)."""
+codec uses it (linkwire/codec.py)."""
 
 from __future__ import annotations
 

@@ -26,6 +26,7 @@ from pathlib import Path
 
 from linkwire.argtypes import OneLineParser, RangedFloat, RangedInt
 from linkwire.argtypes import range_help as _help
+from linkwire.codec import DropReason
 from linkwire.signing import load_signing_key
 from vehicle_sim.autopilot.registry import PERSONALITIES
 from vehicle_sim.dynamics import VehicleParams
@@ -327,15 +328,14 @@ async def _serve(world: World, server: FleetServer, ready: str, duration: float 
         if watch is not None:
             watch.cancel()
     rx, stats = server.rx_totals(), server.stats
+    drops = ", ".join(f"{reason} {rx.dropped_by_reason.get(reason, 0)}" for reason in DropReason)
     why = f"stopped by {received[0]}" if received else "finished"
     lost, duplicated = server.fault_totals()
     faults = (f"; injected faults: {lost} datagrams lost, {duplicated} duplicated"
               if server.faults.active else "")
     return (
         f"{PROG}: {why} at t={world.time_s:.1f} s simulated (x{server.realtime_factor():.1f} "
-        f"real time); rx {rx.messages} messages, {rx.dropped} dropped (bad frames "
-        f"{rx.bad_frames}, truncated {rx.truncated}, MAVLink 1 {rx.mavlink1}, unknown id "
-        f"{rx.unknown_id}, unsigned {rx.unsigned}, bad signature {rx.bad_signature}); "
+        f"real time); rx {rx.messages_in} messages, {rx.dropped} dropped ({drops}); "
         f"tx {stats.messages_sent} messages in {stats.datagrams_sent} datagrams, "
         f"{stats.send_errors} send errors; {world.collisions} collisions; {stats.stalls} "
         f"stalls{faults}"

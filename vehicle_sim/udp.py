@@ -24,9 +24,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, cast
 
+from linkwire.codec import CodecStats, DropReason
 from vehicle_sim.autopilot.core import Autopilot
 from vehicle_sim.channels import ALL_CHANNELS, Channel
-from vehicle_sim.codec import ChannelCodec, OutMsg, RxCounters, SigningConfig
+from vehicle_sim.codec import ChannelCodec, OutMsg, SigningConfig
 from vehicle_sim.faults import ChannelFaults, FaultConfig
 from vehicle_sim.world import World
 
@@ -162,7 +163,7 @@ class VehicleChannel(asyncio.DatagramProtocol):
         try:
             msgs = self.codec.parse_datagram(data)
         except Exception:  # never let hostile input reach the event loop
-            self.codec.rx.bad_frames += 1
+            self.codec.rx.drop(DropReason.UNPARSEABLE)
             msgs = []
         ap = self.autopilot
         ap.comm_errors = self.server.vehicle_rx_dropped(ap)
@@ -337,8 +338,8 @@ class FleetServer:
     def vehicle_rx_dropped(self, ap: Autopilot) -> int:
         return sum(endpoint.codec.rx.dropped for endpoint in self.channels[ap.row])
 
-    def rx_totals(self) -> RxCounters:
-        total = RxCounters()
+    def rx_totals(self) -> CodecStats:
+        total = CodecStats()
         for vehicle_channels in self.channels:
             for endpoint in vehicle_channels:
                 total.add(endpoint.codec.rx)

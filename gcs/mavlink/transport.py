@@ -46,9 +46,10 @@ from typing import Any, NamedTuple
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.loopclock import follows_wall_clock, wall_s
-from gcs.mavlink.codec import GCS_SYSID, CodecStats, PeerCodec
+from gcs.mavlink.codec import GCS_SYSID, PeerCodec
 from gcs.mavlink.tlog import TlogWriter
 from gcs.mavlink.urls import Endpoint, EndpointMode
+from linkwire.codec import CodecStats
 
 #: A vehicle's mission id is its sysid plus this much per network index (docs/ground-station.md).
 VEHICLE_ID_NETWORK_STRIDE = 1000

@@ -260,8 +260,8 @@ def test_a_signed_mission_ignores_an_unsigned_intruder(tmp_path: Path) -> None:
         final = sim.stop()
     summary = assert_linked(out, 4, 2)
     assert summary["signed"] is True and summary["lost_vehicles"] == []
-    counts = {k: int(v) for k, v in re.findall(r"(unsigned|bad signature) (\d+)", final)}
-    assert counts["unsigned"] >= sent // 2 and counts["bad signature"] >= sent // 2, final
+    counts = {k: int(v) for k, v in re.findall(r"\b(unsigned|signature) (\d+)", final)}
+    assert counts["unsigned"] >= sent // 2 and counts["signature"] >= sent // 2, final
     assert not [e for e in read_events(out) if e["event"] in ("failsafe", "vehicle_lost")]
 
 

@@ -49,5 +49,5 @@ def test_signing_drops_unsigned_and_wrongly_signed(tmp_path: Path) -> None:
             assert not hb2.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         line = sim.stop()
         unsigned = int(re.search(r"unsigned (\d+)", line).group(1))  # type: ignore[union-attr]
-        bad = int(re.search(r"bad signature (\d+)", line).group(1))  # type: ignore[union-attr]
+        bad = int(re.search(r"\bsignature (\d+)", line).group(1))  # type: ignore[union-attr]
         assert unsigned >= 2 and bad >= 2

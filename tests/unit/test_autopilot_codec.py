@@ -55,7 +55,7 @@ def client_frame(msg: object, signing_key: bytes | None = None) -> bytes:
         mav.signing.sign_outgoing = True
         mav.signing.link_id = 1
         vehicle = ChannelCodec(1, 1, SigningConfig(signing_key))
-        mav.signing.timestamp = vehicle._mav.signing.timestamp
+        mav.signing.timestamp = vehicle.link.mav.signing.timestamp
     return bytes(msg.pack(mav))  # type: ignore[attr-defined]
 
 
@@ -82,13 +82,14 @@ def test_parser_counts_each_kind_of_bad_input() -> None:
     assert codec.parse_datagram(bytes(unknown)) == []
     assert codec.parse_datagram(b"\x00\x01garbage") == []
     rx = codec.rx
-    assert rx.truncated == 1 and rx.mavlink1 == 1 and rx.unknown_id == 1
-    assert rx.bad_frames >= 2
+    drops = rx.dropped_by_reason
+    assert drops["truncated"] == 1 and drops["mavlink1"] == 1 and drops["unknown_id"] == 1
+    assert drops["bad_data"] >= 2
     codec.parse_datagram(bytes(wrong_len))
     assert rx.dropped >= 6
     # a truncated frame never swallows the next datagram
     assert len(codec.parse_datagram(good)) == 1
-    assert rx.messages == 2
+    assert rx.messages_in == 2
 
 
 def test_random_bytes_yield_nothing_every_drop_has_a_reason_and_the_channel_recovers() -> None:
@@ -105,16 +106,16 @@ def test_random_bytes_yield_nothing_every_drop_has_a_reason_and_the_channel_reco
         assert codec.parse_datagram(data) == []
         assert rx.dropped > dropped or not data  # every non-empty datagram counts as a drop
         assert len(codec.parse_datagram(good)) == 1  # ... and the next datagram still decodes
-    assert rx.datagrams == 6000 and rx.messages == 3000
-    assert sum(rx.by_reason.values()) == rx.dropped  # every drop has a reason
-    assert {"Bad prefix", "truncated"} <= set(rx.by_reason)
+    assert rx.datagrams_in == 6000 and rx.messages_in == 3000
+    assert sum(rx.dropped_by_reason.values()) == rx.dropped  # every drop has a reason
+    assert {"bad_data", "truncated"} <= set(rx.dropped_by_reason)
     # Garbage without a frame marker in front of a frame, in one datagram: skipped, resynced.
     noise = bytes(b for b in (rng.getrandbits(8) for _ in range(200))
                   if b not in (mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2))
-    bad_prefix = rx.by_reason["Bad prefix"]
+    bad_prefix = rx.dropped_by_reason["bad_data"]  # pymavlink's "Bad prefix"
     msgs = codec.parse_datagram(noise + good)
     assert [m.get_type() for m in msgs] == ["HEARTBEAT"]
-    assert rx.by_reason["Bad prefix"] == bad_prefix + 1
+    assert rx.dropped_by_reason["bad_data"] == bad_prefix + 1
 
 
 def test_signing_drops_unsigned_and_wrongly_signed_frames() -> None:
@@ -122,7 +123,7 @@ def test_signing_drops_unsigned_and_wrongly_signed_frames() -> None:
     assert codec.parse_datagram(client_frame(hb())) == []
     assert codec.parse_datagram(client_frame(hb(), bytes(32))) == []
     assert len(codec.parse_datagram(client_frame(hb(), KEY))) == 1
-    assert codec.rx.unsigned == 1 and codec.rx.bad_signature == 1
+    assert codec.rx.dropped_by_reason == {"unsigned": 1, "signature": 1}
     # outgoing frames are signed
     frame = codec.encode(OutMsg(mavlink.MAVLink_heartbeat_message, 2, 12, 1, 0, 3, 3))
     assert frame[2] & mavlink.MAVLINK_IFLAG_SIGNED

@@ -1,0 +1,1 @@
+"""Unit tests of linkwire/, the code both programs share."""

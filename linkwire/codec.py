@@ -30,7 +30,7 @@ import struct
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any
+from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -209,6 +209,16 @@ def encode(msg: Any, seq: int, sysid: int, compid: int) -> bytes | None:
     return frame(plan, trimmed(plan.unpacker.pack(*plan.wire_attrs(msg))), seq, sysid, compid)
 
 
+class Spec(Protocol):
+    """An outgoing message as its type's plan and its trimmed payload (link-sim's OutMsg)."""
+
+    @property
+    def plan(self) -> Plan: ...
+
+    @property
+    def payload(self) -> bytes: ...
+
+
 class DropReason(StrEnum):
     """Why a codec dropped part of a datagram (the keys of `CodecStats.dropped_by_reason`)."""
 
@@ -333,13 +343,13 @@ class LinkCodec:
         self.stats.messages_out += 1
         return data
 
-    def encode_payloads(self, items: Sequence[tuple[Plan, bytes]]) -> list[bytes]:
-        """Unsigned frames of (plan, trimmed payload) pairs, numbered from this peer's next
-        sequence number on; only for a link without a signing key (`lean`)."""
+    def encode_specs(self, specs: Sequence[Spec]) -> list[bytes]:
+        """Unsigned frames of outgoing specs, numbered from this peer's next sequence number
+        on; only for a link without a signing key (`lean`)."""
         mav = self.mav
         seq, sysid, compid = mav.seq, mav.srcSystem, mav.srcComponent
-        frames = [frame(plan, payload, (seq + k) & 0xFF, sysid, compid)
-                  for k, (plan, payload) in enumerate(items)]
+        frames = [frame(spec.plan, spec.payload, (seq + k) & 0xFF, sysid, compid)
+                  for k, spec in enumerate(specs)]
         mav.seq = (seq + len(frames)) & 0xFF
         self.stats.messages_out += len(frames)
         return frames

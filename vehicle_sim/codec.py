@@ -73,20 +73,18 @@ LEAN_PLANS: dict[int, Plan] = plans_of(LEAN_DECODE_IDS)
 class OutMsg:
     """One outgoing message: its pymavlink class and field values in declaration order."""
 
-    __slots__ = ("_payload", "cls", "fields")
+    __slots__ = ("_payload", "cls", "fields", "plan")
 
     def __init__(self, cls: type[Any], *fields: Any) -> None:
         self.cls = cls
         self.fields = fields
+        #: How linkwire.codec packs the message's type.
+        self.plan: Plan = PLANS[cls.id]
         self._payload: bytes | None = None
 
     @property
     def msg_id(self) -> int:
         return int(self.cls.id)
-
-    @property
-    def plan(self) -> Plan:
-        return PLANS[int(self.cls.id)]
 
     @property
     def payload(self) -> bytes:
@@ -145,7 +143,7 @@ class ChannelCodec:
         """One MAVLink 2 frame with this channel's sequence number."""
         if self.signing is not None:
             return self.link.encode(msg.to_message())
-        (data,) = self.link.encode_payloads(((msg.plan, msg.payload),))
+        (data,) = self.link.encode_specs((msg,))
         return data
 
     def encode_datagrams(self, msgs: Sequence[OutMsg]) -> list[bytes]:
@@ -153,7 +151,7 @@ class ChannelCodec:
         if self.signing is not None:
             frames = [self.encode(m) for m in msgs]
         else:
-            frames = self.link.encode_payloads([(m.plan, m.payload) for m in msgs])
+            frames = self.link.encode_specs(msgs)
         out: list[bytes] = []
         group: list[bytes] = []
         size = 0

@@ -21,7 +21,7 @@ from gcs.cli_base import EXIT_FAILED, EXIT_OK, PROG, UserError, warn
 from gcs.mavlink.tlog import os_reason
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
-from gcs.mission.verdict import EXIT_STATUS, Outcome
+from gcs.mission.verdict import EXIT_STATUS, RunOutcome
 from gcs.report.recorder import RunRecorder, in_progress_summary
 from gcs.report.rundir import (
     EVENTS,
@@ -152,10 +152,10 @@ def report_outcome(summary: dict[str, Any], out: Path, wall_time_s: float) -> in
     _say_incomplete(summary, incomplete, out)
     drawn = f", {len(summary['figures'])} figures" if summary.get("figures") else ""
     n = len(summary["vehicles"])
-    outcome = Outcome(summary.get("outcome", Outcome.FAILED.value))
+    outcome = RunOutcome(summary.get("outcome", RunOutcome.FAILED.value))
     sep = summary["min_nonmate_separation_m"]
     sep_text = f", closest non-mates {sep:.2f} m" if sep is not None else ""
-    if outcome is Outcome.LINKED and summary["linked"]:
+    if outcome is RunOutcome.LINKED and summary["linked"]:
         print(f"linked: {n} vehicles in {len(summary['phases'])} phase(s), "
               f"{summary['total_time_s']:.1f} s simulated in {wall_time_s:.1f} s wall"
               f"{sep_text}, {summary['collisions']} collision(s)")
@@ -163,16 +163,16 @@ def report_outcome(summary: dict[str, Any], out: Path, wall_time_s: float) -> in
         return EXIT_OK
     reasons = "; ".join(summary.get("reasons") or []) or summary.get("error") or summary[
         "abort_reason"] or "not linked"
-    if outcome is Outcome.COLLIDED:
+    if outcome is RunOutcome.COLLIDED:
         print(f"{PROG}: COLLISION, not linked: {reasons} ({len(summary['phases'])} phase(s), "
               f"{summary['collisions']} collision(s); run directory: {out})", file=sys.stderr,
               flush=True)
-        return EXIT_STATUS[Outcome.COLLIDED]
-    if outcome is Outcome.PARTIAL:
+        return EXIT_STATUS[RunOutcome.COLLIDED]
+    if outcome is RunOutcome.PARTIAL:
         print(f"{PROG}: PARTIAL, not linked: {reasons} ({len(summary['phases'])} phase(s), "
               f"{summary['collisions']} collision(s); run directory: {out})", file=sys.stderr,
               flush=True)
-        return EXIT_STATUS[Outcome.PARTIAL]
+        return EXIT_STATUS[RunOutcome.PARTIAL]
     print(f"{PROG}: mission not linked: {reasons} (run directory: {out})", file=sys.stderr,
           flush=True)
     return EXIT_FAILED

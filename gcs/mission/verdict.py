@@ -28,7 +28,7 @@ from typing import Any
 from gcs.mission.controller import LinkingController, MissionState
 
 
-class Outcome(enum.Enum):
+class RunOutcome(enum.Enum):
     LINKED = "linked"
     PARTIAL = "partial"
     FAILED = "failed"
@@ -36,7 +36,8 @@ class Outcome(enum.Enum):
 
 
 #: The exit status of each outcome (2 is bad input, 130 an interruption).
-EXIT_STATUS = {Outcome.LINKED: 0, Outcome.FAILED: 1, Outcome.PARTIAL: 3, Outcome.COLLIDED: 4}
+EXIT_STATUS = {RunOutcome.LINKED: 0, RunOutcome.FAILED: 1, RunOutcome.PARTIAL: 3,
+               RunOutcome.COLLIDED: 4}
 #: At most this many collisions are named in the reasons (the rest are counted).
 NAMED_COLLISIONS = 10
 
@@ -53,7 +54,7 @@ class CollisionSeen:
 
 @dataclass(frozen=True)
 class Verdict:
-    outcome: Outcome
+    outcome: RunOutcome
     #: True only with LINKED: every vehicle that started is in the final ensemble.
     linked: bool
     final_ensemble: list[int]
@@ -87,7 +88,7 @@ def judge(
     verdict = _judge_linking(controller, dropped=dropped, latches=latches,
                              end_unconfirmed=end_unconfirmed, error=error)
     if collided:
-        return Verdict(Outcome.COLLIDED, False, verdict.final_ensemble,
+        return Verdict(RunOutcome.COLLIDED, False, verdict.final_ensemble,
                        collided + [r for r in verdict.reasons if r != "not linked"])
     return verdict
 
@@ -124,7 +125,7 @@ def _judge_linking(
 ) -> Verdict:
     """The verdict of the linking alone (collisions aside): linked, partial or failed."""
     if controller is None:
-        return Verdict(Outcome.FAILED, False, [], [error or "the linking phases never started"])
+        return Verdict(RunOutcome.FAILED, False, [], [error or "the linking phases never started"])
     plan = controller.plan
     started = list(plan.vehicle_ids)
     gone = dict(dropped or {})
@@ -149,16 +150,16 @@ def _judge_linking(
         reasons.append("the end was not confirmed by vehicle(s) " + _names(list(end_unconfirmed)))
     all_in = completed and final == sorted(started)
     if all_in and not gone and not reasons:
-        return Verdict(Outcome.LINKED, True, final, [])
+        return Verdict(RunOutcome.LINKED, True, final, [])
     remaining = sorted(set(started) - set(gone))
     if completed and len(final) >= 2 and final == remaining and gone and not reasons:
         lost = "; ".join(f"{vid}: {why}" for vid, why in sorted(gone.items())[:10])
-        return Verdict(Outcome.PARTIAL, False, final,
+        return Verdict(RunOutcome.PARTIAL, False, final,
                        [f"{len(final)} of {len(started)} vehicles linked; left the mission: "
                         f"{lost}"])
     if gone and completed:
         reasons.append("left the mission: " + _names(sorted(gone)))
-    return Verdict(Outcome.FAILED, False, final, reasons or ["not linked"])
+    return Verdict(RunOutcome.FAILED, False, final, reasons or ["not linked"])
 
 
 def reported_collisions(meta: Mapping[str, Any]) -> list[CollisionSeen]:

@@ -27,7 +27,7 @@ import numpy as np
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
 from gcs.mission.events import EventKind, PhaseStarted
-from gcs.mission.verdict import Outcome, judge_run
+from gcs.mission.verdict import RunOutcome, judge_run
 
 SUMMARY = "summary.json"
 EVENTS = "events.jsonl"
@@ -169,7 +169,7 @@ def build_failed_summary(
 ) -> dict[str, Any]:
     """The summary of a mission that ended before its linking phases (a preflight timeout, a
     refused arm ...): the same required keys, nothing linked, the reason."""
-    return unflown_summary(vehicles, state="failed", outcome=Outcome.FAILED.value,
+    return unflown_summary(vehicles, state="failed", outcome=RunOutcome.FAILED.value,
                            reasons=[error], abort_reason=error,
                            meta={"events": len(events), **meta})
 

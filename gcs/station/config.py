@@ -1,5 +1,5 @@
 """What a MAVLink mission is asked to do (`RunConfig`, with its `FailsafePolicy`), what it
-gives back (`RunResult`), and how it fails (`MissionError`): the runner's contract with
+gives back (`RunResult`), and how it fails (`StationError`): the runner's contract with
 `link-gcs` and its edges."""
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ class FailsafePolicy(enum.Enum):
     ABORT = "abort"  # end the mission: HOLD for everyone, a failed verdict
 
 
-class MissionError(Exception):
+class StationError(Exception):
     """The mission cannot go on; the message is one line naming the vehicle and the reason."""
 
 

@@ -24,7 +24,7 @@ from gcs.loopclock import wall_s
 from gcs.mission import MissionEvent
 from gcs.mission.events import EndConfirmed, Hold, Landed, OffboardEntered, TakeoffComplete
 from gcs.station.commands import CommandError
-from gcs.station.config import MissionError, RunConfig, first_ten
+from gcs.station.config import RunConfig, StationError, first_ten
 from gcs.station.frame import CommonFrame
 from gcs.station.preflight import refuse_conflicts
 from gcs.station.setpoints import Setpoints
@@ -50,11 +50,11 @@ def landing_timeout_s(altitude_m: float) -> float:
 
 
 def raise_first(results: Sequence[Any]) -> None:
-    """The first failure of a gather: a refused command as a MissionError (it names its
+    """The first failure of a gather: a refused command as a StationError (it names its
     vehicle), anything else as it is."""
     for r in results:
         if isinstance(r, CommandError):
-            raise MissionError(str(r))
+            raise StationError(str(r))
         if isinstance(r, BaseException):
             raise r
 
@@ -120,7 +120,7 @@ class Flight:
             if clock.now_s() > deadline:
                 names = ", ".join(f"{t.name} at {setpoints.altitude_of(t):.1f} m"
                                   for t in low[:6])
-                raise MissionError(f"take-off: not at {cfg.altitude_m:g} m after "
+                raise StationError(f"take-off: not at {cfg.altitude_m:g} m after "
                                    f"{cfg.takeoff_timeout_s:g} s: {names}")
             await clock.sleep(0.2)
         self.record(TakeoffComplete(self._now(), altitude_m=cfg.altitude_m))
@@ -147,7 +147,7 @@ class Flight:
                 if clock.now_s() > deadline:
                     names = ", ".join(f"{t.name} in {t.mode}" for t in fleet
                                       if not t.in_offboard)
-                    raise MissionError(f"offboard: not following setpoints: {names}")
+                    raise StationError(f"offboard: not following setpoints: {names}")
                 await clock.sleep(0.1)
         finally:
             stream.cancel()
@@ -205,6 +205,6 @@ class Flight:
         while any(t.armed for t in flying):
             if clock.now_s() > deadline:
                 names = ", ".join(t.name for t in flying if t.armed)
-                raise MissionError(f"land: still armed after the landing timeout: {names}")
+                raise StationError(f"land: still armed after the landing timeout: {names}")
             await clock.sleep(0.25)
         self.record(Landed(self._now(), vehicles=[t.vehicle_id for t in flying]))

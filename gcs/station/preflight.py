@@ -24,7 +24,7 @@ import asyncio
 
 from gcs.loopclock import wall_s
 from gcs.mavlink.transport import Address, VehicleKey
-from gcs.station.config import MissionError, RunConfig, first_ten
+from gcs.station.config import RunConfig, StationError, first_ten
 from gcs.station.frame import CommonFrame
 from gcs.station.station import Station
 from gcs.station.streams import StreamRequests
@@ -51,7 +51,7 @@ def refuse_conflicts(station: Station, fleet: list[VehicleTrack], step: str) -> 
         others = transport.conflicts.get(t.key)
         if others:
             kept = transport.routes.get(t.key, others[0])
-            raise MissionError(f"{step}: " + conflict_text(station, t.key, kept, others[0]))
+            raise StationError(f"{step}: " + conflict_text(station, t.key, kept, others[0]))
 
 
 class Preflight:
@@ -72,7 +72,7 @@ class Preflight:
             if len(known) >= cfg.count:
                 return [table.vehicles[k] for k in known]
             if wall_s() > deadline_wall_s:
-                raise MissionError(self._missing_text(known))
+                raise StationError(self._missing_text(known))
             await asyncio.sleep(FLEET_POLL_WALL_S)
 
     def _missing_text(self, known: list[VehicleKey]) -> str:
@@ -102,7 +102,7 @@ class Preflight:
             if not problems:
                 break
             if clock.now_s() > deadline:
-                raise MissionError(f"preflight: not ready after {cfg.preflight_timeout_s:g} s: "
+                raise StationError(f"preflight: not ready after {cfg.preflight_timeout_s:g} s: "
                                    + "; ".join(problems[:6]))
             await asyncio.gather(*(self.streams.reask_missing(t) for t in fleet))
             await clock.sleep(0.25)

@@ -53,9 +53,9 @@ from gcs.report.rundir import linking_time_s
 from gcs.station.commands import CommandError
 from gcs.station.config import (
     FailsafePolicy,
-    MissionError,
     RunConfig,
     RunResult,
+    StationError,
     config_meta,
     station_meta,
 )
@@ -71,8 +71,17 @@ from gcs.station.supervisor import FleetSupervisor, TickActions, TickInput
 from gcs.station.takeover import refuse_taken_fleet
 from gcs.station.vehicles import VehicleTrack
 
-__all__ = ["Edge", "FailsafePolicy", "MissionError", "MissionRunner", "RunConfig", "RunResult",
-           "StationState", "install_signal_handlers", "run_mission"]
+__all__ = [
+    "Edge",
+    "FailsafePolicy",
+    "MissionRunner",
+    "RunConfig",
+    "RunResult",
+    "StationError",
+    "StationState",
+    "install_signal_handlers",
+    "run_mission",
+]
 
 log = logging.getLogger(__name__)
 
@@ -346,7 +355,7 @@ class MissionRunner:
                     self.say("ready: waiting for a start command")
             await self.start_event.wait()
             if self.abort_requested is not None:
-                raise MissionError(f"not started: {self.abort_requested}")
+                raise StationError(f"not started: {self.abort_requested}")
             airborne = True
             self.state = StationState.TAKING_OFF
             await self.take_off()
@@ -366,7 +375,7 @@ class MissionRunner:
                 self.state = StationState.LANDING
                 await self.land_all()
                 self.state = StationState.LANDED
-        except (MissionError, CommandError) as exc:
+        except (StationError, CommandError) as exc:
             error = str(exc)
             self.state = StationState.FAILED
             if airborne and self.fleet:

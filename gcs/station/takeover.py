@@ -24,7 +24,7 @@ import logging
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.loopclock import wall_s
-from gcs.station.config import MissionError, first_ten
+from gcs.station.config import StationError, first_ten
 from gcs.station.others import OtherStation
 from gcs.station.station import Station
 from gcs.station.vehicles import VehicleTrack
@@ -90,7 +90,7 @@ def taken_fleet_text(station: Station, fleet: list[VehicleTrack], step: str) -> 
 
 async def refuse_taken_fleet(station: Station, fleet: list[VehicleTrack], step: str) -> None:
     """At discovery, before anything is sent to the fleet: refuse one that another station
-    flies (MissionError, one line). A fleet that looks flown waits NAME_WAIT_S to hear who
+    flies (StationError, one line). A fleet that looks flown waits NAME_WAIT_S to hear who
     flies it; one left hovering by a station that has gone is flown on from where it is
     (said once)."""
     found = flown(fleet)
@@ -103,7 +103,7 @@ async def refuse_taken_fleet(station: Station, fleet: list[VehicleTrack], step: 
         await clock.sleep(0.1)
     text = taken_fleet_text(station, fleet, step)
     if text is not None:
-        raise MissionError(text)
+        raise StationError(text)
     log.warning("%s: %s, and no other ground station is heard: flying them on from where "
                 "they are", step, first_ten(f"{t.name} {why}" for t, why in found))
 
@@ -112,4 +112,4 @@ def refuse_taken_now(station: Station, fleet: list[VehicleTrack], step: str) -> 
     """Through preflight: the same refusal, at once (EXTENDED_SYS_STATE may come only now)."""
     text = taken_fleet_text(station, fleet, step)
     if text is not None:
-        raise MissionError(text)
+        raise StationError(text)

@@ -13,7 +13,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.mavlink.urls import parse_url
-from gcs.station.config import MissionError, RunConfig
+from gcs.station.config import RunConfig, StationError
 from gcs.station.preflight import Preflight
 from gcs.station.station import Station
 
@@ -98,7 +98,7 @@ async def preflight_against(copter_result: int | None, tmp_path: Path,
             fleet = await preflight.wait_for_fleet()
             try:
                 outcome: Any = await preflight.wait_until_ready(fleet)
-            except MissionError as exc:
+            except StationError as exc:
                 outcome = exc
         finally:
             task.cancel()
@@ -109,7 +109,7 @@ async def preflight_against(copter_result: int | None, tmp_path: Path,
 async def test_an_arducopter_that_refuses_message_intervals_streams_after_the_legacy_request(
         tmp_path: Path) -> None:
     home, copter, _ = await preflight_against(mavlink.MAV_RESULT_UNSUPPORTED, tmp_path, 30.0)
-    assert not isinstance(home, MissionError), home
+    assert not isinstance(home, StationError), home
     assert abs(home.lat_deg + 35.363261) < 1e-6
     assert {mavlink.MAV_DATA_STREAM_EXTENDED_STATUS,
             mavlink.MAV_DATA_STREAM_POSITION} <= copter.groups
@@ -119,7 +119,7 @@ async def test_an_arducopter_that_refuses_message_intervals_streams_after_the_le
 async def test_an_arducopter_that_never_answers_message_intervals_still_gets_its_streams(
         tmp_path: Path) -> None:
     home, copter, _ = await preflight_against(None, tmp_path, 30.0)
-    assert not isinstance(home, MissionError), home
+    assert not isinstance(home, StationError), home
     assert mavlink.MAV_DATA_STREAM_POSITION in copter.groups
     # one unanswered SET_MESSAGE_INTERVAL (3 tries), not one per message
     intervals = copter.commands.count(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL)
@@ -139,7 +139,7 @@ async def test_a_silent_vehicle_is_named_with_every_missing_message(tmp_path: Pa
         preflight = Preflight(cfg, station)
         try:
             fleet = await preflight.wait_for_fleet()
-            with pytest.raises(MissionError) as err:
+            with pytest.raises(StationError) as err:
                 await preflight.wait_until_ready(fleet)
         finally:
             task.cancel()

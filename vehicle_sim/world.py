@@ -40,6 +40,7 @@ from linkwire.latch import LatchAction
 from linkwire.modes import AutopilotKind
 from vehicle_sim.autopilot.core import Autopilot, AutopilotConfig, VehicleState
 from vehicle_sim.autopilot.personality import Personality
+from vehicle_sim.autopilot.registry import personality_of
 from vehicle_sim.dynamics import FleetCommand, QuadrotorFleet, VehicleParams, kernel
 from vehicle_sim.estimator import Estimator, EstimatorNoise, plus_horizontal
 from vehicle_sim.geodesy import NedToGeodetic
@@ -174,7 +175,7 @@ class World:
                 AutopilotConfig(
                     sysid=self.sysid(k),
                     row=k,
-                    personality=cfg.personality,
+                    personality=personality_of(cfg.personality),
                     boot_pos_ned_m=(float(boot[k, 0]), float(boot[k, 1]), 0.0),
                     home_geodetic=(float(geo0[k, 0]), float(geo0[k, 1]), float(geo0[k, 2])),
                     unix_epoch_at_start_s=cfg.unix_epoch_at_start_s,

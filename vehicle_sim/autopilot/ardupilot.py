@@ -42,7 +42,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from linkwire.modes import AutopilotKind, CopterMode
 from vehicle_sim.autopilot import ardupilot_streams, readiness
 from vehicle_sim.autopilot.attitude import copter_attitude, level
-from vehicle_sim.autopilot.commands import Command, Result
+from vehicle_sim.autopilot.command_types import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
 from vehicle_sim.autopilot.mission import MissionRules
 from vehicle_sim.autopilot.mission_items import GLOBAL_FRAMES, Item, MissionType, check_item
@@ -81,7 +81,7 @@ from vehicle_sim.autopilot.setpoint import (
 from vehicle_sim.autopilot.streams import DEFAULT_INTERVALS_S
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
+    from vehicle_sim.autopilot.personality import Vehicle
 
 #: ArduCopter SITL's boot, simulated s: EKF3 starts (two IMUs, two lanes), aligns its tilt and
 #: yaw, the GPS gets its fix and the EKF its origin, and after ten seconds of good GPS it uses
@@ -159,7 +159,7 @@ NAV_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_TAKE
                           mavlink.MAV_CMD_NAV_LOITER_TIME, mavlink.MAV_CMD_NAV_LOITER_TO_ALT})
 
 
-def stop(ap: Autopilot) -> None:
+def stop(ap: Vehicle) -> None:
     """GUIDED without a target: stop where the vehicle can (and hold there)."""
     ap.setpoint = None
     ap.controller.capture(ap.state)
@@ -225,7 +225,7 @@ class ArduCopter(Personality):
     def mission_rules(self) -> MissionRules:
         return MISSION_RULES
 
-    def mission_download(self, ap: Autopilot, kind: MissionType, items: list[Item]) -> list[Item]:
+    def mission_download(self, ap: Vehicle, kind: MissionType, items: list[Item]) -> list[Item]:
         """ArduPilot keeps home as mission item 0 and sends it in its place."""
         if kind is not MissionType.MISSION:
             return items
@@ -234,30 +234,30 @@ class ArduCopter(Personality):
                     (0.0, 0.0, 0.0, 0.0), lat, lon, alt)
         return [home, *items[1:]]
 
-    def mission_acceptance(self, ap: Autopilot) -> tuple[float, float]:
+    def mission_acceptance(self, ap: Vehicle) -> tuple[float, float]:
         radius = ap.params.get("WPNAV_RADIUS") / 100.0
         return radius, radius
 
     def mission_reached_text(self, seq: int) -> str | None:
         return f"Reached command #{seq}"
 
-    def mission_return(self, ap: Autopilot) -> None:
+    def mission_return(self, ap: Vehicle) -> None:
         ap.enter(NavState.RTL_CLIMB)  # a return flown in AUTO: the mode stays
 
-    def mission_start(self, ap: Autopilot, cmd: Command) -> Result:
+    def mission_start(self, ap: Vehicle, cmd: Command) -> Result:
         """MAV_CMD_MISSION_START: AUTO, armed motors only."""
         if not ap.armed or ap.request_mode(CopterMode.AUTO) is not Result.ACCEPTED:
             return Result.FAILED
         return Result.ACCEPTED
 
-    def reposition(self, ap: Autopilot, cmd: Command) -> Result:
+    def reposition(self, ap: Vehicle, cmd: Command) -> Result:
         return guided_reposition(ap, cmd, CopterMode.GUIDED)
 
-    def guided_item(self, ap: Autopilot, msg: Any, channel: int) -> bool:
+    def guided_item(self, ap: Vehicle, msg: Any, channel: int) -> bool:
         return guided_item(ap, msg, channel, CopterMode.GUIDED)
 
     # --- modes -----------------------------------------------------------------------------
-    def request_mode(self, ap: Autopilot, mode: Mode) -> Result:
+    def request_mode(self, ap: Vehicle, mode: Mode) -> Result:
         if mode is CopterMode.AUTO and mode != ap.mode and ap.armed and ap.landed:
             items = ap.mission.lists[MissionType.MISSION][1:]
             first = next((i for i in items if i.command in NAV_COMMANDS), None)
@@ -272,7 +272,7 @@ class ArduCopter(Personality):
     def mode_from_custom(self, custom_mode: int) -> Mode | None:
         return CopterMode.from_number(custom_mode)
 
-    def arm_refusal(self, ap: Autopilot) -> str | None:
+    def arm_refusal(self, ap: Vehicle) -> str | None:
         """The EKF and GPS first (AP_Arming's "PreArm: " checks), then the mode."""
         if ap.t_s + 1e-9 < EKF_START_S <= self.position_ready_s:
             return "PreArm: AHRS: EKF3 not started"
@@ -283,14 +283,14 @@ class ArduCopter(Personality):
         return None if ap.mode in ARMABLE else "Arm: Mode not armable"
 
     # --- streams -----------------------------------------------------------------------------
-    def request_data_stream(self, ap: Autopilot, channel: int, stream_id: int, rate_hz: float,
+    def request_data_stream(self, ap: Vehicle, channel: int, stream_id: int, rate_hz: float,
                             start: bool) -> None:
         ardupilot_streams.request_data_stream(ap, channel, stream_id, rate_hz, start)
 
-    def param_changed(self, ap: Autopilot, name: str) -> None:
+    def param_changed(self, ap: Vehicle, name: str) -> None:
         ardupilot_streams.param_changed(ap, name)
 
-    def takeoff(self, ap: Autopilot, cmd: Command) -> Result:
+    def takeoff(self, ap: Vehicle, cmd: Command) -> Result:
         if ap.mode is not CopterMode.GUIDED or not ap.armed:
             ap.statustext(mavlink.MAV_SEVERITY_WARNING,
                           "Takeoff: need GUIDED mode and armed motors")
@@ -305,13 +305,13 @@ class ArduCopter(Personality):
         return Result.ACCEPTED
 
     # --- setpoints -------------------------------------------------------------------------
-    def accepts_setpoints(self, ap: Autopilot) -> bool:
+    def accepts_setpoints(self, ap: Vehicle) -> bool:
         return ap.mode is CopterMode.GUIDED
 
-    def setpoint_refused(self, ap: Autopilot) -> None:
+    def setpoint_refused(self, ap: Vehicle) -> None:
         stop(ap)  # an unusable target stops the vehicle
 
-    def parse_attitude(self, ap: Autopilot, msg: Any) -> Setpoint:
+    def parse_attitude(self, ap: Vehicle, msg: Any) -> Setpoint:
         return copter_attitude(msg, ap.t_s, ap.params)
 
     def parse_setpoint(self, raw: RawSetpoint, *, t_s: float, yaw_now_rad: float,
@@ -357,7 +357,7 @@ class ArduCopter(Personality):
         return sp
 
     # --- failsafes -------------------------------------------------------------------------
-    def failsafes(self, ap: Autopilot, t_s: float) -> None:
+    def failsafes(self, ap: Vehicle, t_s: float) -> None:
         """GUID_TIMEOUT: a velocity or acceleration target (without a position) lapses; an
         attitude target levels, holding the altitude (mode_guided's angle_control_run)."""
         sp = ap.setpoint
@@ -379,7 +379,7 @@ class ArduCopter(Personality):
         ):
             stop(ap)
 
-    def auto_disarm(self, ap: Autopilot, on_ground_s: float) -> str | None:
+    def auto_disarm(self, ap: Vehicle, on_ground_s: float) -> str | None:
         landing = ap.nav in (Nav.LAND, Nav.RTL) or ap.nav_state is NavState.MISSION_LAND
         if landing and ap.took_off_since_arming:
             return "Disarming motors"  # at touchdown

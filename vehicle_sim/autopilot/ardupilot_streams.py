@@ -35,7 +35,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from vehicle_sim.autopilot.params import INT16, ParamSpec
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
+    from vehicle_sim.autopilot.personality import Vehicle
 
 M = mavlink
 #: Each group: its parameter suffix, its MAV_DATA_STREAM id, the messages link-sim sends in it.
@@ -69,7 +69,7 @@ def param_specs(channel_count: int) -> list[ParamSpec]:
     ]
 
 
-def apply(ap: Autopilot, channel: int, suffix: str) -> None:
+def apply(ap: Vehicle, channel: int, suffix: str) -> None:
     """Give a group's messages on a channel the rate of its SRn_ parameter (0: off)."""
     name = f"SR{channel}_{suffix}"
     if ap.params.spec(name) is None:
@@ -80,7 +80,7 @@ def apply(ap: Autopilot, channel: int, suffix: str) -> None:
         streams.set_interval(mid, 1.0 / rate if rate > 0 else -1.0, ap.t_s)
 
 
-def request_data_stream(ap: Autopilot, channel: int, stream_id: int, rate_hz: float,
+def request_data_stream(ap: Vehicle, channel: int, stream_id: int, rate_hz: float,
                         start: bool) -> None:
     """REQUEST_DATA_STREAM: the group's SRn_ rate (every group but PARAMS for ALL)."""
     rate = max(0.0, min(rate_hz, MAX_RATE_HZ)) if start else 0.0
@@ -96,7 +96,7 @@ def request_data_stream(ap: Autopilot, channel: int, stream_id: int, rate_hz: fl
             apply(ap, channel, suffix)
 
 
-def param_changed(ap: Autopilot, name: str) -> None:
+def param_changed(ap: Vehicle, name: str) -> None:
     """A PARAM_SET of an SRn_* rate applies to channel n at once."""
     m = _NAME.match(name)
     if m is not None and m.group(2) in MESSAGES:

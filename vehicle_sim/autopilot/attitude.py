@@ -31,18 +31,17 @@ whose attitude loop takes one directly and so flies any tilt.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.setpoint import Setpoint, SetpointError
+from vehicle_sim.autopilot.setpoint import AttitudeTarget, Setpoint, SetpointError
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-    from vehicle_sim.autopilot.controller import Control, VehicleState
     from vehicle_sim.autopilot.params import ParamStore
+    from vehicle_sim.autopilot.state import Control, VehicleState
 
 IGNORE_ROLL_RATE = mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
 IGNORE_PITCH_RATE = mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
@@ -59,16 +58,6 @@ RATE_LIMIT_RAD_S = 10.0
 TILT_LIMIT_RAD = math.radians(80.0)
 
 Vec3 = tuple[float, float, float]
-
-
-@dataclass(frozen=True)
-class AttitudeTarget:
-    """A decoded SET_ATTITUDE_TARGET: what the vehicle is asked to fly."""
-
-    euler_rad: Vec3 | None  # roll, pitch, yaw (ZYX); None: the body rates are followed
-    rates_rad_s: Vec3 = (0.0, 0.0, 0.0)  # body rates p, q, r (without an attitude)
-    thrust: float | None = None  # collective thrust, 0..1 of the maximum; None: climb_m_s
-    climb_m_s: float = 0.0  # up positive (ArduCopter's thrust read as a climb rate)
 
 
 def euler_of(q: tuple[float, float, float, float]) -> Vec3:

@@ -10,51 +10,27 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
-from enum import Enum
 from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.latch import MAV_CMD_LATCH, LatchAction
 from vehicle_sim.autopilot import telemetry
+from vehicle_sim.autopilot.command_types import Command, Result
 from vehicle_sim.autopilot.streams import STREAMABLE
 from vehicle_sim.codec import OutMsg
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
+    from vehicle_sim.autopilot.personality import Vehicle
 
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces arming/disarming (MAVLink convention).
 FORCE_ARM_MAGIC = 21196
 
 
-class Result(int, Enum):
-    """MAV_RESULT values the autopilot answers with."""
-
-    ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
-    TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-    DENIED = mavlink.MAV_RESULT_DENIED
-    UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
-    FAILED = mavlink.MAV_RESULT_FAILED
+Handler = Callable[["Vehicle", Command], Result]
 
 
-@dataclass
-class Command:
-    """A COMMAND_LONG or COMMAND_INT, with params 5-7 as floats (lat/lon in degrees)."""
-
-    command: int
-    params: tuple[float, float, float, float, float, float, float]
-    src_system: int
-    src_component: int
-    channel: int
-    is_int: bool = False
-    frame: int = -1  # COMMAND_INT's MAV_FRAME (a COMMAND_LONG has none)
-
-
-Handler = Callable[["Autopilot", Command], Result]
-
-
-def run(ap: Autopilot, handlers: Mapping[int, Handler], cmd: Command) -> None:
+def run(ap: Vehicle, handlers: Mapping[int, Handler], cmd: Command) -> None:
     """Run a command, acknowledge it to its requester (on its channel and on every other
     channel that heard the requester, as PX4 does), then send what it asked for."""
     handler = handlers.get(cmd.command)
@@ -70,7 +46,7 @@ def run(ap: Autopilot, handlers: Mapping[int, Handler], cmd: Command) -> None:
 
 
 # --- arming, modes, termination -----------------------------------------------------------
-def _arm_disarm(ap: Autopilot, cmd: Command) -> Result:
+def _arm_disarm(ap: Vehicle, cmd: Command) -> Result:
     p1, p2 = cmd.params[0], cmd.params[1]
     force = p2 == FORCE_ARM_MAGIC
     if p1 == 1.0:
@@ -80,19 +56,19 @@ def _arm_disarm(ap: Autopilot, cmd: Command) -> Result:
     return Result.DENIED
 
 
-def _takeoff(ap: Autopilot, cmd: Command) -> Result:
+def _takeoff(ap: Vehicle, cmd: Command) -> Result:
     return ap.personality.takeoff(ap, cmd)
 
 
-def _land(ap: Autopilot, cmd: Command) -> Result:
+def _land(ap: Vehicle, cmd: Command) -> Result:
     return ap.request_mode(ap.personality.land_mode)
 
 
-def _rtl(ap: Autopilot, cmd: Command) -> Result:
+def _rtl(ap: Vehicle, cmd: Command) -> Result:
     return ap.request_mode(ap.personality.rtl_mode)
 
 
-def _set_mode(ap: Autopilot, cmd: Command) -> Result:
+def _set_mode(ap: Vehicle, cmd: Command) -> Result:
     base, main, sub = cmd.params[0], cmd.params[1], cmd.params[2]
     if not all(math.isfinite(v) for v in (base, main, sub)):
         return Result.DENIED
@@ -104,13 +80,13 @@ def _set_mode(ap: Autopilot, cmd: Command) -> Result:
     return ap.request_mode(mode)
 
 
-def _flight_termination(ap: Autopilot, cmd: Command) -> Result:
+def _flight_termination(ap: Vehicle, cmd: Command) -> Result:
     if cmd.params[0] > 0.5:
         ap.terminate("Flight termination by external command")
     return Result.ACCEPTED
 
 
-def _latch(ap: Autopilot, cmd: Command) -> Result:
+def _latch(ap: Vehicle, cmd: Command) -> Result:
     mate, action = cmd.params[0], cmd.params[1]
     if not (math.isfinite(mate) and math.isfinite(action)) or action not in set(LatchAction):
         return Result.DENIED
@@ -125,7 +101,7 @@ def _latch(ap: Autopilot, cmd: Command) -> Result:
 
 
 # --- missions -----------------------------------------------------------------------------
-def _set_mission_current(ap: Autopilot, cmd: Command) -> Result:
+def _set_mission_current(ap: Vehicle, cmd: Command) -> Result:
     """MAV_CMD_DO_SET_MISSION_CURRENT: param1 the item (-1: keep it), param2 = 1 resets the
     mission (not finished any more)."""
     seq, reset = cmd.params[0], cmd.params[1]
@@ -138,25 +114,25 @@ def _set_mission_current(ap: Autopilot, cmd: Command) -> Result:
     return Result.ACCEPTED if ap.mission.set_current_checked(int(seq)) else Result.DENIED
 
 
-def _mission_start(ap: Autopilot, cmd: Command) -> Result:
+def _mission_start(ap: Vehicle, cmd: Command) -> Result:
     return ap.personality.mission_start(ap, cmd)
 
 
 # --- flying to a place ----------------------------------------------------------------------
-def _reposition(ap: Autopilot, cmd: Command) -> Result:
+def _reposition(ap: Vehicle, cmd: Command) -> Result:
     return ap.personality.reposition(ap, cmd)
 
 
-def _orbit(ap: Autopilot, cmd: Command) -> Result:
+def _orbit(ap: Vehicle, cmd: Command) -> Result:
     return ap.personality.orbit(ap, cmd)
 
 
-def _inject_failure(ap: Autopilot, cmd: Command) -> Result:
+def _inject_failure(ap: Vehicle, cmd: Command) -> Result:
     return ap.personality.inject_failure(ap, cmd)
 
 
 # --- message intervals and requests -------------------------------------------------------
-def _set_message_interval(ap: Autopilot, cmd: Command) -> Result:
+def _set_message_interval(ap: Vehicle, cmd: Command) -> Result:
     msg_id, interval_us = cmd.params[0], cmd.params[1]
     if not (math.isfinite(msg_id) and math.isfinite(interval_us)):
         return Result.DENIED
@@ -173,7 +149,7 @@ def _set_message_interval(ap: Autopilot, cmd: Command) -> Result:
     return Result.ACCEPTED
 
 
-def _get_message_interval(ap: Autopilot, cmd: Command) -> Result:
+def _get_message_interval(ap: Vehicle, cmd: Command) -> Result:
     msg_id = cmd.params[0]
     if not math.isfinite(msg_id):
         return Result.DENIED
@@ -185,7 +161,7 @@ def _get_message_interval(ap: Autopilot, cmd: Command) -> Result:
     return Result.ACCEPTED
 
 
-def _request_message(ap: Autopilot, cmd: Command) -> Result:
+def _request_message(ap: Vehicle, cmd: Command) -> Result:
     msg_id = cmd.params[0]
     if not math.isfinite(msg_id):
         return Result.DENIED
@@ -199,12 +175,12 @@ def _request_message(ap: Autopilot, cmd: Command) -> Result:
     return Result.UNSUPPORTED
 
 
-def _get_home_position(ap: Autopilot, cmd: Command) -> Result:
+def _get_home_position(ap: Vehicle, cmd: Command) -> Result:
     ap.requested.append((cmd.channel, telemetry.build(ap, mavlink.MAVLINK_MSG_ID_HOME_POSITION)))
     return Result.ACCEPTED
 
 
-def _request_capabilities(ap: Autopilot, cmd: Command) -> Result:
+def _request_capabilities(ap: Vehicle, cmd: Command) -> Result:
     ap.requested.append((cmd.channel, telemetry.autopilot_version(ap)))
     return Result.ACCEPTED
 

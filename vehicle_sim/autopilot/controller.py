@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from vehicle_sim.autopilot.attitude import AttitudeFlight
 from vehicle_sim.autopilot.navigation import Nav, NavEvent, NavState
-from vehicle_sim.autopilot.orbit import Orbit, orbit_step
+from vehicle_sim.autopilot.orbit_flight import Orbit, orbit_step
 from vehicle_sim.autopilot.setpoint import Setpoint
+from vehicle_sim.autopilot.state import Control, VehicleState
 
 #: Fraction of the velocity loop's saturation used to brake onto a position target.
 BRAKE_FRACTION = 0.6
@@ -32,34 +33,6 @@ TAKEOFF_TOLERANCE_M = 0.1
 RTL_TOLERANCE_M = 0.5
 
 Vec3 = tuple[float, float, float]
-
-
-@dataclass
-class VehicleState:
-    """The vehicle model's state of one vehicle, as Python floats (world NED frame)."""
-
-    pos_ned_m: list[float]
-    vel_ned_m_s: list[float]
-    att_rad: list[float]
-    rates_body_rad_s: list[float]
-    on_ground: bool
-
-
-@dataclass
-class Control:
-    """What the autopilot asks the vehicle model to do until the next step."""
-
-    vel_ne_m_s: list[float] = field(default_factory=lambda: [0.0, 0.0])
-    down_m: float = math.nan
-    vel_d_m_s: float = 0.0
-    yaw_rad: float = 0.0
-    motors_on: bool = False
-    #: An attitude reference (roll, pitch; rad) for the model's attitude loop (eq. 19-20),
-    #: with its thrust (N; NaN: the altitude loop's, over the tilt); None: from the velocity
-    #: loop. A SET_ATTITUDE_TARGET sets it (attitude.py); a vehicle model that takes
-    #: attitude references flies it beyond the velocity loop's tilt limit.
-    att_ref_rad: tuple[float, float] | None = None
-    thrust_ref_n: float = math.nan
 
 
 @dataclass(frozen=True)

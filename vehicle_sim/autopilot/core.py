@@ -23,21 +23,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from linkwire.latch import LatchAction
-from linkwire.modes import AutopilotKind
 from vehicle_sim.autopilot import commands, messages, readiness, telemetry
-from vehicle_sim.autopilot.commands import Command, Result
-from vehicle_sim.autopilot.controller import (
-    Control,
-    FlightLimits,
-    PositionController,
-    VehicleState,
-)
-from vehicle_sim.autopilot.failures import Failures, motors_stopped, restores_link
+from vehicle_sim.autopilot.command_types import Command, Result
+from vehicle_sim.autopilot.controller import FlightLimits, PositionController
+from vehicle_sim.autopilot.failures import motors_stopped, restores_link
 from vehicle_sim.autopilot.geofence import Fence
 from vehicle_sim.autopilot.mission import MissionProtocol
 from vehicle_sim.autopilot.mission_flight import MissionNavigator
@@ -45,8 +38,8 @@ from vehicle_sim.autopilot.mission_items import MissionType
 from vehicle_sim.autopilot.navigation import ENTRY, Nav, NavEvent, NavState
 from vehicle_sim.autopilot.params import ParamStore
 from vehicle_sim.autopilot.personality import Mode, Personality
-from vehicle_sim.autopilot.registry import personality_of
 from vehicle_sim.autopilot.setpoint import Setpoint
+from vehicle_sim.autopilot.state import Control, Failures, Readiness, VehicleState, WorldAccess
 from vehicle_sim.autopilot.streams import ChannelStreams
 from vehicle_sim.channels import ALL_CHANNELS
 from vehicle_sim.codec import OutMsg
@@ -73,29 +66,11 @@ BATTERY_DRAIN_PCT_S = 0.02  # while armed: 100 % lasts 83 minutes
 STATUSTEXT_CHUNK = 50
 
 
-class WorldAccess(Protocol):
-    """What an autopilot asks of the world that simulates it."""
-
-    def latch_command(self, row: int, mate_sysid: int,
-                      action: LatchAction) -> tuple[bool, str]: ...
-
-    def geodetic(self, row: int) -> tuple[float, float, float]: ...
-
-    def gnss_fix(self, row: int) -> tuple[float, float, float]: ...
-
-    def ned_of(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
-        ...
-
-    def model_param(self, field_name: str) -> float: ...
-
-    def set_model_param(self, field_name: str, value: float) -> None: ...
-
-
 @dataclass
 class AutopilotConfig:
     sysid: int
     row: int
-    personality: AutopilotKind | Personality  # a kind: its default personality (registry.py)
+    personality: Personality  # the world names it (registry.py's default of a kind)
     boot_pos_ned_m: tuple[float, float, float]
     home_geodetic: tuple[float, float, float]  # lat deg, lon deg, alt m AMSL (boot position)
     unix_epoch_at_start_s: float = 1.7e9
@@ -114,7 +89,7 @@ class Autopilot:
         self.cfg = config
         self.sysid = config.sysid
         self.row = config.row
-        self.personality = p = personality_of(config.personality)
+        self.personality = p = config.personality
         self.world = world
         self.outbox: list[tuple[int, OutMsg]] = []
         self.requested: list[tuple[int, OutMsg]] = []  # sent after the COMMAND_ACK
@@ -156,7 +131,7 @@ class Autopilot:
         self.last_setpoint_s = -math.inf
         self.battery_pct = 100.0
         self.failures = Failures()  # injected failures (failures.py) and their failsafe state
-        self.readiness = readiness.Readiness()  # the boot's progress (readiness.py)
+        self.readiness = Readiness()  # the boot's progress (readiness.py)
         self.latch_leader = self.sysid
         self._statustext_id = 0  # the id of the last chunked STATUSTEXT
         self.comm_errors = 0  # set by the I/O adapter: datagrams/frames dropped on receive

@@ -23,21 +23,22 @@ reads 0 % in SYS_STATUS and BATTERY_STATUS (PX4's low-battery failsafe follows).
 motor: a quadrotor without one of its four motors cannot balance eq. 9's torques, so the
 vehicle model gets no thrust and no torque at all (it falls as an uncontrolled quadrotor
 does) while the autopilot still believes itself armed and flying.
+
+The vehicle's failures and failsafe memory are `state.Failures`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.commands import Command, Result
+from vehicle_sim.autopilot.command_types import Command, Result
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
+    from vehicle_sim.autopilot.personality import Vehicle
 
 GPS = mavlink.FAILURE_UNIT_SENSOR_GPS
 BATTERY = mavlink.FAILURE_UNIT_SYSTEM_BATTERY
@@ -50,40 +51,7 @@ MOTOR_SLOTS = 8
 MOTORS = 4
 
 
-@dataclass
-class Failures:
-    """A vehicle's injected failures, and the failsafe state they drive (px4_failsafe.py)."""
-
-    gps_off_since_s: float | None = None
-    motor_stop_mask: int = 0  # bit i: motor i + 1 stopped (applied with CA_FAILURE_MODE)
-    battery_empty: bool = False
-    link_off: bool = False
-    latch_refused: bool = False  # MAV_CMD_LATCH answered DENIED (a scripted test's fault)
-    link_cut_pending: bool = False  # silenced from the next step (after the COMMAND_ACK)
-    link_dropped: int = 0  # messages not sent or not read while silenced
-    # PX4's failsafe memory
-    battery_warning: int = 0  # battery_status_s::WARNING_*: 0 none, 1 low, 2 critical, 3 emergency
-    battery_warning_at_arming: int = 0
-    armed_seen: bool = False  # armed at the last check (to see the moment of arming)
-    position_failsafe: bool = False
-    gcs_heartbeat_s: float | None = None  # the last HEARTBEAT of a ground station
-    gcs_lost: bool = False
-
-    @property
-    def gps_off(self) -> bool:
-        return self.gps_off_since_s is not None
-
-    def reported_pct(self, battery_pct: float) -> float:
-        """The state of charge the vehicle reports (an injected empty battery reads 0 %)."""
-        return 0.0 if self.battery_empty else battery_pct
-
-    def position_lost(self, t_s: float, noaid_s: float) -> bool:
-        """Whether the position estimate is invalid: dead reckoning since the GPS stopped has
-        outlasted EKF2_NOAID_TOUT."""
-        return self.gps_off_since_s is not None and t_s - self.gps_off_since_s >= noaid_s
-
-
-def px4_inject(ap: Autopilot, cmd: Command) -> Result:
+def px4_inject(ap: Vehicle, cmd: Command) -> Result:
     """MAV_CMD_INJECT_FAILURE on PX4 (the module docstring's rules)."""
     if int(ap.params.get("SYS_FAILURE_EN")) == 0:
         return Result.DENIED
@@ -97,7 +65,7 @@ def px4_inject(ap: Autopilot, cmd: Command) -> Result:
     return handler(ap, kind == OFF, instance)
 
 
-def _gps(ap: Autopilot, off: bool, instance: int) -> Result:
+def _gps(ap: Vehicle, off: bool, instance: int) -> Result:
     f = ap.failures
     if not off:
         f.gps_off_since_s = None
@@ -106,14 +74,14 @@ def _gps(ap: Autopilot, off: bool, instance: int) -> Result:
     return Result.ACCEPTED
 
 
-def _battery(ap: Autopilot, off: bool, instance: int) -> Result:
+def _battery(ap: Vehicle, off: bool, instance: int) -> Result:
     if instance != 0:
         return Result.UNSUPPORTED
     ap.failures.battery_empty = off
     return Result.ACCEPTED
 
 
-def _motor(ap: Autopilot, off: bool, instance: int) -> Result:
+def _motor(ap: Vehicle, off: bool, instance: int) -> Result:
     if not 0 <= instance <= MOTOR_SLOTS:
         return Result.UNSUPPORTED
     f = ap.failures
@@ -122,7 +90,7 @@ def _motor(ap: Autopilot, off: bool, instance: int) -> Result:
     return Result.ACCEPTED
 
 
-def _mavlink_signal(ap: Autopilot, off: bool, instance: int) -> Result:
+def _mavlink_signal(ap: Vehicle, off: bool, instance: int) -> Result:
     f = ap.failures
     if off:
         f.link_cut_pending = True
@@ -132,7 +100,7 @@ def _mavlink_signal(ap: Autopilot, off: bool, instance: int) -> Result:
 
 
 #: The failure units link-sim simulates, each with its handler (FAILURE_TYPE OK or OFF).
-UNITS: Mapping[int, Callable[[Autopilot, bool, int], Result]] = {
+UNITS: Mapping[int, Callable[[Vehicle, bool, int], Result]] = {
     GPS: _gps,
     BATTERY: _battery,
     MOTOR: _motor,
@@ -140,7 +108,7 @@ UNITS: Mapping[int, Callable[[Autopilot, bool, int], Result]] = {
 }
 
 
-def restores_link(ap: Autopilot, msg: Any) -> bool:
+def restores_link(ap: Vehicle, msg: Any) -> bool:
     """The one message a silenced vehicle still reads: INJECT_FAILURE MAVLink signal OK."""
     if msg.get_type() not in ("COMMAND_LONG", "COMMAND_INT"):
         return False
@@ -149,7 +117,7 @@ def restores_link(ap: Autopilot, msg: Any) -> bool:
                 and msg.target_system in (0, ap.sysid))
 
 
-def motors_stopped(ap: Autopilot) -> bool:
+def motors_stopped(ap: Vehicle) -> bool:
     """Whether a stopped motor leaves the vehicle without thrust (with PX4, only when
     CA_FAILURE_MODE >= 1; a personality without that parameter always applies it)."""
     f = ap.failures
@@ -159,6 +127,6 @@ def motors_stopped(ap: Autopilot) -> bool:
         ap.params.get("CA_FAILURE_MODE")) >= 1
 
 
-def battery_pct(ap: Autopilot) -> float:
+def battery_pct(ap: Vehicle) -> float:
     """The state of charge the vehicle reports (an injected empty battery reads 0 %)."""
     return ap.failures.reported_pct(ap.battery_pct)

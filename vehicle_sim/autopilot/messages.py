@@ -15,34 +15,34 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.commands import Command
+from vehicle_sim.autopilot.command_types import Command
 from vehicle_sim.autopilot.setpoint import RawSetpoint, Setpoint, SetpointError
 from vehicle_sim.channels import ALL_CHANNELS
 from vehicle_sim.codec import OutMsg
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
+    from vehicle_sim.autopilot.personality import Vehicle
 
 #: COMMAND_INT x/y: INT32_MAX = not set; a float NaN's bit pattern sent as an int: refused.
 INT32_MAX = 0x7FFFFFFF
 NAN_AS_INT = 0x7FF80000
 
 
-def _for_me(ap: Autopilot, target_system: int, target_component: int) -> bool:
+def _for_me(ap: Vehicle, target_system: int, target_component: int) -> bool:
     return target_system in (0, ap.sysid) and target_component in (
         0,
         mavlink.MAV_COMP_ID_AUTOPILOT1,
     )
 
 
-def _heartbeat(ap: Autopilot, msg: Any, channel: int) -> None:
+def _heartbeat(ap: Vehicle, msg: Any, channel: int) -> None:
     """A ground station's presence (PX4's data-link-loss failsafe watches it)."""
     if msg.type == mavlink.MAV_TYPE_GCS:
         ap.failures.gcs_heartbeat_s = ap.t_s
 
 
 # --- commands and modes -------------------------------------------------------------------
-def _command_long(ap: Autopilot, msg: Any, channel: int) -> None:
+def _command_long(ap: Vehicle, msg: Any, channel: int) -> None:
     if not _for_me(ap, msg.target_system, msg.target_component):
         return
     params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
@@ -52,7 +52,7 @@ def _command_long(ap: Autopilot, msg: Any, channel: int) -> None:
     )
 
 
-def _command_int(ap: Autopilot, msg: Any, channel: int) -> None:
+def _command_int(ap: Vehicle, msg: Any, channel: int) -> None:
     if not _for_me(ap, msg.target_system, msg.target_component):
         return
     if msg.x == msg.y == NAN_AS_INT:  # NaN sent as an integer: refused, as PX4 does
@@ -70,7 +70,7 @@ def _command_int(ap: Autopilot, msg: Any, channel: int) -> None:
     )
 
 
-def _set_mode(ap: Autopilot, msg: Any, channel: int) -> None:
+def _set_mode(ap: Vehicle, msg: Any, channel: int) -> None:
     if msg.target_system != ap.sysid:
         return
     if not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -81,7 +81,7 @@ def _set_mode(ap: Autopilot, msg: Any, channel: int) -> None:
 
 
 # --- setpoints ----------------------------------------------------------------------------
-def _follow(ap: Autopilot, msg: Any, parse: Callable[[], Setpoint]) -> None:
+def _follow(ap: Vehicle, msg: Any, parse: Callable[[], Setpoint]) -> None:
     """A setpoint for this vehicle, if its personality takes one now: read it (`parse`) and
     follow it, or count and answer the refusal. Either kind feeds the same offboard signal,
     and the last one of either kind is followed."""
@@ -99,7 +99,7 @@ def _follow(ap: Autopilot, msg: Any, parse: Callable[[], Setpoint]) -> None:
     ap.setpoint = sp
 
 
-def _set_position_target_local_ned(ap: Autopilot, msg: Any, channel: int) -> None:
+def _set_position_target_local_ned(ap: Vehicle, msg: Any, channel: int) -> None:
     def parse() -> Setpoint:
         s, b = ap.state, ap.boot
         local = (s.pos_ned_m[0] - b[0], s.pos_ned_m[1] - b[1], s.pos_ned_m[2] - b[2])
@@ -112,20 +112,20 @@ def _set_position_target_local_ned(ap: Autopilot, msg: Any, channel: int) -> Non
     _follow(ap, msg, parse)
 
 
-def _set_attitude_target(ap: Autopilot, msg: Any, channel: int) -> None:
+def _set_attitude_target(ap: Vehicle, msg: Any, channel: int) -> None:
     """An attitude (or body-rate) and thrust target, read by the personality (attitude.py)."""
     _follow(ap, msg, lambda: ap.personality.parse_attitude(ap, msg))
 
 
 # --- parameters ---------------------------------------------------------------------------
-def _param_request_list(ap: Autopilot, msg: Any, channel: int) -> None:
+def _param_request_list(ap: Vehicle, msg: Any, channel: int) -> None:
     if not _for_me(ap, msg.target_system, msg.target_component):
         return
     for i in range(len(ap.params)):
         ap.send(channel, ap.params.value_message(i))
 
 
-def _param_request_read(ap: Autopilot, msg: Any, channel: int) -> None:
+def _param_request_read(ap: Vehicle, msg: Any, channel: int) -> None:
     if not _for_me(ap, msg.target_system, msg.target_component):
         return
     index = msg.param_index
@@ -139,7 +139,7 @@ def _param_request_read(ap: Autopilot, msg: Any, channel: int) -> None:
     ap.send(channel, ap.params.value_message(index))
 
 
-def _param_set(ap: Autopilot, msg: Any, channel: int) -> None:
+def _param_set(ap: Vehicle, msg: Any, channel: int) -> None:
     if not _for_me(ap, msg.target_system, msg.target_component):
         return
     name = _param_name(msg.param_id)
@@ -164,20 +164,20 @@ def _param_name(raw: Any) -> str:
 
 
 # --- streams, time sync, ping -------------------------------------------------------------
-def _request_data_stream(ap: Autopilot, msg: Any, channel: int) -> None:
+def _request_data_stream(ap: Vehicle, msg: Any, channel: int) -> None:
     if msg.target_system not in (0, ap.sysid):
         return
     ap.personality.request_data_stream(ap, channel, int(msg.req_stream_id),
                                        float(msg.req_message_rate), bool(msg.start_stop))
 
 
-def _timesync(ap: Autopilot, msg: Any, channel: int) -> None:
+def _timesync(ap: Vehicle, msg: Any, channel: int) -> None:
     if msg.tc1 != 0:
         return
     ap.send(channel, OutMsg(mavlink.MAVLink_timesync_message, int(ap.t_s * 1e9), msg.ts1))
 
 
-def _ping(ap: Autopilot, msg: Any, channel: int) -> None:
+def _ping(ap: Vehicle, msg: Any, channel: int) -> None:
     if msg.target_system != 0:
         return
     ap.send(channel, OutMsg(mavlink.MAVLink_ping_message, msg.time_usec, msg.seq,
@@ -185,17 +185,17 @@ def _ping(ap: Autopilot, msg: Any, channel: int) -> None:
 
 
 # --- the mission protocol (mission.py) ----------------------------------------------------
-def _mission(ap: Autopilot, msg: Any, channel: int) -> None:
+def _mission(ap: Vehicle, msg: Any, channel: int) -> None:
     ap.mission.handle(msg, channel, ap.t_s)
 
 
-def _mission_item_int(ap: Autopilot, msg: Any, channel: int) -> None:
+def _mission_item_int(ap: Vehicle, msg: Any, channel: int) -> None:
     if msg.current == 2 and ap.personality.guided_item(ap, msg, channel):
         return  # ArduPilot's "fly here" (MAVProxy's `guided`), outside the protocol
     ap.mission.handle(msg, channel, ap.t_s)
 
 
-Handler = Callable[["Autopilot", Any, int], None]
+Handler = Callable[["Vehicle", Any, int], None]
 
 #: The handler of each message type (pymavlink's get_type()).
 HANDLERS: Mapping[str, Handler] = {

@@ -37,7 +37,7 @@ from vehicle_sim.autopilot.mission_items import Item, MissionType
 from vehicle_sim.autopilot.navigation import NavState
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
+    from vehicle_sim.autopilot.personality import Vehicle
 
 M = mavlink
 WAYPOINTS = frozenset({M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_TIME,
@@ -55,7 +55,7 @@ def valid_position(item: Item) -> bool:
 class MissionNavigator:
     """The mission mode's navigator of one vehicle."""
 
-    def __init__(self, ap: Autopilot) -> None:
+    def __init__(self, ap: Vehicle) -> None:
         self.ap = ap
         self.started = False  # the current item has begun
         self.climb_first = False  # a climb before an item with a position

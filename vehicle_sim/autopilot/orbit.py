@@ -8,48 +8,32 @@ keeps the orbit's (1 m and 1 m/s clockwise when it starts), a command while orbi
 only what it sets. The radius must be within 1 m and MC_ORBIT_RAD_MAX; the speed is limited to
 MPC_XY_VEL_MAX and to a centripetal acceleration of ACCELERATION_MAX (PX4's 2 m/s^2, less
 when the vehicle model cannot do that). The vehicle first flies straight to the nearest point
-of the circle at MPC_XY_CRUISE, then circles.
+of the circle at MPC_XY_CRUISE, then circles (the flight: orbit_flight.py).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.commands import Command, Result
+from vehicle_sim.autopilot.command_types import Command, Result
+from vehicle_sim.autopilot.orbit_flight import Orbit
 from vehicle_sim.autopilot.reposition import valid_lat_lon
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
-    from vehicle_sim.autopilot.personality import Mode
+    from vehicle_sim.autopilot.personality import Mode, Vehicle
 
 RADIUS_MIN_M = 1.0
 #: PX4's centripetal acceleration limit of an orbit (m/s^2).
 ACCELERATION_MAX = 2.0
 #: The share of the velocity loop's saturation an orbit may use to turn.
 TURN_SHARE = 0.8
-#: How close to the circle (m) the approach ends.
-ON_CIRCLE_M = 0.5
 YAW_MODES = range(mavlink.ORBIT_YAW_BEHAVIOUR_RC_CONTROLLED + 1)
 
 
-@dataclass
-class Orbit:
-    """The circle flown (world NED) and how."""
-
-    centre_ne: tuple[float, float]
-    down_m: float
-    radius_m: float
-    velocity_m_s: float  # > 0 clockwise
-    yaw_behaviour: int
-    initial_yaw_rad: float
-    approaching: bool = True
-
-
-def px4_orbit(ap: Autopilot, cmd: Command, orbit_mode: Mode) -> Result:
+def px4_orbit(ap: Vehicle, cmd: Command, orbit_mode: Mode) -> Result:
     """DO_ORBIT: check the radius, switch to Orbit, set the circle."""
     r, v, yaw_b, _, lat, lon, alt = cmd.params
     c, s = ap.controller, ap.state
@@ -84,47 +68,9 @@ def px4_orbit(ap: Autopilot, cmd: Command, orbit_mode: Mode) -> Result:
     return Result.ACCEPTED
 
 
-def default_orbit(ap: Autopilot) -> Orbit:
+def default_orbit(ap: Vehicle) -> Orbit:
     """The orbit PX4's task starts with (Orbit entered by a mode change): 1 m, 1 m/s
     clockwise about where the vehicle is, MC_ORBIT_YAW_MOD."""
     s = ap.state
     return Orbit((s.pos_ned_m[0], s.pos_ned_m[1]), s.pos_ned_m[2], RADIUS_MIN_M, 1.0,
                  int(ap.params.get("MC_ORBIT_YAW_MOD")), s.att_rad[2])
-
-
-def orbit_step(o: Orbit, pos: list[float], cruise_m_s: float, gain: float,
-               yaw_now_rad: float) -> tuple[tuple[float, float] | None, tuple[float, float], float]:
-    """One step of an orbit: (the point to fly to while approaching, else None), the velocity
-    on the circle (north, east), the yaw setpoint."""
-    en, ee = pos[0] - o.centre_ne[0], pos[1] - o.centre_ne[1]
-    d = math.hypot(en, ee)
-    if d < 1e-3:  # at the centre: leave northwards
-        en, ee, d = 1e-3, 0.0, 1e-3
-    un, ue = en / d, ee / d
-    if o.approaching and abs(d - o.radius_m) < ON_CIRCLE_M:
-        o.approaching = False
-    tn, te = -ue, un  # clockwise tangent
-    if o.approaching:
-        target = (o.centre_ne[0] + o.radius_m * un, o.centre_ne[1] + o.radius_m * ue)
-        yaw = math.atan2(target[1] - pos[1], target[0] - pos[0])
-        return target, (0.0, 0.0), _yaw(o, (un, ue), (tn, te), yaw, yaw_now_rad)
-    radial = max(-cruise_m_s, min(gain * (o.radius_m - d), cruise_m_s))
-    v = o.velocity_m_s
-    vel = (v * tn + radial * un, v * te + radial * ue)
-    return None, vel, _yaw(o, (un, ue), (tn, te), None, yaw_now_rad)
-
-
-def _yaw(o: Orbit, radial: tuple[float, float], tangent: tuple[float, float],
-         approach: float | None, yaw_now: float) -> float:
-    (un, ue), (tn, te) = radial, tangent
-    b = o.yaw_behaviour
-    if b == mavlink.ORBIT_YAW_BEHAVIOUR_HOLD_INITIAL_HEADING:
-        return o.initial_yaw_rad
-    if b in (mavlink.ORBIT_YAW_BEHAVIOUR_UNCONTROLLED, mavlink.ORBIT_YAW_BEHAVIOUR_RC_CONTROLLED):
-        return yaw_now
-    if approach is not None:
-        return approach  # PX4 faces the circle while approaching it
-    if b == mavlink.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TANGENT_TO_CIRCLE:
-        sign = 1.0 if o.velocity_m_s >= 0 else -1.0
-        return math.atan2(sign * te, sign * tn)
-    return math.atan2(-ue, -un)  # front to the centre (PX4's default)

@@ -38,7 +38,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from linkwire.modes import AutopilotKind, PX4Mode, px4_main_sub
 from vehicle_sim.autopilot import px4_failsafe
 from vehicle_sim.autopilot.attitude import px4_attitude
-from vehicle_sim.autopilot.commands import Command, Result
+from vehicle_sim.autopilot.command_types import Command, Result
 from vehicle_sim.autopilot.controller import FlightLimits
 from vehicle_sim.autopilot.failures import px4_inject
 from vehicle_sim.autopilot.mission import MissionRules
@@ -77,7 +77,7 @@ from vehicle_sim.autopilot.setpoint import (
 from vehicle_sim.autopilot.takeoff import px4_takeoff_down_m
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
+    from vehicle_sim.autopilot.personality import Vehicle
 
 #: Setpoints must beat this gap (s) to count as a stream: PX4's "> 2 Hz".
 OFFBOARD_MIN_RATE_GAP_S = 0.5
@@ -160,7 +160,7 @@ FENCE_FALLBACK: Mapping[GeofenceAction, tuple[PX4Mode, str]] = {
 }
 
 
-def offboard_signal_ok(ap: Autopilot) -> bool:
+def offboard_signal_ok(ap: Vehicle) -> bool:
     """PX4's offboard signal check (OffboardChecks): a setpoint within COM_OF_LOSS_T (and,
     here, within the 0.5 s that a > 2 Hz stream needs), and for position or velocity
     setpoints a valid position estimate (an attitude setpoint needs none)."""
@@ -260,7 +260,7 @@ class PX4(Personality):
     def mode_from_custom(self, custom_mode: int) -> Mode | None:
         return self.mode_from_command(*px4_main_sub(custom_mode))
 
-    def request_mode(self, ap: Autopilot, mode: Mode) -> Result:
+    def request_mode(self, ap: Vehicle, mode: Mode) -> Result:
         if mode == ap.mode and mode is not PX4Mode.TAKEOFF:  # Takeoff again: climb again
             return Result.ACCEPTED
         refusal = self._mode_refusal(ap, mode)
@@ -274,7 +274,7 @@ class PX4(Personality):
             ap.controller.orbit = default_orbit(ap)
         return Result.ACCEPTED
 
-    def _mode_refusal(self, ap: Autopilot, mode: Mode) -> str | None:
+    def _mode_refusal(self, ap: Vehicle, mode: Mode) -> str | None:
         if mode in MANUAL_MODES and int(ap.params.get("COM_RC_IN_MODE")) == RC_NOT_NEEDED:
             return "Switching to this mode is not possible: no manual control"
         if mode is PX4Mode.OFFBOARD and not offboard_signal_ok(ap):
@@ -283,7 +283,7 @@ class PX4(Personality):
             return "Switching to Mission is currently not possible"
         return px4_failsafe.mode_refusal(ap, mode)
 
-    def arm_refusal(self, ap: Autopilot) -> str | None:
+    def arm_refusal(self, ap: Vehicle) -> str | None:
         failure = px4_failsafe.arm_refusal(ap)
         if failure is not None:
             return failure
@@ -295,22 +295,22 @@ class PX4(Personality):
             return px4_failsafe.health_refusal("Mode not suitable for arming")
         return None
 
-    def takeoff(self, ap: Autopilot, cmd: Command) -> Result:
+    def takeoff(self, ap: Vehicle, cmd: Command) -> Result:
         ap.controller.takeoff_down_m = px4_takeoff_down_m(ap, cmd.params[6])
         ap.set_mode(PX4Mode.TAKEOFF)
         return Result.ACCEPTED
 
     # --- missions and the geofence -----------------------------------------------------------
-    def mission_acceptance(self, ap: Autopilot) -> tuple[float, float]:
+    def mission_acceptance(self, ap: Vehicle) -> tuple[float, float]:
         return ap.params.get("NAV_ACC_RAD"), ap.params.get("NAV_MC_ALT_RAD")
 
-    def mission_climb_down(self, ap: Autopilot, item_down_m: float) -> float:
+    def mission_climb_down(self, ap: Vehicle, item_down_m: float) -> float:
         return min(item_down_m, ap.home_ned_m[2] - ap.params.get("MIS_TAKEOFF_ALT"))
 
-    def mission_finished_text(self, ap: Autopilot) -> str | None:
+    def mission_finished_text(self, ap: Vehicle) -> str | None:
         return "Mission finished, landed" if ap.landed else "Mission finished, loitering"
 
-    def mission_start(self, ap: Autopilot, cmd: Command) -> Result:
+    def mission_start(self, ap: Vehicle, cmd: Command) -> Result:
         """MAV_CMD_MISSION_START: param1 the first item; switch to Mission and arm."""
         items = ap.mission.lists[MissionType.MISSION]
         if not items:
@@ -325,7 +325,7 @@ class PX4(Personality):
             return Result.TEMPORARILY_REJECTED
         return Result.ACCEPTED
 
-    def fence_check(self, ap: Autopilot) -> None:
+    def fence_check(self, ap: Vehicle) -> None:
         """A breach (entering it, in flight) triggers GF_ACTION once; back inside re-arms it."""
         if ap.fence.empty or ap.landed:
             return
@@ -352,10 +352,10 @@ class PX4(Personality):
                       f"Failsafe: geofence breached, {name} activated")
         ap.set_mode(mode)
 
-    def reposition(self, ap: Autopilot, cmd: Command) -> Result:
+    def reposition(self, ap: Vehicle, cmd: Command) -> Result:
         return px4_reposition(ap, cmd, PX4Mode.HOLD)
 
-    def orbit(self, ap: Autopilot, cmd: Command) -> Result:
+    def orbit(self, ap: Vehicle, cmd: Command) -> Result:
         return px4_orbit(ap, cmd, PX4Mode.ORBIT)
 
     # --- setpoints -------------------------------------------------------------------------
@@ -408,14 +408,14 @@ class PX4(Personality):
         yaw_fields(sp, mask, raw.yaw, raw.yaw_rate)
         return sp
 
-    def parse_attitude(self, ap: Autopilot, msg: Any) -> Setpoint:
+    def parse_attitude(self, ap: Vehicle, msg: Any) -> Setpoint:
         return px4_attitude(msg, ap.t_s)
 
     # --- failsafes -------------------------------------------------------------------------
-    def inject_failure(self, ap: Autopilot, cmd: Command) -> Result:
+    def inject_failure(self, ap: Vehicle, cmd: Command) -> Result:
         return px4_inject(ap, cmd)
 
-    def failsafes(self, ap: Autopilot, t_s: float) -> None:
+    def failsafes(self, ap: Vehicle, t_s: float) -> None:
         """Position, battery and GCS link (px4_failsafe.py), then offboard loss: no setpoint
         for COM_OF_LOSS_T in Offboard."""
         px4_failsafe.check(ap)
@@ -436,7 +436,7 @@ class PX4(Personality):
                       f"Failsafe: offboard signal lost, {name} activated")
         ap.set_mode(mode)
 
-    def auto_disarm(self, ap: Autopilot, on_ground_s: float) -> str | None:
+    def auto_disarm(self, ap: Vehicle, on_ground_s: float) -> str | None:
         if ap.took_off_since_arming:
             limit = ap.params.get("COM_DISARM_LAND")
             text = "Disarmed by landing"

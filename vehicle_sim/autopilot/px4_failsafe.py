@@ -32,8 +32,7 @@ from vehicle_sim.autopilot.navigation import LANDING_STATES, Nav
 from vehicle_sim.autopilot.params import INT32, REAL32, ParamSpec
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
-    from vehicle_sim.autopilot.personality import Mode
+    from vehicle_sim.autopilot.personality import Mode, Vehicle
 
 NONE, LOW, CRITICAL, EMERGENCY = 0, 1, 2, 3
 #: The highest value BAT_LOW_THR (and so any threshold) may take, in percent.
@@ -71,15 +70,15 @@ def param_specs() -> list[ParamSpec]:
     ]
 
 
-def noaid_s(ap: Autopilot) -> float:
+def noaid_s(ap: Vehicle) -> float:
     return ap.params.get("EKF2_NOAID_TOUT") * 1e-6
 
 
-def position_lost(ap: Autopilot) -> bool:
+def position_lost(ap: Vehicle) -> bool:
     return ap.failures.position_lost(ap.t_s, noaid_s(ap))
 
 
-def battery_level(ap: Autopilot) -> int:
+def battery_level(ap: Vehicle) -> int:
     p = ap.params.get
     soc = battery_pct(ap) / 100.0
     if soc < p("BAT_EMERGEN_THR"):
@@ -94,7 +93,7 @@ def health_refusal(check: str) -> str:
     return f"{check}\n{HEALTH_FAILURES}"
 
 
-def arm_refusal(ap: Autopilot) -> str | None:
+def arm_refusal(ap: Vehicle) -> str | None:
     """The STATUSTEXTs of an arming these failures refuse: an emergency or critical battery
     (as PX4's battery check prints it), a GPS that is off."""
     level = max(battery_level(ap), ap.failures.battery_warning if ap.armed else NONE)
@@ -107,7 +106,7 @@ def arm_refusal(ap: Autopilot) -> str | None:
     return None
 
 
-def mode_refusal(ap: Autopilot, mode: Mode) -> str | None:
+def mode_refusal(ap: Vehicle, mode: Mode) -> str | None:
     """A mode that needs a position while there is none (Commander::printRejectMode)."""
     name = NEEDS_POSITION.get(mode)
     if name is not None and position_lost(ap):
@@ -115,7 +114,7 @@ def mode_refusal(ap: Autopilot, mode: Mode) -> str | None:
     return None
 
 
-def check(ap: Autopilot) -> None:
+def check(ap: Vehicle) -> None:
     """Every step: position, battery, GCS link."""
     f = ap.failures
     if ap.armed and not f.armed_seen:
@@ -126,7 +125,7 @@ def check(ap: Autopilot) -> None:
     _gcs_link(ap)
 
 
-def _position(ap: Autopilot) -> None:
+def _position(ap: Vehicle) -> None:
     f = ap.failures
     if f.gps_off_since_s is None or not position_lost(ap):
         f.position_failsafe = False
@@ -141,7 +140,7 @@ def _position(ap: Autopilot) -> None:
     ap.set_mode(PX4Mode.LAND)
 
 
-def _battery(ap: Autopilot) -> None:
+def _battery(ap: Vehicle) -> None:
     f = ap.failures
     if f.battery_warning == NONE and battery_pct(ap) >= BAT_THR_MAX_PCT:
         return  # above every threshold BAT_*_THR can have: nothing to check
@@ -166,7 +165,7 @@ def _battery(ap: Autopilot) -> None:
     _switch(ap, cause, PX4Mode.RTL if ret else PX4Mode.LAND)
 
 
-def _switch(ap: Autopilot, cause: str, mode: PX4Mode) -> None:
+def _switch(ap: Vehicle, cause: str, mode: PX4Mode) -> None:
     """A failsafe action that switches the mode (not when already on the way down)."""
     if ap.nav is Nav.LAND or ap.nav_state in LANDING_STATES:
         return
@@ -179,7 +178,7 @@ def _switch(ap: Autopilot, cause: str, mode: PX4Mode) -> None:
     ap.set_mode(mode)
 
 
-def _gcs_link(ap: Autopilot) -> None:
+def _gcs_link(ap: Vehicle) -> None:
     f = ap.failures
     if f.gcs_heartbeat_s is None:
         return
@@ -205,7 +204,7 @@ def _gcs_link(ap: Autopilot) -> None:
         _switch(ap, cause, {1: PX4Mode.HOLD, 2: PX4Mode.RTL, 3: PX4Mode.LAND}[action])
 
 
-def _dll_exempt(ap: Autopilot) -> bool:
+def _dll_exempt(ap: Vehicle) -> bool:
     mask = int(ap.params.get("COM_DLL_EXCEPT"))
     nav = ap.nav
     return bool(

@@ -19,14 +19,13 @@ from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.commands import Command, Result
+from vehicle_sim.autopilot.command_types import Command, Result
 from vehicle_sim.autopilot.mission_items import GLOBAL_FRAMES, RELATIVE_FRAMES
 from vehicle_sim.autopilot.setpoint import Setpoint
 from vehicle_sim.codec import OutMsg
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
-    from vehicle_sim.autopilot.personality import Mode
+    from vehicle_sim.autopilot.personality import Mode, Vehicle
 
 CHANGE_MODE = mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
 
@@ -35,7 +34,7 @@ def valid_lat_lon(lat: float, lon: float) -> bool:
     return math.isfinite(lat) and math.isfinite(lon) and abs(lat) <= 90 and abs(lon) <= 180
 
 
-def px4_reposition(ap: Autopilot, cmd: Command, hold: Mode) -> Result:
+def px4_reposition(ap: Vehicle, cmd: Command, hold: Mode) -> Result:
     """PX4's DO_REPOSITION: switch to Hold (`hold`) and fly to the target."""
     speed, flags, _, yaw, lat, lon, alt = cmd.params
     if not math.isfinite(flags) or int(flags) != CHANGE_MODE:
@@ -66,7 +65,7 @@ def px4_reposition(ap: Autopilot, cmd: Command, hold: Mode) -> Result:
     return Result.ACCEPTED
 
 
-def guided_goto(ap: Autopilot, guided: Mode, where: tuple[float, float, float], frame: int,
+def guided_goto(ap: Vehicle, guided: Mode, where: tuple[float, float, float], frame: int,
                 *, change_mode: bool) -> bool:
     """ArduCopter's fly-here: GUIDED (switched to when `change_mode`), a position target
     (latitude, longitude, altitude in `frame`)."""
@@ -85,7 +84,7 @@ def guided_goto(ap: Autopilot, guided: Mode, where: tuple[float, float, float], 
     return True
 
 
-def guided_reposition(ap: Autopilot, cmd: Command, guided: Mode) -> Result:
+def guided_reposition(ap: Vehicle, cmd: Command, guided: Mode) -> Result:
     """ArduCopter's DO_REPOSITION (COMMAND_INT, or COMMAND_LONG as relative altitude)."""
     flags = cmd.params[1]
     change = math.isfinite(flags) and int(flags) & CHANGE_MODE == CHANGE_MODE
@@ -96,7 +95,7 @@ def guided_reposition(ap: Autopilot, cmd: Command, guided: Mode) -> Result:
     return Result.ACCEPTED if ok else Result.DENIED
 
 
-def guided_item(ap: Autopilot, msg: Any, channel: int, guided: Mode) -> bool:
+def guided_item(ap: Vehicle, msg: Any, channel: int, guided: Mode) -> bool:
     """MISSION_ITEM_INT current = 2 (fly here, GUIDED only): answered with a MISSION_ACK."""
     if msg.current != 2 or msg.target_system != ap.sysid:
         return False

@@ -11,12 +11,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-if TYPE_CHECKING:
-    from vehicle_sim.autopilot.attitude import AttitudeTarget
 
 IGNORE_PX = mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE
 IGNORE_PY = mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
@@ -50,6 +47,16 @@ class RawSetpoint(NamedTuple):
     acc: Vec3
     yaw: float
     yaw_rate: float
+
+
+@dataclass(frozen=True)
+class AttitudeTarget:
+    """A decoded SET_ATTITUDE_TARGET: what the vehicle is asked to fly."""
+
+    euler_rad: Vec3 | None  # roll, pitch, yaw (ZYX); None: the body rates are followed
+    rates_rad_s: Vec3 = (0.0, 0.0, 0.0)  # body rates p, q, r (without an attitude)
+    thrust: float | None = None  # collective thrust, 0..1 of the maximum; None: climb_m_s
+    climb_m_s: float = 0.0  # up positive (ArduCopter's thrust read as a climb rate)
 
 
 @dataclass

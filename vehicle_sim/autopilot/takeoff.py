@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
+    from vehicle_sim.autopilot.personality import Vehicle
 
 
-def px4_takeoff_down_m(ap: Autopilot, alt_amsl_m: float) -> float:
+def px4_takeoff_down_m(ap: Vehicle, alt_amsl_m: float) -> float:
     """The world NED down the takeoff climbs to, for a param7 (NaN: the default), with PX4's
     STATUSTEXTs."""
     alt_now = ap.world.geodetic(ap.row)[2]

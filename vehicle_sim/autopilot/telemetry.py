@@ -25,7 +25,7 @@ from vehicle_sim.autopilot.navigation import (
 from vehicle_sim.codec import OutMsg
 
 if TYPE_CHECKING:
-    from vehicle_sim.autopilot.core import Autopilot
+    from vehicle_sim.autopilot.personality import Vehicle
 
 M = mavlink
 SENSORS = (
@@ -52,7 +52,7 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_C
                 | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
 
 
-def stream(ap: Autopilot, t_s: float) -> None:
+def stream(ap: Vehicle, t_s: float) -> None:
     """Queue every message due at t_s on each channel."""
     cache: dict[int, OutMsg] = {}
     for channel, streams in enumerate(ap.streams):
@@ -65,13 +65,13 @@ def stream(ap: Autopilot, t_s: float) -> None:
             ap.send(channel, m)
 
 
-def build(ap: Autopilot, mid: int) -> OutMsg:
+def build(ap: Vehicle, mid: int) -> OutMsg:
     """One telemetry message (a STREAMABLE id) from the current state."""
     return BUILDERS[mid](ap)
 
 
 # --- status -------------------------------------------------------------------------------
-def base_mode(ap: Autopilot) -> int:
+def base_mode(ap: Vehicle) -> int:
     flags = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
     if ap.nav in MANUAL_GUIDED_NAVS:
         flags |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
@@ -84,7 +84,7 @@ def base_mode(ap: Autopilot) -> int:
     return int(flags)
 
 
-def landed_state(ap: Autopilot) -> int:
+def landed_state(ap: Vehicle) -> int:
     state = ap.nav_state
     if ap.landed:
         if ap.armed and state in TAKEOFF_STATES:
@@ -97,7 +97,7 @@ def landed_state(ap: Autopilot) -> int:
     return int(M.MAV_LANDED_STATE_IN_AIR)
 
 
-def _heartbeat(ap: Autopilot) -> OutMsg:
+def _heartbeat(ap: Vehicle) -> OutMsg:
     if ap.terminated:
         status = M.MAV_STATE_FLIGHT_TERMINATION
     else:
@@ -107,7 +107,7 @@ def _heartbeat(ap: Autopilot) -> OutMsg:
                   ap.personality.custom_mode(ap.mode), status, 3)
 
 
-def _sys_status(ap: Autopilot) -> OutMsg:
+def _sys_status(ap: Vehicle) -> OutMsg:
     health = SENSORS | (PREARM if ap.prearm_failure() is None else 0)
     if not readiness.gps_fixed(ap):
         health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
@@ -117,30 +117,30 @@ def _sys_status(ap: Autopilot) -> OutMsg:
                   min(ap.comm_errors, UINT16_MAX), 0, 0, 0, 0, 0, 0, 0)
 
 
-def _extended_sys_state(ap: Autopilot) -> OutMsg:
+def _extended_sys_state(ap: Vehicle) -> OutMsg:
     return OutMsg(M.MAVLink_extended_sys_state_message, M.MAV_VTOL_STATE_UNDEFINED,
                   landed_state(ap))
 
 
-def _system_time(ap: Autopilot) -> OutMsg:
+def _system_time(ap: Vehicle) -> OutMsg:
     unix_us = int((ap.cfg.unix_epoch_at_start_s + ap.cfg.boot_at_s + ap.t_s) * 1e6)
     return OutMsg(M.MAVLink_system_time_message, unix_us, _time_boot_ms(ap))
 
 
-def _latch_report(ap: Autopilot) -> OutMsg:
+def _latch_report(ap: Vehicle) -> OutMsg:
     return OutMsg(M.MAVLink_named_value_int_message, _time_boot_ms(ap),
                   LATCH_REPORT_NAME.encode("ascii"), ap.latch_leader)
 
 
-def _battery_pct(ap: Autopilot) -> float:
+def _battery_pct(ap: Vehicle) -> float:
     return ap.failures.reported_pct(ap.battery_pct)
 
 
-def _battery_voltage_v(ap: Autopilot) -> float:
+def _battery_voltage_v(ap: Vehicle) -> float:
     return BATTERY_CELLS * (3.5 + (BATTERY_FULL_CELL_V - 3.5) * _battery_pct(ap) / 100.0)
 
 
-def _battery_status(ap: Autopilot) -> OutMsg:
+def _battery_status(ap: Vehicle) -> OutMsg:
     cell_mv = round(_battery_voltage_v(ap) / BATTERY_CELLS * 1000)
     cells = [cell_mv] * BATTERY_CELLS + [UINT16_MAX] * (10 - BATTERY_CELLS)
     # PX4's battery warning (none, low, critical, emergency) is MAV_BATTERY_CHARGE_STATE - 1
@@ -150,7 +150,7 @@ def _battery_status(ap: Autopilot) -> OutMsg:
                   round(_battery_pct(ap)), 0, charge_state, [0, 0, 0, 0], 0, 0)
 
 
-def autopilot_version(ap: Autopilot) -> OutMsg:
+def autopilot_version(ap: Vehicle) -> OutMsg:
     p = ap.personality
     uid = 0x4C494E4B00000000 | ap.sysid  # "LINK" + sysid
     return OutMsg(M.MAVLink_autopilot_version_message, CAPABILITIES | p.param_capability,
@@ -158,7 +158,7 @@ def autopilot_version(ap: Autopilot) -> OutMsg:
 
 
 # --- position and attitude ----------------------------------------------------------------
-def _global_position_int(ap: Autopilot) -> OutMsg:
+def _global_position_int(ap: Vehicle) -> OutMsg:
     lat, lon, alt = ap.world.geodetic(ap.row)
     s = ap.state
     v = s.vel_ned_m_s
@@ -167,14 +167,14 @@ def _global_position_int(ap: Autopilot) -> OutMsg:
                   _cm(v[0]), _cm(v[1]), _cm(v[2]), _cdeg_heading(s.att_rad[2]))
 
 
-def _local_position_ned(ap: Autopilot) -> OutMsg:
+def _local_position_ned(ap: Vehicle) -> OutMsg:
     s = ap.state
     p, v, b = s.pos_ned_m, s.vel_ned_m_s, ap.boot
     return OutMsg(M.MAVLink_local_position_ned_message, _time_boot_ms(ap),
                   p[0] - b[0], p[1] - b[1], p[2] - b[2], v[0], v[1], v[2])
 
 
-def _gps_raw_int(ap: Autopilot) -> OutMsg:
+def _gps_raw_int(ap: Vehicle) -> OutMsg:
     if not readiness.gps_fixed(ap):  # failed (no receiver data) or no fix yet after boot
         fix = M.GPS_FIX_TYPE_NO_GPS if ap.failures.gps_off else M.GPS_FIX_TYPE_NO_FIX
         return OutMsg(M.MAVLink_gps_raw_int_message, int(ap.t_s * 1e6), fix, 0, 0, 0,
@@ -189,7 +189,7 @@ def _gps_raw_int(ap: Autopilot) -> OutMsg:
                   0, 0)
 
 
-def _home_position(ap: Autopilot) -> OutMsg:
+def _home_position(ap: Vehicle) -> OutMsg:
     lat, lon, alt = ap.home_geodetic
     h, b = ap.home_ned_m, ap.boot
     return OutMsg(M.MAVLink_home_position_message, _deg_e7(lat), _deg_e7(lon),
@@ -197,20 +197,20 @@ def _home_position(ap: Autopilot) -> OutMsg:
                   0.0, 0.0, 0.0, int(ap.t_s * 1e6))
 
 
-def _attitude(ap: Autopilot) -> OutMsg:
+def _attitude(ap: Vehicle) -> OutMsg:
     a, r = ap.state.att_rad, ap.state.rates_body_rad_s
     return OutMsg(M.MAVLink_attitude_message, _time_boot_ms(ap), a[0], a[1],
                   math.remainder(a[2], 2.0 * math.pi), r[0], r[1], r[2])
 
 
-def _attitude_quaternion(ap: Autopilot) -> OutMsg:
+def _attitude_quaternion(ap: Vehicle) -> OutMsg:
     q = _quaternion(ap.state.att_rad)
     r = ap.state.rates_body_rad_s
     return OutMsg(M.MAVLink_attitude_quaternion_message, _time_boot_ms(ap), *q,
                   r[0], r[1], r[2], [0.0, 0.0, 0.0, 0.0])
 
 
-def _vfr_hud(ap: Autopilot) -> OutMsg:
+def _vfr_hud(ap: Vehicle) -> OutMsg:
     v = ap.state.vel_ned_m_s
     speed = math.hypot(v[0], v[1])
     heading = round(math.degrees(ap.state.att_rad[2])) % 360
@@ -219,12 +219,12 @@ def _vfr_hud(ap: Autopilot) -> OutMsg:
                   ap.world.geodetic(ap.row)[2], -v[2])
 
 
-def _mission_current(ap: Autopilot) -> OutMsg:
+def _mission_current(ap: Vehicle) -> OutMsg:
     return ap.mission.current_message()
 
 
 #: The builder of each STREAMABLE message id.
-BUILDERS: Mapping[int, Callable[[Autopilot], OutMsg]] = {
+BUILDERS: Mapping[int, Callable[[Vehicle], OutMsg]] = {
     M.MAVLINK_MSG_ID_HEARTBEAT: _heartbeat,
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: _global_position_int,
     M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position_ned,
@@ -243,7 +243,7 @@ BUILDERS: Mapping[int, Callable[[Autopilot], OutMsg]] = {
 
 
 # --- units --------------------------------------------------------------------------------
-def _time_boot_ms(ap: Autopilot) -> int:
+def _time_boot_ms(ap: Vehicle) -> int:
     return int(ap.t_s * 1000.0) & 0xFFFFFFFF
 
 

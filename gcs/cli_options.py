@@ -12,6 +12,7 @@ from pathlib import Path
 
 from gcs.cli_base import PROG, UserError
 from gcs.guidance import GuidanceParams
+from gcs.guidance.params import RANGES
 from gcs.mqtt.config import DEFAULT_RATE_HZ, ENV_PASSWORD, ENV_USERNAME
 from gcs.sim.positions import MAX_FILE_VEHICLES, MAX_SQUARE_COUNT
 from gcs.station.runner import FailsafePolicy
@@ -32,13 +33,14 @@ ALTITUDE_M = RangedFloat(1.0, 500.0, "m")
 TIMEOUT_S = RangedFloat(0.1, 86_400.0, "s")
 MQTT_RATE_HZ = RangedFloat(0.1, 50.0, "Hz")  # gcs.mqtt.config caps it at 50
 PERCENT = RangedFloat(0.0, 100.0, "%")
-K_GAIN = RangedFloat(0.0, 100.0, lo_open=True, name="K")
-DELTA_M = RangedFloat(0.001, 10.0, "m", name="delta")
-MAX_SPEED_M_S = RangedFloat(0.1, 50.0, "m/s")
-APPROACH_FLOOR_M_S = RangedFloat(0.01, 5.0, "m/s")
-POSITION_SIGMA_M = RangedFloat(0.001, 100.0, "m")
-PROXIMITY_SIGMAS = RangedFloat(0.1, 10.0)
-SWEEP_M_S = RangedFloat(0.05, 5.0, "m/s")
+#: The guidance options take GuidanceParams' own ranges (gcs/guidance/params.py).
+K_GAIN = RangedFloat.of(RANGES["K"], name="K")
+DELTA_M = RangedFloat.of(RANGES["delta"], name="delta")
+MAX_SPEED_M_S = RangedFloat.of(RANGES["speed_limit_m_s"])
+APPROACH_FLOOR_M_S = RangedFloat.of(RANGES["approach_floor_m_s"])
+POSITION_SIGMA_M = RangedFloat.of(RANGES["position_sigma_m"])
+PROXIMITY_SIGMAS = RangedFloat.of(RANGES["proximity_sigmas"])
+SWEEP_M_S = RangedFloat.of(RANGES["sweep_m_s"])
 
 
 def _add_guidance_options(
@@ -50,7 +52,7 @@ def _add_guidance_options(
     for flag, name, what in (("--wa", "Wa", "attraction weight W_a"),
                              ("--wr", "Wr", "repulsion weight W_r"),
                              ("--wf", "Wf", "flock-centring weight W_f")):
-        weight = RangedFloat(0.0, 1e6, name=name)
+        weight = RangedFloat.of(RANGES[name], name=name)
         g.add_argument(flag, type=weight, default=getattr(d, name),
                        help=range_help(what, weight, getattr(d, name)))
     g.add_argument("--k-gain", type=K_GAIN, default=d.K,

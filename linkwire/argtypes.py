@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import dataclass
-from typing import NoReturn
+from typing import NoReturn, Protocol
 
 EXIT_USAGE = 2
 
@@ -50,6 +50,22 @@ class RangedInt:
         raise argparse.ArgumentTypeError(f"must be {rule}, got {value} (allowed: {self})")
 
 
+class Span(Protocol):
+    """A range of numbers as a table of valid values writes it (gcs.guidance.params.RANGES)."""
+
+    @property
+    def lo(self) -> float: ...
+
+    @property
+    def hi(self) -> float: ...
+
+    @property
+    def unit(self) -> str: ...
+
+    @property
+    def lo_open(self) -> bool: ...
+
+
 @dataclass(frozen=True)
 class RangedFloat:
     """argparse type: a finite number from lo (excluded if lo_open) to hi, or +inf for one of
@@ -62,6 +78,11 @@ class RangedFloat:
     lo_open: bool = False
     name: str = ""
     infinite: tuple[str, ...] = ()
+
+    @classmethod
+    def of(cls, span: Span, name: str = "") -> RangedFloat:
+        """The argparse type of a range written elsewhere (one table, many readers)."""
+        return cls(span.lo, span.hi, span.unit, lo_open=span.lo_open, name=name)
 
     def __str__(self) -> str:
         unit = f" {self.unit}" if self.unit else ""

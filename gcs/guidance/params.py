@@ -1,16 +1,82 @@
-"""Guidance gains of the paper (Table 1) as a frozen, self-validating dataclass."""
+"""Guidance gains of the paper (Table 1) as a frozen, self-validating dataclass, and the range
+of every number in it (`RANGES`): written once here, they bind the Python API, `link-gcs`'s
+options (gcs/cli_options.py builds its argparse types from them) and scenario files
+(linktest/scenario.py) alike.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 
 #: What may declare a pair linked (GuidanceParams.link_on).
 LINK_ON = ("distance", "latch")
+#: The optional extensions: None turns them off (and is not range-checked).
+OPTIONAL = ("speed_limit_m_s", "approach_floor_m_s", "position_sigma_m", "sweep_m_s")
 #: The extensions as_dict leaves out at these values (their defaults).
 _QUIET_DEFAULTS: dict[str, object] = {"approach_floor_m_s": None, "position_sigma_m": None,
                                       "proximity_sigmas": 2.0, "link_on": "distance",
                                       "sweep_m_s": None}
+
+
+
+
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
+
+
+@dataclass(frozen=True)
+class ParamRange:
+    """The values one guidance number takes: finite, from lo (excluded if lo_open) to hi."""
+
+    lo: float
+    hi: float
+    unit: str = ""
+    lo_open: bool = False
+
+    def __str__(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        if self.lo_open:
+            return f"more than {_num(self.lo)}, up to {_num(self.hi)}{unit}"
+        return f"{_num(self.lo)} to {_num(self.hi)}{unit}"
+
+    def refusal(self, value: object) -> str | None:
+        """Why `value` is outside the range (the words after "must"), or None."""
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return f"be a number, got {value!r}"
+        if not math.isfinite(value):
+            rule = "be a finite number"
+        elif value < self.lo or (self.lo_open and value == self.lo):
+            if value < 0 <= self.lo:
+                rule = "not be negative"
+            elif value <= 0 <= self.lo:
+                rule = "be positive"
+            else:
+                rule = f"be {'more than' if self.lo_open else 'at least'} {_num(self.lo)}"
+        elif value > self.hi:
+            rule = f"be at most {_num(self.hi)}"
+        else:
+            return None
+        return f"{rule}, got {value:g} (allowed: {self})"
+
+
+#: The weights' range (eq. 11-13): a weight of 0 turns its term off.
+WEIGHT_RANGE = ParamRange(0.0, 1e6)
+#: Every number of GuidanceParams and its range (docs/ground-station.md, "Bad input";
+#: docs/scenario-files.md, [guidance]). An optional extension's None (off) is not checked.
+RANGES: Mapping[str, ParamRange] = {
+    "Wa": WEIGHT_RANGE,
+    "Wr": WEIGHT_RANGE,
+    "Wf": WEIGHT_RANGE,
+    "K": ParamRange(0.0, 100.0, lo_open=True),
+    "delta": ParamRange(0.001, 10.0, "m"),
+    "speed_limit_m_s": ParamRange(0.1, 50.0, "m/s"),
+    "approach_floor_m_s": ParamRange(0.01, 5.0, "m/s"),
+    "position_sigma_m": ParamRange(0.001, 100.0, "m"),
+    "proximity_sigmas": ParamRange(0.1, 10.0),
+    "sweep_m_s": ParamRange(0.05, 5.0, "m/s"),
+}
 
 
 @dataclass(frozen=True)
@@ -56,27 +122,13 @@ class GuidanceParams:
     sweep_m_s: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("Wa", "Wr", "Wf", "K", "delta"):
+        for name, allowed in RANGES.items():
             value = getattr(self, name)
-            if not isinstance(value, int | float) or not math.isfinite(value):
-                raise ValueError(f"guidance parameter {name} must be a finite number: {value!r}")
-            if value < 0:
-                raise ValueError(f"guidance parameter {name} must not be negative, got {value}")
-        if self.K == 0:
-            raise ValueError("guidance gain K must be positive, got 0")
-        if self.delta == 0:
-            raise ValueError("linking distance delta must be positive, got 0")
-        limit = self.speed_limit_m_s
-        if limit is not None and (not math.isfinite(limit) or limit <= 0):
-            raise ValueError(f"speed_limit_m_s must be a positive finite number, got {limit}")
-        for name in ("approach_floor_m_s", "position_sigma_m", "sweep_m_s"):
-            value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value}")
-        if not (math.isfinite(self.proximity_sigmas) and self.proximity_sigmas > 0):
-            raise ValueError(f"proximity_sigmas must be a positive finite number, "
-                             f"got {self.proximity_sigmas}")
-
+            if value is None and name in OPTIONAL:  # an extension left off
+                continue
+            refusal = allowed.refusal(value)
+            if refusal is not None:
+                raise ValueError(f"guidance parameter {name} must {refusal}")
         if self.sweep_m_s is not None and self.link_on != "latch":
             raise ValueError("sweep_m_s needs link_on 'latch' (the latch ends the sweep)")
         if self.link_on not in LINK_ON:

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
+from gcs.cli_options import build_parser
 from gcs.guidance import (
     NO_MATE,
     GuidanceParams,
@@ -13,6 +16,7 @@ from gcs.guidance import (
     select_mates,
     velocity_command,
 )
+from gcs.guidance.params import RANGES
 from gcs.guidance.reference import gradient_literal
 
 PARAMS = GuidanceParams()
@@ -169,3 +173,28 @@ def test_params_defaults_are_table_1() -> None:
     p = GuidanceParams()
     assert (p.Wa, p.Wr, p.Wf, p.K, p.delta) == (1.0, 500.0, 0.5, 0.1, 0.05)
     assert p.speed_limit_m_s is None
+
+
+@pytest.mark.parametrize("name", sorted(RANGES))
+def test_params_take_the_ranges_the_command_line_takes(
+        name: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """One table: GuidanceParams refuses just outside each range and takes its ends, and the
+    command line's type of that option is the same range."""
+    allowed = RANGES[name]
+    extra = {"link_on": "latch"} if name == "sweep_m_s" else {}
+    GuidanceParams(**{name: allowed.hi, **extra})
+    if not allowed.lo_open:
+        GuidanceParams(**{name: allowed.lo, **extra})
+    for outside in (allowed.hi * 1.001, allowed.lo - 1e-6 if allowed.lo else -1e-6, math.nan):
+        with pytest.raises(ValueError, match=f"guidance parameter {name} must"):
+            GuidanceParams(**{name: outside, **extra})
+    option = {"Wa": "--wa", "Wr": "--wr", "Wf": "--wf", "K": "--k-gain", "delta": "--delta-m",
+              "speed_limit_m_s": "--max-speed-m-s", "approach_floor_m_s": "--approach-floor-m-s",
+              "position_sigma_m": "--delta-from-noise", "proximity_sigmas": "--proximity-sigmas",
+              "sweep_m_s": "--sweep-m-s"}[name]
+    parser = build_parser()
+    run = ["run", "--count", "2", "--link-on", "latch"]
+    parser.parse_args([*run, option, repr(allowed.hi)])
+    with pytest.raises(SystemExit):
+        parser.parse_args([*run, option, repr(allowed.hi * 1.001)])
+    capsys.readouterr()

@@ -38,20 +38,7 @@ from gcs.cli_base import (
     guarded,
 )
 from gcs.cli_options import (
-    ALTITUDE_M,
     DEFAULT_CONNECT,
-    DELTA_M,
-    K_GAIN,
-    MAX_SPEED_M_S,
-    MAX_SYSIDS_PER_NETWORK,
-    MQTT_RATE_HZ,
-    PERCENT,
-    RATE_HZ,
-    RUN_COUNT,
-    SEED,
-    SIM_COUNT,
-    SPEED,
-    TIMEOUT_S,
     add_run_options,
     build_parser,
     check_run_options,
@@ -65,6 +52,21 @@ from gcs.cli_run import (
     run_config_from,
 )
 from gcs.cli_simulate import cmd_report, cmd_simulate
+from gcs.option_ranges import (
+    ALTITUDE_M,
+    DELTA_M,
+    K_GAIN,
+    MAX_SPEED_M_S,
+    MAX_SYSIDS_PER_NETWORK,
+    MQTT_RATE_HZ,
+    PERCENT,
+    RATE_HZ,
+    RUN_COUNT,
+    SEED,
+    SIM_COUNT,
+    SPEED,
+    TIMEOUT_S,
+)
 
 __all__ = [
     "ALTITUDE_M",

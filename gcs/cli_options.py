@@ -1,8 +1,8 @@
-"""The command line of `link-gcs` as argparse sees it: the number options' ranges (each shown
-in --help and refused in one line outside it), the options of `simulate`, `run`, `serve` and
-`test`
-(`add_run_options` also builds most of `link-demo`'s), `build_parser`, and the checks across
-options that argparse cannot make (`check_run_options`). Nothing here opens a file or socket.
+"""The command line of `link-gcs` as argparse sees it: the number options (their ranges,
+each shown in --help and refused in one line outside it, are gcs/option_ranges.py's), the
+options of `simulate`, `run`, `serve` and `test` (`add_run_options` also builds most of
+`link-demo`'s), `build_parser`, and the checks across options that argparse cannot make
+(`check_run_options`). Nothing here opens a file or socket.
 """
 
 from __future__ import annotations
@@ -12,35 +12,31 @@ from pathlib import Path
 
 from gcs.cli_base import PROG, UserError
 from gcs.guidance import GuidanceParams
-from gcs.guidance.params import RANGES
 from gcs.mqtt.config import DEFAULT_RATE_HZ, ENV_PASSWORD, ENV_USERNAME
-from gcs.sim.positions import MAX_FILE_VEHICLES, MAX_SQUARE_COUNT
+from gcs.option_ranges import (
+    ALTITUDE_M,
+    APPROACH_FLOOR_M_S,
+    DELTA_M,
+    K_GAIN,
+    MAX_SPEED_M_S,
+    MAX_SYSIDS_PER_NETWORK,
+    MQTT_RATE_HZ,
+    POSITION_SIGMA_M,
+    PROXIMITY_SIGMAS,
+    RATE_HZ,
+    RUN_COUNT,
+    SEED,
+    SIM_COUNT,
+    SPEED,
+    SWEEP_M_S,
+    TIMEOUT_S,
+    WEIGHTS,
+)
+from gcs.sim.positions import MAX_SQUARE_COUNT
 from gcs.station.runner import FailsafePolicy
-from linkwire.argtypes import OneLineParser, RangedFloat, RangedInt, range_help
+from linkwire.argtypes import OneLineParser, range_help
 
-#: MAVLink system ids 1-254 tell the vehicles of one network (one --connect URL) apart.
-MAX_SYSIDS_PER_NETWORK = 254
 DEFAULT_CONNECT = "udpin://0.0.0.0:14550"
-
-
-#: The number options' ranges (docs/ground-station.md, "Bad input").
-SIM_COUNT = RangedInt(1, MAX_FILE_VEHICLES)
-RUN_COUNT = RangedInt(1, MAX_FILE_VEHICLES)  # and at most 254 per network: check_run_options
-SEED = RangedInt(0, 2**32 - 1)
-SPEED = RangedFloat(0.1, 100.0)
-RATE_HZ = RangedFloat(1.0, 200.0, "Hz")
-ALTITUDE_M = RangedFloat(1.0, 500.0, "m")
-TIMEOUT_S = RangedFloat(0.1, 86_400.0, "s")
-MQTT_RATE_HZ = RangedFloat(0.1, 50.0, "Hz")  # gcs.mqtt.config caps it at 50
-PERCENT = RangedFloat(0.0, 100.0, "%")
-#: The guidance options take GuidanceParams' own ranges (gcs/guidance/params.py).
-K_GAIN = RangedFloat.of(RANGES["K"], name="K")
-DELTA_M = RangedFloat.of(RANGES["delta"], name="delta")
-MAX_SPEED_M_S = RangedFloat.of(RANGES["speed_limit_m_s"])
-APPROACH_FLOOR_M_S = RangedFloat.of(RANGES["approach_floor_m_s"])
-POSITION_SIGMA_M = RangedFloat.of(RANGES["position_sigma_m"])
-PROXIMITY_SIGMAS = RangedFloat.of(RANGES["proximity_sigmas"])
-SWEEP_M_S = RangedFloat.of(RANGES["sweep_m_s"])
 
 
 def _add_guidance_options(
@@ -52,7 +48,7 @@ def _add_guidance_options(
     for flag, name, what in (("--wa", "Wa", "attraction weight W_a"),
                              ("--wr", "Wr", "repulsion weight W_r"),
                              ("--wf", "Wf", "flock-centring weight W_f")):
-        weight = RangedFloat.of(RANGES[name], name=name)
+        weight = WEIGHTS[name]
         g.add_argument(flag, type=weight, default=getattr(d, name),
                        help=range_help(what, weight, getattr(d, name)))
     g.add_argument("--k-gain", type=K_GAIN, default=d.K,

@@ -23,9 +23,9 @@ import time
 from pathlib import Path
 
 from gcs.cli_base import EXIT_FAILED, EXIT_OK, EXIT_USAGE, PROG, UserError, say
-from gcs.cli_options import MAX_SYSIDS_PER_NETWORK
 from gcs.cli_outdir import default_out
 from gcs.mavlink.urls import UrlError, parse_url
+from gcs.option_ranges import MAX_SYSIDS_PER_NETWORK
 from linktest.scenario import load_scenario
 from linktest.scenario_run import run_scenario
 from linktest.scenario_spec import SUFFIX, Scenario, ScenarioError, ScenarioResult

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from linktest.errors import NotEnteredError
+from linktest.faults import CLEARABLE, PX4_ONLY, Fault, as_fault
 from linkwire.modes import AutopilotKind
 from vehicle_sim.autopilot.core import Autopilot
 from vehicle_sim.autopilot.failures import MOTOR_SLOTS
@@ -44,40 +45,6 @@ from vehicle_sim.world import World, WorldConfig
 _NOWHERE = ("127.0.0.1", 9)
 
 
-class Fault(enum.Enum):
-    """What a test can break in a vehicle at run time (`value`: the fault's amount)."""
-
-    LINK_DOWN = "link_down"  # both directions silent (PX4's MAVLink-signal failure)
-    PACKET_LOSS = "packet_loss"  # value: percent of datagrams lost, each direction
-    LATENCY = "latency"  # value: milliseconds added, each direction
-    GPS_LOSS = "gps_loss"  # no GNSS data: no fix; PX4 dead-reckons, then fails over
-    MOTOR_FAILURE = "motor_failure"  # value: the motor, 1-8 (default 1): no thrust left
-    LOW_BATTERY = "low_battery"  # the battery reads empty: PX4's low-battery failsafe
-    WIND = "wind"  # value: m/s, blowing from `from_deg` (0: from the north); linear drag
-    REFUSE_LATCH = "refuse_latch"  # MAV_CMD_LATCH answered DENIED
-    REBOOT = "reboot"  # value: seconds silent (default 3) with the motors off, then it boots
-    KILL = "kill"  # the autopilot is gone: its channels close for good
-
-
-#: The names a fault is also known by (`inject("kill")`): its value.
-FAULT_NAMES = ", ".join(f.value for f in Fault)
-
-
-def as_fault(fault: object) -> Fault:
-    """The `Fault` a test named: a `Fault`, or its name (`"kill"`, `"KILL"`, `"link-down"`);
-    ValueError for an unknown name, TypeError for anything else, each listing the faults."""
-    if isinstance(fault, Fault):
-        return fault
-    if isinstance(fault, str):
-        key = fault.strip().lower().replace("-", "_")
-        for known in Fault:
-            if known.value == key:
-                return known
-        raise ValueError(f"unknown fault {fault!r}: one of {FAULT_NAMES}")
-    raise TypeError(f"a fault is a linktest.Fault or its name ({FAULT_NAMES}), "
-                    f"got {type(fault).__name__} {fault!r}")
-
-
 class FleetState(enum.Enum):
     """Where a `SimFleet` is in its `async with`."""
 
@@ -86,11 +53,6 @@ class FleetState(enum.Enum):
     CLOSED = "closed"  # its `async with` ended: the sockets are closed
 
 
-#: Faults only link-sim's PX4 answers (its position and battery failsafes; link-sim's
-#: ArduCopter models GUID_TIMEOUT only, so these would change nothing there).
-PX4_ONLY = frozenset({Fault.GPS_LOSS, Fault.LOW_BATTERY})
-#: Faults that `clear` undoes (a reboot and a kill cannot be undone).
-CLEARABLE = frozenset(set(Fault) - {Fault.KILL, Fault.REBOOT})
 #: How long a rebooting autopilot is silent by default (s; PX4 SITL boots in ~2-5 s).
 REBOOT_DOWN_S = 3.0
 

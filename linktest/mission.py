@@ -20,7 +20,7 @@ import difflib
 import enum
 import math
 from collections.abc import AsyncIterator, Callable, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import fields
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -36,6 +36,7 @@ from gcs.station.runner import MissionRunner, run_mission
 from gcs.station.watchdogs import FailsafePolicy
 from linktest.errors import FleetInUseError, NotEnteredError
 from linktest.fleet import SimFleet
+from linktest.outcome import Outcome, PhaseOutcome
 
 #: The default deadline of a step (simulated s).
 STEP_TIMEOUT_S = 300.0
@@ -55,39 +56,6 @@ class Step(enum.Enum):
     CREATED = "created"
     FLYING = "flying"  # the station's task runs
     ENDED = "ended"
-
-
-@dataclass(frozen=True)
-class PhaseOutcome:
-    index: int
-    duration_s: float | None  # None: the phase never ended (an abort, a failure)
-    pairs: list[list[list[int]]]
-
-
-@dataclass(frozen=True)
-class Outcome:
-    """What the mission did, as summary.json says it (the run directory is `run_dir`)."""
-
-    linked: bool
-    verdict: str  # linked, partial, failed (summary.json's "outcome")
-    reasons: list[str]
-    phases: list[PhaseOutcome]
-    total_time_s: float
-    min_nonmate_separation_m: float | None
-    collisions: int  # the station's and the vehicles' reports (summary.json)
-    lost_vehicles: list[int]
-    left_mission: dict[int, str]
-    failsafes: list[Failsafe]
-    commands_refused: list[dict[str, Any]]
-    error: str | None
-    run_dir: Path
-    summary: dict[str, Any] = field(repr=False)
-    events: list[MissionEvent] = field(repr=False)
-    #: link-sim's own count of true contacts (None against real vehicles).
-    true_collisions: int | None = None
-    #: Per vehicle (sysid), the MAVLink messages of its GCS channel: {"sent": n, "received":
-    #: n} (link-sim's counts, summary.json's link_sim.messages; empty against real vehicles).
-    messages: dict[int, dict[str, int]] = field(default_factory=dict)
 
 
 #: Events that come before the flight starts (waiting for them does not start it).

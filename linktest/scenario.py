@@ -25,7 +25,9 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-from gcs.cli_options import (
+from gcs.guidance import GuidanceParams
+from gcs.guidance.params import LINK_ON
+from gcs.option_ranges import (
     ALTITUDE_M,
     APPROACH_FLOOR_M_S,
     DELTA_M,
@@ -38,10 +40,8 @@ from gcs.cli_options import (
     SWEEP_M_S,
     TIMEOUT_S,
 )
-from gcs.guidance import GuidanceParams
-from gcs.guidance.params import LINK_ON
 from gcs.station.watchdogs import FailsafePolicy
-from linktest.fleet import CLEARABLE, PX4_ONLY, Fault
+from linktest.faults import CLEARABLE, PX4_ONLY, Fault
 from linktest.scenario_spec import (
     AT_S,
     CAPTURE_DISTANCE_M,

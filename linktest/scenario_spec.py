@@ -8,12 +8,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gcs.cli_options import (
-    MAX_SYSIDS_PER_NETWORK,
-)
 from gcs.guidance import GuidanceParams
-from linktest.fleet import Fault
-from linktest.mission import Outcome
+from gcs.guidance.params import WEIGHT_RANGE
+from gcs.option_ranges import MAX_SYSIDS_PER_NETWORK
+from linktest.faults import Fault
+from linktest.outcome import Outcome
 from linkwire.argtypes import RangedFloat, RangedInt
 
 #: A scenario file's name ends so (pytest collects such files; `link-gcs test` reads them).
@@ -21,7 +20,7 @@ SUFFIX = ".scenario.toml"
 #: The ranges of the numbers the command line does not have.
 CAPTURE_DISTANCE_M = RangedFloat(0.0, 10.0, "m", lo_open=True)
 LATENCY_MS = RangedFloat(0.0, 60_000.0, "ms")
-WEIGHT = RangedFloat(0.0, 1e6)
+WEIGHT = RangedFloat.of(WEIGHT_RANGE)  # unnamed: `guidance.Wa: must not be negative`
 AT_S = RangedFloat(0.0, 86_400.0, "s")
 SEPARATION_M = RangedFloat(0.0, 1e6, "m")
 COUNT_RANGE = RangedInt(1, MAX_SYSIDS_PER_NETWORK)

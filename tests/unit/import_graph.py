@@ -26,6 +26,12 @@ class Edge:
     target: str  # a project module, or the top-level name of an outside one
     in_function: bool  # inside a def (run when called, not when the module is imported)
     line: int
+    type_only: bool = False  # under `if TYPE_CHECKING:` (never run)
+
+    @property
+    def at_import(self) -> bool:
+        """Whether importing the module runs this import."""
+        return not self.in_function and not self.type_only
 
     @property
     def internal(self) -> bool:
@@ -58,17 +64,29 @@ def _target(name: str, modules: Mapping[str, Path]) -> str:
     return inside if inside is not None else name.split(".", 1)[0]
 
 
-def _imports(tree: ast.AST) -> Iterator[tuple[ast.Import | ast.ImportFrom, bool]]:
-    """Every import statement with whether it sits inside a function."""
-    stack: list[tuple[ast.AST, bool]] = [(tree, False)]
+def _is_type_checking(node: ast.AST) -> bool:
+    """`if TYPE_CHECKING:` or `if typing.TYPE_CHECKING:`."""
+    if not isinstance(node, ast.If):
+        return False
+    test = node.test
+    return ((isinstance(test, ast.Name) and test.id == "TYPE_CHECKING")
+            or (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"))
+
+
+def _imports(tree: ast.AST) -> Iterator[tuple[ast.Import | ast.ImportFrom, bool, bool]]:
+    """Every import statement with whether it sits inside a function, and whether under
+    `if TYPE_CHECKING:` (its body, not its else)."""
+    stack: list[tuple[ast.AST, bool, bool]] = [(tree, False, False)]
     while stack:
-        node, in_function = stack.pop()
+        node, in_function, type_only = stack.pop()
+        checking = _is_type_checking(node)
         for child in ast.iter_child_nodes(node):
             inner = in_function or isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef |
                                                      ast.Lambda)
+            only = type_only or (checking and isinstance(node, ast.If) and child in node.body)
             if isinstance(child, ast.Import | ast.ImportFrom):
-                yield child, in_function
-            stack.append((child, inner))
+                yield child, in_function, only
+            stack.append((child, inner, only))
 
 
 def import_graph(root: Path = ROOT) -> dict[str, list[Edge]]:
@@ -78,7 +96,7 @@ def import_graph(root: Path = ROOT) -> dict[str, list[Edge]]:
     for module, path in modules.items():
         is_package = path.name == "__init__.py"
         edges: list[Edge] = []
-        for node, in_function in _imports(ast.parse(path.read_text(), str(path))):
+        for node, in_function, type_only in _imports(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import):
                 names = [alias.name for alias in node.names]
             else:
@@ -89,7 +107,7 @@ def import_graph(root: Path = ROOT) -> dict[str, list[Edge]]:
                     base = ".".join(parts + ([node.module] if node.module else []))
                 names = [f"{base}.{alias.name}" if f"{base}.{alias.name}" in modules else base
                          for alias in node.names]
-            edges.extend(Edge(_target(name, modules), in_function, node.lineno)
+            edges.extend(Edge(_target(name, modules), in_function, node.lineno, type_only)
                          for name in names if _target(name, modules) != module)
         graph[module] = edges
     return graph
@@ -143,18 +161,32 @@ def strongly_connected(graph: Mapping[str, set[str]]) -> list[frozenset[str]]:
     return found
 
 
-def reachable(graph: Mapping[str, Iterable[Edge]], start: str) -> dict[str, str]:
-    """Every module (project or outside) that importing `start` can reach, each with the
-    project module that imports it on the way (for a failure's message)."""
+def _parents(module: str) -> list[str]:
+    parts = module.split(".")
+    return [".".join(parts[:k]) for k in range(1, len(parts))]
+
+
+def reachable(graph: Mapping[str, Iterable[Edge]], start: str, *,
+              at_import: bool = False) -> dict[str, str]:
+    """Every module (project or outside) that `start`'s imports reach, each with the project
+    module that imports it on the way (for a failure's message). With `at_import`, what
+    `import start` loads: only the imports that run then (module level, not under
+    TYPE_CHECKING), and every module's parent packages (Python imports those first)."""
     via: dict[str, str] = {}
     todo = [start]
+    seen = {start}
     while todo:
         module = todo.pop()
-        for edge in graph.get(module, ()):
-            if edge.target not in via and edge.target != start:
-                via[edge.target] = module
-                if edge.internal:
-                    todo.append(edge.target)
+        targets = [(e.target, e.internal) for e in graph.get(module, ())
+                   if e.at_import or not at_import]
+        if at_import:
+            targets += [(parent, True) for parent in _parents(module) if parent in graph]
+        for target, internal in targets:
+            if target not in seen:
+                seen.add(target)
+                via[target] = module
+                if internal:
+                    todo.append(target)
     return via
 
 

@@ -128,3 +128,30 @@ def test_the_simulated_autopilot_is_sans_io() -> None:
     assert direct == []
     for module in modules:
         assert _reached(module, TRANSPORTS) == [], module
+
+
+# --- the scenario reader needs only what it reads ---------------------------------------------
+#: What reading a scenario file must not load: the command line, MQTT, the sockets of a fleet.
+NOT_FOR_THE_SCENARIO_READER = ("gcs.cli", "gcs.cli_base", "gcs.cli_options", "gcs.cli_outdir",
+                               "gcs.cli_run", "gcs.cli_simulate", "gcs.mqtt", "gcs.demo",
+                               "vehicle_sim.udp", "linktest.fleet", "linktest.mission",
+                               "linktest.plugin")
+
+
+@pytest.mark.parametrize("reader", ["linktest.scenario", "linktest.scenario_spec"])
+def test_the_scenario_reader_reaches_no_cli_mqtt_or_fleet(reader: str) -> None:
+    """Every import counts (in functions and TYPE_CHECKING too), and so does what
+    `import linktest.scenario` really loads (the packages above it: linktest/__init__)."""
+    assert all(m in GRAPH for m in ("gcs.cli", "gcs.cli_options", "gcs.mqtt"))
+    assert _reached(reader, packages=NOT_FOR_THE_SCENARIO_READER) == []
+    loaded = reachable(GRAPH, reader, at_import=True)
+    assert sorted(f"{m} (imported by {loaded[m]})" for m in loaded
+                  if any(in_package(m, p) for p in NOT_FOR_THE_SCENARIO_READER)) == []
+
+
+@pytest.mark.xfail(strict=True, reason="the scenario reader names the failsafe policies, and "
+                   "FailsafePolicy lives in gcs.station.watchdogs, which imports the station "
+                   "and its asyncio transport; moving it below the station makes this pass")
+def test_the_scenario_reader_reaches_no_asyncio_transport() -> None:
+    assert _reached("linktest.scenario", TRANSPORTS, ("gcs.mavlink.transport",
+                                                      "gcs.station")) == []

@@ -16,7 +16,7 @@ import pytest
 import linktest
 from gcs.mission.events import EventKind
 from linktest import Fault, Mission, NotEnteredError, SimFleet
-from linktest.fleet import as_fault
+from linktest.faults import as_fault
 from linktest.mission import check_match, event_kind, match_fields
 
 ALL_FAULTS = ("link_down, packet_loss, latency, gps_loss, motor_failure, low_battery, wind, "

@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from gcs.guidance import GuidanceParams
-from linktest.fleet import Fault
+from linktest.faults import Fault
 from linktest.mission import outcome_of
 from linktest.scenario import load_scenario
 from linktest.scenario_spec import DEFAULT_SPEED_LIMIT_M_S, Expect, ScenarioError

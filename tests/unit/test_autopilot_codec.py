@@ -12,7 +12,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot import telemetry
 from vehicle_sim.autopilot.streams import STREAMABLE
-from vehicle_sim.codec import ChannelCodec, OutMsg, SigningConfig
+from vehicle_sim.codec import MAX_DATAGRAM_BYTES, ChannelCodec, OutMsg, SigningConfig
 from vehicle_sim.world import World, WorldConfig
 
 KEY = bytes(range(32))
@@ -40,12 +40,22 @@ def test_lean_frame_equals_pymavlink(msg: OutMsg) -> None:
 
 
 def test_frames_share_datagrams_up_to_the_limit() -> None:
-    codec = ChannelCodec(1, 1)
-    msgs = [OutMsg(mavlink.MAVLink_heartbeat_message, 2, 12, 1, 0, 3, 3)] * 200
-    grams = codec.encode_datagrams(msgs)
-    assert len(grams) > 1 and all(len(g) <= 1400 for g in grams)
+    """Frames are packed into as few datagrams as fit: every datagram but the last holds as
+    many whole frames as MAX_DATAGRAM_BYTES takes, and the frames arrive in order."""
+    heartbeat = OutMsg(mavlink.MAVLink_heartbeat_message, 2, 12, 1, 0, 3, 3)
+    frame_bytes = len(ChannelCodec(1, 1).encode(heartbeat))
+    per_datagram = MAX_DATAGRAM_BYTES // frame_bytes
+    assert per_datagram > 1  # several frames fit one datagram
+    count = 200
+    grams = ChannelCodec(1, 1).encode_datagrams([heartbeat] * count)
+    full, rest = divmod(count, per_datagram)
+    assert [len(g) for g in grams] == [per_datagram * frame_bytes] * full + (
+        [rest * frame_bytes] if rest else [])
     parser = ChannelCodec(255, 190)
-    assert sum(len(parser.parse_datagram(g)) for g in grams) == 200
+    per_gram = [parser.parse_datagram(g) for g in grams]
+    assert [len(msgs) for msgs in per_gram] == [per_datagram] * full + ([rest] if rest else [])
+    seqs = [m.get_seq() for msgs in per_gram for m in msgs]
+    assert seqs == [k & 0xFF for k in range(count)]
 
 
 def client_frame(msg: object, signing_key: bytes | None = None) -> bytes:

@@ -81,12 +81,33 @@ def test_acceleration_command_never_exceeds_u_max() -> None:
 
 
 def test_saturated_step_accelerates_at_u_max() -> None:
+    """A 5 m/s step saturates eq. 16: the acceleration asked is u_max, and the vehicle gains it
+    as its roll follows the roll it is asked. The roll loop, I phi'' = Kp e + Kd e', is
+    phi/phi_cmd = (Kd s + Kp)/(I s^2 + Kd s + Kp) (docs/vehicle-model.md): its slow pole p1
+    (-1.10 rad/s) sits by its zero (-Kp/Kd = -1), so the step in phi_cmd is followed with a
+    slowly decaying overshoot A e^(p1 t), A = (Kd p1 + Kp) / (I p1 (p1 - p2)) = 0.108 (the fast
+    pole's term is gone within 0.4 s). The acceleration g tan(phi) is then u_max (1 + A
+    e^(p1 t)): the mean over [t0, t1] is predicted to 0.05 % (what is left is the tan's
+    curvature at u_max/g, second order), and we hold it to 0.5 %."""
     fleet = hovering_fleet(1)
     cmd = FleetCommand.hold(1, fleet.pos_ned_m[:, 2])
     cmd.vel_ne_cmd_m_s[0] = [0.0, 5.0]
-    run(fleet, cmd, 2.0)
-    # After the attitude settles the vehicle gains u_max per second: 1.7 m/s^2 for ~2 s.
-    assert 2.0 < fleet.vel_ned_m_s[0, 1] < 2 * P.u_max_m_s2
+    v_east = np.array([h[0, 1] for h in run(fleet, cmd, 2.5)])
+    assert fleet.accel_cmd_ne_m_s2[0] == pytest.approx([0.0, P.u_max_m_s2])  # saturated
+    inertia, kp, kd = P.ixx_kg_m2, P.kp_roll, P.kd_roll
+    p1, p2 = sorted(np.roots([inertia, kd, kp]).real, reverse=True)
+    overshoot = (kd * p1 + kp) / (inertia * p1 * (p1 - p2))
+    assert overshoot == pytest.approx(0.108, abs=0.001)
+    t0, t1 = 1.0, 2.5
+
+    def v_at(t_s: float) -> float:  # run() records the velocity after each physics step
+        return float(v_east[round(t_s * P.physics_rate_hz) - 1])
+
+    mean_accel = (v_at(t1) - v_at(t0)) / (t1 - t0)
+    predicted = P.u_max_m_s2 * (
+        1 + overshoot / p1 * (math.exp(p1 * t1) - math.exp(p1 * t0)) / (t1 - t0))
+    assert mean_accel == pytest.approx(predicted, rel=0.005)
+    assert mean_accel == pytest.approx(P.u_max_m_s2, rel=0.03)  # u_max, once the roll settles
 
 
 @pytest.mark.parametrize("yaw_deg", [0.0, 30.0, 89.9, 90.0, 135.0, -90.0, 180.0])

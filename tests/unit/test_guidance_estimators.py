@@ -5,13 +5,14 @@ on the latch's capture instead of an estimated distance."""
 
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from gcs.cli_base import UserError
+from gcs.cli_base import EXIT_USAGE, UserError
 from gcs.cli_options import build_parser, guidance_from
 from gcs.guidance import GuidanceParams, velocity_command
 from gcs.guidance.sweep import sweep_offset
@@ -43,7 +44,18 @@ def test_bad_values_are_refused(bad: dict[str, object]) -> None:
         GuidanceParams(**bad)  # type: ignore[arg-type]
 
 
-def test_the_command_line_options_parse_and_check() -> None:
+def refusal(parser: argparse.ArgumentParser, argv: list[str],
+            capsys: pytest.CaptureFixture[str]) -> str:
+    """The one error line the parser exits with (status 2: a usage error)."""
+    with pytest.raises(SystemExit) as exit_:
+        parser.parse_args(argv)
+    assert exit_.value.code == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    return err
+
+
+def test_the_command_line_options_parse_and_check(capsys: pytest.CaptureFixture[str]) -> None:
     parser = build_parser()
     args = parser.parse_args(["run", "--count", "4", "--link-on", "latch",
                               "--approach-floor-m-s", "0.1", "--delta-from-noise", "0.59",
@@ -53,16 +65,24 @@ def test_the_command_line_options_parse_and_check() -> None:
     assert p.link_distance_m == pytest.approx(1.5 * math.sqrt(2) * 0.59)
     with pytest.raises(UserError, match="--proximity-sigmas needs --delta-from-noise"):
         guidance_from(parser.parse_args(["run", "--count", "2", "--proximity-sigmas", "3"]))
-    for bad in (["--approach-floor-m-s", "0"], ["--delta-from-noise", "1000"],
-                ["--link-on", "hope"]):
-        with pytest.raises(SystemExit):
-            parser.parse_args(["run", "--count", "2", *bad])
-    with pytest.raises(SystemExit):  # in process there is no latch to report a capture
-        parser.parse_args(["simulate", "--link-on", "latch"])
-    helptext = parser._subparsers._group_actions[0].choices["run"].format_help()  # type: ignore
+    for bad, says in (
+            (["--approach-floor-m-s", "0"],
+             "argument --approach-floor-m-s: must be positive, got 0 (allowed: 0.01 to 5 m/s)"),
+            (["--delta-from-noise", "1000"],
+             "argument --delta-from-noise: must be at most 100, got 1000 "
+             "(allowed: 0.001 to 100 m)"),
+            (["--link-on", "hope"], "argument --link-on: invalid choice: 'hope'")):
+        assert says in refusal(parser, ["run", "--count", "2", *bad], capsys)
+    # In process there is no latch to report a capture: simulate has no --link-on.
+    assert "unrecognized arguments: --link-on latch" in refusal(
+        parser, ["simulate", "--link-on", "latch"], capsys)
+    with pytest.raises(SystemExit) as exit_:
+        parser.parse_args(["run", "--help"])
+    assert exit_.value.code == 0
+    helptext = " ".join(capsys.readouterr().out.split())
     for needle in ("--link-on {distance,latch}", "0.01 to 5 m/s, default off",
                    "0.001 to 100 m, default off", "0.1 to 10, default 2"):
-        assert needle in " ".join(helptext.split()), needle
+        assert needle in helptext, needle
 
 
 def test_the_floor_keeps_a_far_pair_closing_and_leaves_the_rest() -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import socket
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,10 @@ from tests.integration.gcs_fixtures import fleet, read_summary
 
 pytestmark = [pytest.mark.integration]
 
+#: A bound on a wait for something that must happen (generous: a loaded machine is slow);
+#: nothing is asserted about how long it takes.
+WAIT_S = 30.0
+
 
 def udp_socket() -> socket.socket:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -28,7 +33,7 @@ def udp_socket() -> socket.socket:
     return sock
 
 
-async def recv(sock: socket.socket, timeout_s: float = 5.0) -> bytes | None:
+async def recv(sock: socket.socket, timeout_s: float = WAIT_S) -> bytes | None:
     try:
         data, _ = await asyncio.wait_for(asyncio.get_running_loop().sock_recvfrom(sock, 4096),
                                          timeout_s)
@@ -38,7 +43,7 @@ async def recv(sock: socket.socket, timeout_s: float = 5.0) -> bytes | None:
 
 
 async def recv_type(sock: socket.socket, mav: Any, kind: str,
-                    timeout_s: float = 5.0) -> Any | None:
+                    timeout_s: float = WAIT_S) -> Any | None:
     """The first message of that type to arrive (others, such as the GCS heartbeat, skipped)."""
     loop = asyncio.get_running_loop()
     end = loop.time() + timeout_s
@@ -50,6 +55,26 @@ async def recv_type(sock: socket.socket, mav: Any, kind: str,
             if msg.get_type() == kind:
                 return msg
     return None
+
+
+async def until(done: Callable[[], bool], what: str, timeout_s: float = WAIT_S) -> None:
+    """Wait until `done()`, checked as the station's loop runs (a failure names `what`)."""
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout_s
+    while not done():
+        assert loop.time() < end, f"timed out waiting for {what}"
+        await asyncio.sleep(0.01)
+
+
+def pending_types(sock: socket.socket, mav: Any) -> list[str]:
+    """The types of the messages already waiting on a socket (without waiting for more)."""
+    kinds: list[str] = []
+    while True:
+        try:
+            data, _ = sock.recvfrom(4096)
+        except BlockingIOError:
+            return kinds
+        kinds += [m.get_type() for m in mav.parse_buffer(data) or []]
 
 
 def heartbeat(mav: Any) -> bytes:
@@ -87,23 +112,24 @@ async def test_vehicle_frames_reach_the_second_station_and_its_commands_only_whe
         forwarder_port = station.forwarder.local_port(0)
         cmd = command_long(qgc_mav, target=1)
         qgc.sendto(cmd, ("127.0.0.1", forwarder_port))
-        got = await recv_type(vehicle, mavlink.MAVLink(None, 9, 9), "COMMAND_LONG",
-                              timeout_s=2.0 if forward_commands else 0.5)
         stats = station.forwarder.stats
+        # The station decides at once, in the order datagrams arrive: once its counters show
+        # the command handled, it was sent on or dropped for good.
+        await until(lambda: stats.commands_forwarded + stats.dropped_commands_off == 1,
+                    "the forwarded command to be handled")
         if forward_commands:
+            got = await recv_type(vehicle, mavlink.MAVLink(None, 9, 9), "COMMAND_LONG",
+                                  timeout_s=WAIT_S)
             assert got is not None and got.get_srcSystem() == 254, got
             assert bytes(got.get_msgbuf()) == cmd
             assert stats.commands_forwarded == 1 and stats.dropped_commands_off == 0
             # a target no vehicle has is dropped and counted
             qgc.sendto(command_long(qgc_mav, target=42), ("127.0.0.1", forwarder_port))
-            for _ in range(50):
-                if stats.dropped_no_vehicle:
-                    break
-                await asyncio.sleep(0.02)
+            await until(lambda: stats.dropped_no_vehicle > 0, "the command to sysid 42 dropped")
             assert stats.dropped_no_vehicle == 1
             assert refused == []
         else:
-            assert got is None
+            assert "COMMAND_LONG" not in pending_types(vehicle, mavlink.MAVLink(None, 9, 9))
             assert stats.commands_forwarded == 0 and stats.dropped_commands_off == 1
             assert len(refused) == 1 and "--forward-commands" in refused[0], refused
             assert "COMMAND_LONG" in refused[0]
@@ -121,16 +147,11 @@ async def test_a_listening_forward_endpoint_answers_whoever_spoke_to_it() -> Non
         assert station.forwarder is not None
         # nobody spoke to the forward endpoint yet: nothing to send to
         vehicle.sendto(heartbeat(vehicle_mav), ("127.0.0.1", station.transport.local_port(0)))
-        for _ in range(50):
-            if station.table.vehicles:
-                break
-            await asyncio.sleep(0.02)
+        await until(lambda: bool(station.table.vehicles), "the vehicle's heartbeat")
         assert station.forwarder.stats.frames_out == 0
         qgc.sendto(heartbeat(qgc_mav), ("127.0.0.1", station.forwarder.local_port(0)))
-        for _ in range(50):
-            if station.forwarder.targets[0].peer is not None:
-                break
-            await asyncio.sleep(0.02)
+        forwarder = station.forwarder
+        await until(lambda: forwarder.targets[0].peer is not None, "the second station heard")
         beat = heartbeat(vehicle_mav)
         vehicle.sendto(beat, ("127.0.0.1", station.transport.local_port(0)))
         assert await recv(qgc) == beat

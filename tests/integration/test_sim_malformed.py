@@ -67,7 +67,7 @@ def test_ten_thousand_malformed_datagrams_then_normal_flight() -> None:
         rng = random.Random(11)
         client = mavlink.MAVLink(None, 255, 190)
         sent_bad = 0
-        t0 = time.monotonic()
+        attack_from_s = g.wait_msg(1, "LOCAL_POSITION_NED").time_boot_ms / 1000.0
         for k in range(2 * N_PER_LINK):
             data, valid = malformed(rng, client)
             sent_bad += not valid
@@ -86,7 +86,9 @@ def test_ten_thousand_malformed_datagrams_then_normal_flight() -> None:
         g.wait_msg(1, "HEARTBEAT", timeout=10)
         g.wait(lambda: g.sim_time_s(1) > t_before + 1.0, 10, "simulated time advancing")
         assert sim.proc.poll() is None
-        assert time.monotonic() - t0 < 60
+        # The world's clock ran on through the attack (simulated time, however slow the
+        # machine: no wall-clock bound).
+        assert g.sim_time_s(1) > attack_from_s + 1.0
         # The absurd commands did not fly anything anywhere.
         for s in (1, 2):
             lp = g.wait_msg(s, "LOCAL_POSITION_NED")

@@ -14,16 +14,33 @@ from linktest import VirtualTimeLoop, run
 from linktest.virtual_loop import DatagramLedger
 
 
-def test_a_long_sleep_takes_no_wall_time_and_moves_the_clock_exactly() -> None:
+def test_a_long_sleep_takes_no_wall_time_and_moves_the_clock_exactly(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """No wall time: the loop only ever polls its sockets (select with timeout 0), and the
+    clock jumps to the sleep's end instead of the loop waiting for it."""
     async def main() -> tuple[float, float]:
         loop = asyncio.get_running_loop()
         t0 = loop.time()
         await asyncio.sleep(1000.0)
         return t0, loop.time()
 
-    wall0 = time.perf_counter()
-    t0, t1 = run(main())
-    assert time.perf_counter() - wall0 < 2.0
+    loop = VirtualTimeLoop()
+    sockets = loop._selector.inner  # type: ignore[attr-defined]  # the real selector
+    waits: list[float | None] = []
+    polls = sockets.select
+
+    def select(timeout: float | None = None) -> Any:
+        waits.append(timeout)
+        return polls(timeout)
+
+    monkeypatch.setattr(sockets, "select", select)
+    jumps: list[float] = []
+    advance = loop.advance
+    monkeypatch.setattr(loop, "advance", lambda s: (jumps.append(s), advance(s)))
+    with asyncio.Runner(loop_factory=lambda: loop) as runner:
+        t0, t1 = runner.run(main())
+    assert waits and set(waits) == {0}
+    assert jumps == [pytest.approx(1000.0, abs=1e-6)]
     assert t1 - t0 == pytest.approx(1000.0, abs=1e-6)
 
 

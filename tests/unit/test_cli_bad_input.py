@@ -1,7 +1,8 @@
 """Bad command-line input to link-gcs, link-demo and link-sim: one line on stderr,
 exit status 2, the option or file named, never a traceback or "internal error".
 
-The commands run in process (their `main`), except two real console-script runs at the end.
+The commands run in process (their `main`); the real console-script runs are in
+tests/integration/test_cli_console_scripts.py.
 Nothing here starts a mission or a fleet: each refusal must come before anything binds, and
 the tests that could get that far make binding itself an error.
 """
@@ -10,8 +11,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import socket
-import subprocess
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -23,7 +25,6 @@ import gcs.demo
 import vehicle_sim.cli
 from gcs.sim import positions as gcs_positions
 from linkwire.argtypes import RangedFloat, RangedInt
-from tests.integration.sim_fixtures import console_script
 from vehicle_sim import positions as sim_positions
 from vehicle_sim.udp import FleetServer
 
@@ -391,18 +392,7 @@ def test_both_positions_modules_keep_one_spacing_rule() -> None:
     assert sim_positions.MAX_FILE_ENTRIES == gcs_positions.MAX_FILE_VEHICLES
 
 
-# --- the console scripts themselves (two real processes) ---
+# --- the console scripts (real runs: tests/integration/test_cli_console_scripts.py) ---
 
-@pytest.mark.parametrize(
-    ("script", "module", "argv", "needle"),
-    [
-        ("link-gcs", "gcs.cli", ["simulate", "--count", "0"], "argument --count"),
-        ("link-sim", "vehicle_sim.cli", ["fleet", "--count", "2", "--duration", "-1"],
-         "argument --duration"),
-    ],
-)
-def test_console_scripts(script: str, module: str, argv: list[str], needle: str) -> None:
-    proc = subprocess.run([*console_script(script, module), *argv], capture_output=True,
-                          text=True, timeout=60, check=False)
-    assert proc.stdout == ""
-    assert_one_line(proc.returncode, proc.stderr, needle, f"(see {script} --help)")
+def test_installed_console_script_exists() -> None:
+    assert shutil.which("link-gcs") or Path(sys.executable).with_name("link-gcs").exists()

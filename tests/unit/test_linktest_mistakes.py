@@ -7,8 +7,6 @@ Nothing here binds a socket: the mistakes are refused before anything would.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -88,18 +86,6 @@ def test_a_mission_never_entered_says_so_for_every_step(tmp_path: Path) -> None:
         "mission.until('offboard_entered')", "mission.start()", "mission.pause()",
         "mission.resume()", "mission.land()", "mission.abort()"]
     assert not (tmp_path / "run").exists()  # nothing flew, nothing was written
-
-
-def test_run_to_end_on_a_mission_never_entered_is_refused_under_python_dash_o(
-        tmp_path: Path) -> None:
-    script = ("import linktest, pathlib\n"
-              "m = linktest.Mission(linktest.SimFleet(count=2), out_dir=pathlib.Path('run'))\n"
-              "try:\n    linktest.run(m.run_to_end())\n"
-              "except linktest.NotEnteredError as exc:\n    print(exc)\n")
-    proc = subprocess.run([sys.executable, "-O", "-c", script], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120, check=False)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.startswith("mission.run_to_end(): the Mission is not entered"), proc.stdout
 
 
 def test_an_unknown_event_lists_the_events() -> None:

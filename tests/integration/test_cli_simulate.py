@@ -6,7 +6,6 @@ Bad input must end in one line on stderr, a non-zero exit and no traceback.
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,6 +15,8 @@ import pytest
 
 from gcs.guidance import select_mates
 from gcs.report.figures import FIGURES
+
+pytestmark = pytest.mark.integration
 
 LINK_GCS = [sys.executable, "-m", "gcs.cli"]
 
@@ -128,7 +129,3 @@ def test_report_of_a_missing_or_broken_directory(tmp_path: Path) -> None:
     assert_one_line_error(link_gcs("report", str(tmp_path / "none")), "not found")
     (tmp_path / "summary.json").write_text("{broken")
     assert_one_line_error(link_gcs("report", str(tmp_path)), "not valid JSON")
-
-
-def test_installed_console_script_exists() -> None:
-    assert shutil.which("link-gcs") or Path(sys.executable).with_name("link-gcs").exists()

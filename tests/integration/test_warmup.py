@@ -11,6 +11,8 @@ import pytest
 
 from vehicle_sim.dynamics import kernel
 
+pytestmark = pytest.mark.integration
+
 
 @pytest.mark.skipif(not kernel.AVAILABLE, reason="numba is not in use here")
 def test_the_warm_up_leaves_both_kernels_cached() -> None:

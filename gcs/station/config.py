@@ -4,7 +4,6 @@ gives back (`RunResult`), and how it fails (`StationError`): the runner's contra
 
 from __future__ import annotations
 
-import enum
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -16,16 +15,9 @@ from gcs.mavlink.urls import Endpoint
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
 from gcs.station.commands import command_name, result_name
+from gcs.station.policy import FailsafePolicy
 from gcs.station.station import Station
 from gcs.station.vehicles import VehicleTrack
-
-
-class FailsafePolicy(enum.Enum):
-    """What the station does when a vehicle leaves offboard control mid-mission."""
-
-    REENGAGE = "reengage"  # stream setpoints, switch back; drop it after `failsafe_tries`
-    DROP = "drop"  # take it out of the mission at once (its mate pairs again)
-    ABORT = "abort"  # end the mission: HOLD for everyone, a failed verdict
 
 
 class StationError(Exception):

@@ -52,7 +52,6 @@ from gcs.report.console import lines_to
 from gcs.report.rundir import linking_time_s
 from gcs.station.commands import CommandError
 from gcs.station.config import (
-    FailsafePolicy,
     RunConfig,
     RunResult,
     StationError,
@@ -63,6 +62,7 @@ from gcs.station.flight import Flight
 from gcs.station.frame import CommonFrame
 from gcs.station.latches import LatchCoordinator
 from gcs.station.operator import OperatorCommand, StationState, install_signal_handlers
+from gcs.station.policy import FailsafePolicy
 from gcs.station.preflight import Preflight, refuse_conflicts
 from gcs.station.setpoints import Setpoints
 from gcs.station.sightings import Sightings

@@ -57,7 +57,7 @@ from gcs.mission.events import (
     VehicleRejoined,
 )
 from gcs.report.console import progress_line
-from gcs.station.config import FailsafePolicy, RunConfig
+from gcs.station.config import RunConfig
 from gcs.station.formation import FormationKeeper, kept_together
 from gcs.station.lateness import (
     LATE_REPEAT_WALL_S,
@@ -68,6 +68,7 @@ from gcs.station.lateness import (
 )
 from gcs.station.operator import OperatorCommand, StationState, decide
 from gcs.station.others import OtherStation, OtherStations
+from gcs.station.policy import FailsafePolicy
 from gcs.station.vehicles import VehicleTrack
 from linkwire.latch import LatchAction
 

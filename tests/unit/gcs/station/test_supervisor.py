@@ -14,9 +14,10 @@ from gcs.guidance import GuidanceParams
 from gcs.mavlink.transport import VehicleKey
 from gcs.mavlink.urls import Endpoint, EndpointMode
 from gcs.mission import LinkingController, MissionEvent
-from gcs.station.config import FailsafePolicy, RunConfig
+from gcs.station.config import RunConfig
 from gcs.station.operator import OperatorCommand, StationState
 from gcs.station.others import OtherStations
+from gcs.station.policy import FailsafePolicy
 from gcs.station.supervisor import REENGAGE_WAIT_S, FleetSupervisor, TickActions, TickInput
 from gcs.station.vehicles import LocalFix, VehicleTrack
 from linkwire.latch import LatchAction

@@ -2,10 +2,11 @@
 
 PX4 modes are (main, sub) pairs, custom_mode = main << 16 | sub << 24, with pymavlink's
 PX4_CUSTOM_* numbers (a sub mode only under AUTO); ArduCopter modes are its plain mode numbers
-(pymavlink's COPTER_MODE_*). tests/unit/test_linkwire.py checks both tables against pymavlink's
-own (`mavutil.px4_map`, `mavutil.mode_mapping_acm`). What a vehicle does in each mode is the
-simulator's business (each personality's `navs`, vehicle_sim/autopilot/px4.py and
-ardupilot.py), what the station asks for is its own (gcs/station/profiles/).
+(pymavlink's COPTER_MODE_*). tests/unit/linkwire/test_latch_modes_signing.py checks both
+tables against pymavlink's own (`mavutil.px4_map`, `mavutil.mode_mapping_acm`). What a
+vehicle does in each mode is the simulator's business (each personality's `navs`,
+vehicle_sim/autopilot/px4.py and ardupilot.py), what the station asks for is its own
+(gcs/station/profiles/).
 """
 
 from __future__ import annotations

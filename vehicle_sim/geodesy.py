@@ -8,7 +8,7 @@ indexing, which is most of its cost for 16 vehicles. `NedToGeodetic` performs th
 numpy operations, in the same order on the same float64 values (so its results are the same
 bits), with the origin's terms kept and without the masks when no point needs them; any
 batch with such a point, or a pymap3d whose functions test_geodesy.py has not compared, goes to
-pymap3d itself. tests/unit/test_geodesy.py compares the two bit for bit.
+pymap3d itself. tests/unit/vehicle_sim/test_geodesy.py compares the two bit for bit.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The console scripts themselves, as installed: bad input to a real `link-gcs` and `link-sim`
 process ends in one line on stderr, status 2 (the in-process runs of every refusal are
-tests/unit/test_cli_bad_input.py)."""
+tests/unit/gcs/test_cli_bad_input.py)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import subprocess
 import pytest
 
 from tests.integration.sim_fixtures import console_script
-from tests.unit.test_cli_bad_input import assert_one_line
+from tests.unit.gcs.test_cli_bad_input import assert_one_line
 
 pytestmark = pytest.mark.integration
 

@@ -1,6 +1,6 @@
 """A scripted test's mistake is refused under `python -O` too (the checks are no `assert`s):
 a real interpreter run with optimisation on (the in-process mistakes are
-tests/unit/test_linktest_mistakes.py)."""
+tests/unit/linktest/test_mission_mistakes.py)."""
 
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from tests.unit.test_autopilot_codec import KEY, telemetry_messages
+from tests.unit.vehicle_sim.autopilot.test_telemetry_datagrams import KEY, telemetry_messages
 from vehicle_sim.codec import MAX_DATAGRAM_BYTES, ChannelCodec, OutMsg, SigningConfig
 
 

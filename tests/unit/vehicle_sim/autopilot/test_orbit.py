@@ -10,8 +10,8 @@ import math
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.modes import AutopilotKind, PX4Mode
-from tests.unit.test_autopilot_mission import LAT, LON, make
-from tests.unit.test_autopilot_reposition import (
+from tests.unit.vehicle_sim.autopilot.test_mission import LAT, LON, make
+from tests.unit.vehicle_sim.autopilot.test_reposition import (
     DEG_PER_M,
     HOME_ALT,
     command_int,

@@ -13,7 +13,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.modes import AutopilotKind, CopterMode, PX4Mode
-from tests.unit.test_autopilot_mission import LAT, LON, make, upload, wp
+from tests.unit.vehicle_sim.autopilot.test_mission import LAT, LON, make, upload, wp
 from vehicle_sim.loopback import LoopbackGcs
 
 M = mavlink

@@ -20,7 +20,7 @@ from linktest.mission import outcome_of
 from linktest.scenario import load_scenario
 from linktest.scenario_spec import DEFAULT_SPEED_LIMIT_M_S, Expect, ScenarioError
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 #: The smallest good scenario: one expectation.
 MINIMAL = '[expect]\nverdict = "linked"\n'
 

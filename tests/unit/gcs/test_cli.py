@@ -12,7 +12,7 @@ import pytest
 
 import gcs.cli
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 MODULES = ["gcs.cli", "gcs.cli_base", "gcs.cli_options", "gcs.cli_outdir", "gcs.cli_run",
            "gcs.cli_simulate"]
 #: What gcs/demo.py, tests/ and benchmarks/ use from gcs.cli.

@@ -125,6 +125,7 @@ class LatchCoordinator:
             # The vehicles' LATCH reports decide (confirm), or the engage timeout.
             return
         if mavlink.MAV_RESULT_UNSUPPORTED in results:
+            self._not_armed(pair)
             self._settle(pair)
             self.virtual.add(pair)
             self.counts["virtual"] += 1
@@ -134,10 +135,17 @@ class LatchCoordinator:
         elif action is LatchAction.APPROACH:
             return  # a refusal is reported by the ARM at delta
         elif any(r != mavlink.MAV_RESULT_ACCEPTED for r in results):
+            self._not_armed(pair)
             self.counts["refused"] += 1
             self.record(VirtualLink(self._now(), pair=ensembles, reason="latch answered "
                                     + "/".join(result_name(r) for r in results)))
             self._settle(pair)
+
+    def _not_armed(self, pair: Pair) -> None:
+        """A latch that answered it will not engage (virtual, refused) is counted so, once:
+        never again `unengaged`, nor given up on."""
+        self.armed.pop(pair, None)
+        self.armed_at_s.pop(pair, None)
 
     def confirm(self) -> None:
         """A latch report that puts both armed vehicles in one rigid group: engaged."""

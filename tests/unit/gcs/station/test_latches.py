@@ -9,7 +9,6 @@ from collections.abc import Callable
 from typing import cast
 
 import numpy as np
-import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.mavlink.transport import VehicleKey
@@ -223,9 +222,6 @@ def test_an_engaged_pair_started_again_is_settled_without_a_command() -> None:
     assert run.controller.settled == [(A, B), (A, B)] and run.counts["physical"] == 1
 
 
-@pytest.mark.xfail(strict=True, reason="an ARM answered UNSUPPORTED stays in `armed`: finish() "
-                   "counts the virtual link unengaged (the verdict fails it, though a virtual "
-                   "link is the documented policy) and expire() reports it latch_not_engaged")
 def test_an_arm_answered_unsupported_is_virtual_only() -> None:
     # The APPROACH went unacknowledged (a lossy link), so the ARM is the first answer.
     answers = iter([CommandError("no ack"), CommandError("no ack"), UNSUPPORTED, UNSUPPORTED])
@@ -239,10 +235,6 @@ def test_an_arm_answered_unsupported_is_virtual_only() -> None:
     assert [type(e) for e in run.events] == [VirtualLink]
 
 
-@pytest.mark.xfail(strict=True, reason="a refused ARM stays in `armed`: it is counted refused "
-                   "and also unengaged (two verdict reasons for one latch, where "
-                   "docs/scripted-tests.md promises only 'latch(es) refused'), and expire() "
-                   "adds a latch_not_engaged event for a pair already settled")
 def test_a_refused_arm_is_counted_once() -> None:
     run = Run(lambda k: DENIED if k.sysid == 3 else ACCEPTED)
     run.start(LatchAction.ARM)

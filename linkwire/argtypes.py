@@ -25,8 +25,33 @@ class OneLineParser(argparse.ArgumentParser):
                   f"(see {prog} --help)\n")
 
 
-def _num(x: float) -> str:
+def number_text(x: float) -> str:
+    """A range's bound as people write it: 3 not 3.0, 1e+06 for a million."""
     return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
+
+
+def span_text(lo: float, hi: float, unit: str = "", lo_open: bool = False) -> str:
+    """`0.1 to 50 m/s`, or `more than 0, up to 10 m` when lo is excluded."""
+    unit = f" {unit}" if unit else ""
+    if lo_open:
+        return f"more than {number_text(lo)}, up to {number_text(hi)}{unit}"
+    return f"{number_text(lo)} to {number_text(hi)}{unit}"
+
+
+def out_of_span(value: float, lo: float, hi: float, lo_open: bool = False) -> str | None:
+    """What a number outside the range must be instead (the words after "must"), or None
+    when it is inside: finite, positive, at least lo, at most hi."""
+    if not math.isfinite(value):
+        return "be a finite number"
+    if value < lo or (lo_open and value == lo):
+        if value < 0 <= lo:
+            return "not be negative"
+        if value <= 0 <= lo:
+            return "be positive"
+        return f"be {'more than' if lo_open else 'at least'} {number_text(lo)}"
+    if value > hi:
+        return f"be at most {number_text(hi)}"
+    return None
 
 
 @dataclass(frozen=True)
@@ -85,9 +110,7 @@ class RangedFloat:
         return cls(span.lo, span.hi, span.unit, lo_open=span.lo_open, name=name)
 
     def __str__(self) -> str:
-        unit = f" {self.unit}" if self.unit else ""
-        span = (f"more than {_num(self.lo)}, up to {_num(self.hi)}{unit}" if self.lo_open
-                else f"{_num(self.lo)} to {_num(self.hi)}{unit}")
+        span = span_text(self.lo, self.hi, self.unit, self.lo_open)
         return f"{span}, or {self.infinite[0]}" if self.infinite else span
 
     def __call__(self, text: str) -> float:
@@ -98,18 +121,8 @@ class RangedFloat:
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not math.isfinite(value):
-            rule = "be a finite number"
-        elif value < self.lo or (self.lo_open and value == self.lo):
-            if value < 0 <= self.lo:
-                rule = "not be negative"
-            elif value <= 0 <= self.lo:
-                rule = "be positive"
-            else:
-                rule = f"be {'more than' if self.lo_open else 'at least'} {_num(self.lo)}"
-        elif value > self.hi:
-            rule = f"be at most {_num(self.hi)}"
-        else:
+        rule = out_of_span(value, self.lo, self.hi, self.lo_open)
+        if rule is None:
             return value
         raise argparse.ArgumentTypeError(
             f"{subject}must {rule}, got {text.strip()} (allowed: {self})")
@@ -118,6 +131,6 @@ class RangedFloat:
 def range_help(text: str, kind: RangedInt | RangedFloat, default: float | str | None = None) -> str:
     """`TEXT (RANGE, default D)` for --help (a % escaped for argparse)."""
     if isinstance(default, int | float):
-        default = _num(default)
+        default = number_text(default)
     tail = "" if default is None else f", default {default}"
     return f"{text} ({kind}{tail})".replace("%", "%%")

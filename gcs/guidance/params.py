@@ -10,6 +10,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 
+from linkwire.argtypes import out_of_span, span_text
+
 #: What may declare a pair linked (GuidanceParams.link_on).
 LINK_ON = ("distance", "latch")
 #: The optional extensions: None turns them off (and is not range-checked).
@@ -22,10 +24,6 @@ _QUIET_DEFAULTS: dict[str, object] = {"approach_floor_m_s": None, "position_sigm
 
 
 
-def _num(x: float) -> str:
-    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
-
-
 @dataclass(frozen=True)
 class ParamRange:
     """The values one guidance number takes: finite, from lo (excluded if lo_open) to hi."""
@@ -36,27 +34,14 @@ class ParamRange:
     lo_open: bool = False
 
     def __str__(self) -> str:
-        unit = f" {self.unit}" if self.unit else ""
-        if self.lo_open:
-            return f"more than {_num(self.lo)}, up to {_num(self.hi)}{unit}"
-        return f"{_num(self.lo)} to {_num(self.hi)}{unit}"
+        return span_text(self.lo, self.hi, self.unit, self.lo_open)
 
     def refusal(self, value: object) -> str | None:
         """Why `value` is outside the range (the words after "must"), or None."""
         if isinstance(value, bool) or not isinstance(value, int | float):
             return f"be a number, got {value!r}"
-        if not math.isfinite(value):
-            rule = "be a finite number"
-        elif value < self.lo or (self.lo_open and value == self.lo):
-            if value < 0 <= self.lo:
-                rule = "not be negative"
-            elif value <= 0 <= self.lo:
-                rule = "be positive"
-            else:
-                rule = f"be {'more than' if self.lo_open else 'at least'} {_num(self.lo)}"
-        elif value > self.hi:
-            rule = f"be at most {_num(self.hi)}"
-        else:
+        rule = out_of_span(value, self.lo, self.hi, self.lo_open)
+        if rule is None:
             return None
         return f"{rule}, got {value:g} (allowed: {self})"
 

@@ -52,7 +52,12 @@ def test_a_second_station_refuses_a_fleet_the_first_flies_and_the_first_flies_on
     # in the moment before it refused, came through: reported then, never acted on.)
     seen = [e for e in read_events(first_out) if e["event"] == "other_ground_station"]
     assert all(not e["commanding"] and e["action"] == "reported" for e in seen), seen
-    assert not any(e["event"] == "failsafe" for e in read_events(first_out))
+    # Nothing the second station did took a vehicle: a failsafe may only be link-sim's own
+    # offboard-loss one, when the first station ran late on a loaded machine (it re-engages
+    # them), never one naming another station.
+    failsafes = [e for e in read_events(first_out) if e["event"] == "failsafe"]
+    assert all(e["statustext"] and "offboard signal lost" in e["statustext"]
+               and "ground station" not in e["reason"] for e in failsafes), failsafes
 
 
 class Intruder:

@@ -1,4 +1,5 @@
-"""Command-line pieces of both programs: one-line argparse errors and ranged number types.
+"""Command-line pieces of both programs: one-line argparse errors, ranged number types, the
+`--version` option and the exit-status epilog of --help.
 
 A ranged type is an argparse `type=` that refuses, in one line naming the range, a value
 outside it, NaN, an infinity or a word; its str() is the range, so that `--help` shows it
@@ -8,11 +9,15 @@ outside it, NaN, an infinity or a word; its str() is the range, so that `--help`
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import NoReturn, Protocol
 
 EXIT_USAGE = 2
+#: The distribution (pyproject's `name`) whose version `--version` prints.
+DISTRIBUTION = "link-fleet"
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -23,6 +28,28 @@ class OneLineParser(argparse.ArgumentParser):
         prog = self.prog.split()[0]
         self.exit(EXIT_USAGE, f"{prog}: error: {' '.join(message.split())} "
                   f"(see {prog} --help)\n")
+
+
+def package_version() -> str:
+    """The installed package's version (pyproject's `version`), as importlib.metadata reads it."""
+    try:
+        return importlib.metadata.version(DISTRIBUTION)
+    except importlib.metadata.PackageNotFoundError:
+        return "(not installed)"
+
+
+def add_version_option(parser: argparse.ArgumentParser, prog: str) -> None:
+    """`--version`: prints `PROG VERSION` (`link-gcs 0.1.0`) and exits 0, as PX4's and
+    MAVSDK's tools do; the program's own name, also on a subcommand's parser."""
+    parser.add_argument("--version", action="version", version=f"{prog} {package_version()}",
+                        help="print the program's version and exit")
+
+
+def exit_status_epilog(meanings: Mapping[int, str]) -> str:
+    """--help's epilog: `exit status: 0 linked, 1 failed, ...`, in the order of the codes (the
+    program's own constants, so that it cannot drift from what the program returns)."""
+    return "exit status: " + ", ".join(f"{code} {what}" for code, what in
+                                       sorted(meanings.items()))
 
 
 def number_text(x: float) -> str:

@@ -24,7 +24,13 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from linkwire.argtypes import OneLineParser, RangedFloat, RangedInt
+from linkwire.argtypes import (
+    OneLineParser,
+    RangedFloat,
+    RangedInt,
+    add_version_option,
+    exit_status_epilog,
+)
 from linkwire.argtypes import range_help as _help
 from linkwire.codec import DropReason
 from linkwire.signing import load_signing_key
@@ -39,8 +45,12 @@ from vehicle_sim.world import MAX_SYSID, PX4_SITL_HOME, CollisionAction, World, 
 PROG = "link-sim"
 #: How often (wall s) --stop-with-parent looks whether the parent is still there.
 PARENT_POLL_S = 0.5
+EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_RUNTIME = 1
+#: What each exit status means (--help's epilog).
+EXIT_MEANINGS = {EXIT_OK: "stopped (SIGINT, SIGTERM or the end of --duration)",
+                 EXIT_RUNTIME: "internal error", EXIT_USAGE: "bad option or file"}
 
 
 class UsageError(Exception):
@@ -99,19 +109,23 @@ def _sysid_list(text: str) -> frozenset[int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    epilog = exit_status_epilog(EXIT_MEANINGS)
     parser = OneLineParser(prog=PROG,
-                           description="Simulated PX4-SITL-style autopilots over MAVLink 2.")
+                           description="Simulated PX4-SITL-style autopilots over MAVLink 2.",
+                           epilog=epilog)
+    add_version_option(parser, PROG)
     sub = parser.add_subparsers(dest="command", metavar="{fleet,vehicle}",
                                 parser_class=OneLineParser)
     sub.required = True
-    fleet = sub.add_parser("fleet", help="N vehicles in one world")
+    fleet = sub.add_parser("fleet", help="N vehicles in one world", epilog=epilog)
     fleet.add_argument("--count", type=COUNT, required=True,
                        help=_help("number of vehicles, at most 254 - K with --first-instance K",
                                   COUNT))
-    vehicle = sub.add_parser("vehicle", help="a single vehicle")
+    vehicle = sub.add_parser("vehicle", help="a single vehicle", epilog=epilog)
     vehicle.add_argument("--instance", type=INSTANCE, required=True,
                          help=_help("instance number I (sysid I+1, API port base+I)", INSTANCE))
     for p in (fleet, vehicle):
+        add_version_option(p, PROG)
         p.add_argument("--seed", type=SEED, default=1, help=_help("start-layout seed", SEED, 1))
         p.add_argument("--positions", type=Path, metavar="FILE",
                        help="JSON list of [north_m, east_m] start positions (row k = instance "
@@ -119,7 +133,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--speed", type=SPEED, default=1.0, metavar="X",
                        help=_help("simulated seconds per wall second; max = as fast as "
                                   "possible", SPEED, 1))
-        p.add_argument("--autopilot", choices=list(PERSONALITIES), default="px4")
+        p.add_argument("--autopilot", choices=list(PERSONALITIES), default="px4",
+                       help="the firmware every vehicle behaves as (its modes, streams, "
+                       "heartbeat and command answers): "
+                       + ", ".join(f"{name} ({kind.label})" for name, kind in PERSONALITIES.items())
+                       + "; default px4")
         p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
                        help="local address of the vehicle links (default 127.0.0.1)")
         p.add_argument("--gcs-host", default="127.0.0.1", metavar="ADDR",
@@ -354,13 +372,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"{PROG}: stopped", flush=True)
-        return 0
+        return EXIT_OK
     except Exception as exc:  # the last line of defence: one line, never a traceback
         print(f"{PROG}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr,
               flush=True)
         return EXIT_RUNTIME
     print(summary, flush=True)
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -10,8 +10,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gcs.cli_base import PROG, UserError
+from gcs.cli_base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, PROG, UserError
 from gcs.guidance import GuidanceParams
+from gcs.mission.verdict import EXIT_STATUS, RunOutcome
 from gcs.mqtt.config import DEFAULT_RATE_HZ, ENV_PASSWORD, ENV_USERNAME
 from gcs.option_ranges import (
     ALTITUDE_M,
@@ -34,9 +35,24 @@ from gcs.option_ranges import (
 )
 from gcs.sim.positions import MAX_SQUARE_COUNT
 from gcs.station.policy import FailsafePolicy
-from linkwire.argtypes import OneLineParser, range_help
+from linkwire.argtypes import (
+    OneLineParser,
+    add_version_option,
+    exit_status_epilog,
+    range_help,
+)
 
 DEFAULT_CONNECT = "udpin://0.0.0.0:14550"
+#: What the exit status of a mission (simulate, run, serve, link-demo) means: the verdict's
+#: (gcs.mission.verdict), a bad input's and an interruption's (gcs.cli_base).
+MISSION_EXIT_MEANINGS = {**{EXIT_STATUS[outcome]: outcome.value for outcome in RunOutcome},
+                         EXIT_USAGE: "bad input (usage)", EXIT_INTERRUPTED: "interrupted"}
+#: ... of `test` (linktest.cli_test) and of `report`.
+TEST_EXIT_MEANINGS = {EXIT_OK: "all passed", EXIT_FAILED: "an expectation missed",
+                      EXIT_USAGE: "a bad file or option (nothing flies)",
+                      EXIT_INTERRUPTED: "interrupted"}
+REPORT_EXIT_MEANINGS = {EXIT_OK: "drawn", EXIT_USAGE: "bad input (not a readable run directory)",
+                        EXIT_INTERRUPTED: "interrupted"}
 
 
 def _add_guidance_options(
@@ -175,9 +191,14 @@ def guidance_from(args: argparse.Namespace) -> GuidanceParams:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    mission_epilog = exit_status_epilog(MISSION_EXIT_MEANINGS)
     parser = OneLineParser(
-        prog=PROG, description="Link! fleet ground station: potential-field in-flight linking."
+        prog=PROG, description="Link! fleet ground station: potential-field in-flight linking.",
+        epilog=f"{exit_status_epilog(MISSION_EXIT_MEANINGS, 'simulate, run, serve')}; "
+        f"{exit_status_epilog(TEST_EXIT_MEANINGS, 'test')}; "
+        f"{exit_status_epilog(REPORT_EXIT_MEANINGS, 'report')}",
     )
+    add_version_option(parser, PROG)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                 parser_class=OneLineParser)
 
@@ -186,7 +207,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="fly the linking mission in process (the paper's Section IV experiment)",
         description="Fly the whole linking mission on the in-process backend: every vehicle "
         "runs the paper's vehicle model, the guidance runs at --rate. Writes a run directory.",
+        epilog=mission_epilog,
     )
+    add_version_option(sim, PROG)
     sim.add_argument("--count", type=SIM_COUNT, default=None,
                      help=range_help(f"number of vehicles, at most {MAX_SQUARE_COUNT} without "
                                      "--positions", SIM_COUNT, "16, or the positions file's count"))
@@ -216,7 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
         "sends), discover --count vehicles by heartbeat, arm, take off, fly the linking "
         "phases in OFFBOARD (PX4) or GUIDED (ArduPilot), hold (or land). Writes a run "
         "directory with telemetry.tlog.",
+        epilog=mission_epilog,
     )
+    add_version_option(run, PROG)
     add_run_options(run)
 
     serve = sub.add_parser(
@@ -225,7 +250,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="As `run`, with --mqtt required: connect, discover and check the vehicles, "
         "publish the status `ready` and wait for a `start` command on PREFIX/commands "
         "(docs/mqtt.md); then fly the linking mission and write the run directory.",
+        epilog=mission_epilog,
     )
+    add_version_option(serve, PROG)
     add_run_options(serve)
 
     test = sub.add_parser(
@@ -237,7 +264,9 @@ def build_parser() -> argparse.ArgumentParser:
         "and print one line per file: PASS, FAIL and the expectations it missed, or SKIP. "
         "Exit 0 when all pass, 1 when one misses an expectation, 2 when a file is bad "
         "(then nothing flies).",
+        epilog=exit_status_epilog(TEST_EXIT_MEANINGS),
     )
+    add_version_option(test, PROG)
     test.add_argument("files", type=Path, nargs="+", metavar="FILE",
                       help="scenario files (TOML), or directories: the *.scenario.toml "
                       "files under them")
@@ -263,7 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
     test.add_argument("--quiet", action="store_true",
                       help="print only the scenarios that failed")
 
-    rep = sub.add_parser("report", help="redraw the figures of a run directory")
+    rep = sub.add_parser("report", help="redraw the figures of a run directory",
+                         epilog=exit_status_epilog(REPORT_EXIT_MEANINGS))
+    add_version_option(rep, PROG)
     rep.add_argument("run_dir", type=Path, help="a run directory written by simulate or run")
     return parser
 

@@ -21,10 +21,17 @@ from collections.abc import AsyncIterator, Callable, Sequence
 from pathlib import Path
 
 from gcs import cli
+from gcs.cli_options import MISSION_EXIT_MEANINGS
 from gcs.mavlink.urls import Endpoint, EndpointMode
 from gcs.sim import PositionsError, load_positions
 from gcs.station.runner import Edge, MissionRunner
-from linkwire.argtypes import OneLineParser, RangedInt, range_help
+from linkwire.argtypes import (
+    OneLineParser,
+    RangedInt,
+    add_version_option,
+    exit_status_epilog,
+    range_help,
+)
 
 PROG = "link-demo"
 #: 10x real time: the paper's 16 vehicles link in ~100 simulated seconds, ~15 s of wall time.
@@ -115,7 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG,
         description="Start a simulated fleet (link-sim) and fly the linking mission against it "
         "over real UDP on loopback; write the run directory and its figures.",
+        epilog=exit_status_epilog(MISSION_EXIT_MEANINGS),
     )
+    add_version_option(p, PROG)
     p.add_argument("--count", type=COUNT, default=None,
                    help=range_help("vehicles", COUNT,
                                        f"{DEFAULT_COUNT}, or the positions file's count"))
@@ -126,7 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=cli.SPEED, default=DEFAULT_SPEED,
                    help=range_help("simulated seconds per wall second", cli.SPEED,
                                        DEFAULT_SPEED))
-    p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
+    p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4",
+                   help="the firmware the simulated vehicles behave as: px4 (default) or "
+                   "ardupilot (ArduCopter SITL)")
     p.add_argument("--loss", type=cli.PERCENT, default=0.0, metavar="PCT",
                    help=range_help("packet loss on every vehicle link", cli.PERCENT, 0))
     cli.add_run_options(p, demo=True)

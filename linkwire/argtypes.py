@@ -45,11 +45,12 @@ def add_version_option(parser: argparse.ArgumentParser, prog: str) -> None:
                         help="print the program's version and exit")
 
 
-def exit_status_epilog(meanings: Mapping[int, str]) -> str:
-    """--help's epilog: `exit status: 0 linked, 1 failed, ...`, in the order of the codes (the
-    program's own constants, so that it cannot drift from what the program returns)."""
-    return "exit status: " + ", ".join(f"{code} {what}" for code, what in
-                                       sorted(meanings.items()))
+def exit_status_epilog(meanings: Mapping[int, str], of: str = "") -> str:
+    """--help's epilog: `exit status: 0 linked, 1 failed, ...` (`exit status of OF: ...`), in
+    the order of the codes (the program's own constants, so that it cannot drift from what
+    the program returns)."""
+    head = f"exit status of {of}" if of else "exit status"
+    return f"{head}: " + ", ".join(f"{code} {what}" for code, what in sorted(meanings.items()))
 
 
 def number_text(x: float) -> str:

@@ -16,6 +16,7 @@ The command line is split by what each part is for; this module dispatches and r
 their public names (gcs.demo and the tests import them from here):
 - gcs.cli_base: the program name, exit statuses, UserError, `guarded`;
 - gcs.cli_options: the options and their ranges, `build_parser`, `check_run_options`;
+- gcs.cli_config: the configuration file of run and serve (`--config`, `--print-config`);
 - gcs.cli_outdir: the run directory (default, refusal, clearing, final writing) and the
   outcome's last lines;
 - gcs.cli_run: `run` and `serve` (and the mission flying that link-demo shares);
@@ -37,6 +38,7 @@ from gcs.cli_base import (
     UserError,
     guarded,
 )
+from gcs.cli_config import config_parsers, config_toml, parse_with_config
 from gcs.cli_options import (
     DEFAULT_CONNECT,
     add_run_options,
@@ -111,10 +113,14 @@ __all__ = [
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    with_config = config_parsers(parser)
+    args = parse_with_config(parser, argv, with_config)
     problem = check_run_options(args) if args.command in ("run", "serve") else None
     if problem:
         parser.error(problem)
+    if getattr(args, "print_config", False):
+        sys.stdout.write(config_toml(with_config[args.command], args))
+        return EXIT_OK
     handlers = {"simulate": cmd_simulate, "report": cmd_report, "run": cmd_run,
                 "serve": cmd_serve, "test": cmd_test}
     return guarded(PROG, lambda: handlers[args.command](args))

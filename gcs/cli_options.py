@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 
 from gcs.cli_base import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, PROG, UserError
+from gcs.cli_config import add_config_options
 from gcs.guidance import GuidanceParams
 from gcs.mission.verdict import EXIT_STATUS, RunOutcome
 from gcs.mqtt.config import DEFAULT_RATE_HZ, ENV_PASSWORD, ENV_USERNAME
@@ -171,6 +172,7 @@ def add_run_options(p: argparse.ArgumentParser, *, demo: bool = False) -> None:
                                    "turns, out to --delta-from-noise's distance or 1 m) at "
                                    "this relative speed until the latch catches", SWEEP_M_S,
                                    "off"))
+    add_config_options(p)
 
 
 def guidance_from(args: argparse.Namespace) -> GuidanceParams:

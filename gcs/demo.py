@@ -21,6 +21,7 @@ from collections.abc import AsyncIterator, Callable, Sequence
 from pathlib import Path
 
 from gcs import cli
+from gcs.cli_config import config_toml, parse_with_config
 from gcs.cli_options import MISSION_EXIT_MEANINGS
 from gcs.mavlink.urls import Endpoint, EndpointMode
 from gcs.sim import PositionsError, load_positions
@@ -189,10 +190,13 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parse_with_config(parser, argv, {None: parser})
     problem = cli.check_run_options(args)
     if problem:
         parser.error(problem)
+    if args.print_config:
+        sys.stdout.write(config_toml(parser, args))
+        return cli.EXIT_OK
     return cli.guarded(PROG, lambda: run(args))
 
 

@@ -298,6 +298,10 @@ def build_parser() -> argparse.ArgumentParser:
                          epilog=exit_status_epilog(REPORT_EXIT_MEANINGS))
     add_version_option(rep, PROG)
     rep.add_argument("run_dir", type=Path, help="a run directory written by simulate or run")
+    rep.add_argument("--split-tlog", action="store_true",
+                     help="also write one tlog per vehicle (telemetry.sysid-N.tlog) from the "
+                     "run's telemetry.tlog: its frames and the station's frames addressed to "
+                     "it (docs/run-directory.md)")
     return parser
 
 

@@ -1,11 +1,12 @@
 """`link-gcs simulate` and `link-gcs report`: the paper's experiment in process (gcs.sim, no
 network), writing a run directory; and the figures of a run directory redrawn from its
-recorded data.
+recorded data (and, with --split-tlog, its tlog split per vehicle).
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from gcs.cli_base import EXIT_OK, PROG, UserError, say
@@ -19,7 +20,8 @@ from gcs.cli_outdir import (
     write_outputs,
 )
 from gcs.report.console import progress_printer
-from gcs.report.rundir import RunDirError, load_run_dir
+from gcs.report.rundir import TLOG, RunDirError, load_run_dir
+from gcs.report.tlogsplit import TlogSplitError, split_tlog
 from gcs.sim import InProcessConfig, PositionsError, load_positions, random_positions
 from gcs.sim.inprocess import run_inprocess
 
@@ -67,7 +69,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    """`report DIR`: redraw the figures; say what the record lacks."""
+    """`report DIR`: redraw the figures (with --split-tlog, first write one tlog per vehicle);
+    say what the record lacks."""
+    if getattr(args, "split_tlog", False):
+        split_report(args.run_dir)
     try:
         run = load_run_dir(args.run_dir)
         figures = draw_figures(run)
@@ -87,3 +92,19 @@ def cmd_report(args: argparse.Namespace) -> int:
     for path in figures:
         print(path)
     return EXIT_OK
+
+
+def split_report(run_dir: Path) -> None:
+    """`report DIR --split-tlog`: one tlog per vehicle, each named with its frame count."""
+    tlog = run_dir / TLOG
+    if not tlog.is_file():
+        raise UserError(f"{run_dir} has no {TLOG} (only runs over MAVLink record one)")
+    try:
+        split = split_tlog(tlog)
+    except TlogSplitError as exc:
+        raise UserError(str(exc)) from None
+    unread = (f"; the last {split.unread_bytes} bytes are no whole record, not read"
+              if split.unread_bytes else "")
+    say(f"{tlog}: {split.records} frames, {len(split.files)} vehicles{unread}")
+    for path, frames in split.files.values():
+        say(f"{path} ({frames} frames)")

@@ -33,12 +33,14 @@ SUMMARY = "summary.json"
 EVENTS = "events.jsonl"
 TRACE = "trace.jsonl"
 TLOG = "telemetry.tlog"
+#: The per-vehicle tlogs `link-gcs report --split-tlog` writes (gcs.report.tlogsplit).
+SPLIT_TLOGS = "telemetry.sysid-*.tlog"
 #: The figures (fig*.png) as one record, in summary.json's `incomplete`.
 FIGURES = "figures"
 #: The recorder's temporary summaries (written, fsynced, then renamed onto summary.json).
 SUMMARY_TMP_PREFIX, SUMMARY_TMP_SUFFIX = ".summary.json.", ".tmp"
 #: What a run writes into its directory, and so all that --overwrite may remove.
-RUN_FILE_PATTERNS = (SUMMARY, EVENTS, TRACE, TLOG, "fig*.png",
+RUN_FILE_PATTERNS = (SUMMARY, EVENTS, TRACE, TLOG, SPLIT_TLOGS, "fig*.png",
                      f"{SUMMARY_TMP_PREFIX}*{SUMMARY_TMP_SUFFIX}")
 
 

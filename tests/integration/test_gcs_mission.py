@@ -1,5 +1,6 @@
 """The ground station flies the whole linking mission over MAVLink against `link-sim`
-subprocesses on loopback UDP (the missions a user scripts): PX4 fleets of 2, 5 and 16, an
+subprocesses on loopback UDP (the missions a user scripts): PX4 fleets of 2 (its tlog read
+and split per vehicle by `link-gcs report --split-tlog`), 5 and 16, an
 ArduPilot fleet, a vehicle killed in phase 1, 10 % packet loss, a signed mission with an
 unsigned intruder, the preflight error for a missing vehicle, and Ctrl-C leaving every vehicle
 in HOLD.
@@ -92,6 +93,29 @@ def test_two_px4_vehicles_link_and_the_tlog_is_readable(tmp_path: Path) -> None:
     assert span_s > 2 * float(summary["wall_time_s"]), (span_s, summary["wall_time_s"])
     stamps = [m._timestamp for m in messages]
     assert stamps == sorted(stamps)
+
+    # `link-gcs report --split-tlog`: one tlog per vehicle, which pymavlink's tools read
+    report = subprocess.run([*LINK_GCS, "report", str(out), "--split-tlog"],
+                            capture_output=True, text=True, timeout=120, check=False)
+    assert report.returncode == 0, report.stderr
+    for sysid in (1, 2):
+        part = out / f"telemetry.sysid-{sysid}.tlog"
+        assert f"{part} (" in report.stdout
+        own = tlog_messages(part)
+        sources = {m.get_srcSystem() for m in own}
+        assert sources == {sysid, STATION_SYSID}, sources
+        assert {m.target_system for m in own
+                if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"} == {sysid}
+        assert len([m for m in own if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]) == len(
+            [m for m in setpoints if m.target_system == sysid])
+        assert [m._timestamp for m in own] == sorted(m._timestamp for m in own)
+        # mavflighttime.py sees the flight with --groundspeed below the swarm's speed (its
+        # default 3 m/s threshold is faster than the linking flies)
+        flight = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavflighttime",
+                                 "--groundspeed", "0.2", str(part)], capture_output=True,
+                                text=True, timeout=60, check=False)
+        assert flight.returncode == 0, flight.stderr
+        assert "In air at" in flight.stdout, flight.stdout
 
 
 def test_five_vehicles_from_a_positions_file_pair_as_algorithm_1(tmp_path: Path) -> None:

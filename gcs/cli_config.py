@@ -3,7 +3,8 @@ FILE`), and `--print-config`.
 
 The file is TOML, one key per option: the key is the long option's name without its two
 dashes, spelt with dashes as on the command line (`altitude-m = 12` for `--altitude-m 12`);
-a flag is `true` or `false`, a repeatable option a list of strings (`connect = [...]`). The
+a flag is `true` or `false`, a repeatable option a list of strings (`connect = [...]`), a
+file name relative to the current directory, as on the command line. The
 command line overrides the file: a flag or option given there wins, and a repeatable one given
 there replaces the file's list. A key that is no option (with the closest option name
 suggested), a value of the wrong type or outside its range, a missing or unreadable file or
@@ -170,12 +171,12 @@ def config_parsers(parser: argparse.ArgumentParser) -> dict[str | None, argparse
 
 
 def parse_with_config(parser: argparse.ArgumentParser, argv: Sequence[str] | None,
-                      targets: Mapping[str | None, argparse.ArgumentParser],
-                      fail: Callable[[str], Any] | None = None) -> argparse.Namespace:
+                      targets: Mapping[str | None, argparse.ArgumentParser]
+                      ) -> argparse.Namespace:
     """Parse the command line with its `--config FILE` under it: the file's values become the
     defaults of the parser that has the option (targets: the command -> its parser, None for
-    a parser without subcommands), the command line overriding them. A bad file goes to
-    `fail` (the target's `error`: one line, status 2)."""
+    a parser without subcommands), the command line overriding them. A bad file is the
+    target's argparse error (one line, status 2)."""
     required = [a for t in targets.values() for a in t._actions if a.required]
     for action in required:  # a required option may come from the file
         action.required = False
@@ -191,8 +192,7 @@ def parse_with_config(parser: argparse.ArgumentParser, argv: Sequence[str] | Non
     try:
         values = config_values(path, read_config(path), target)
     except ConfigError as exc:
-        (fail or target.error)(str(exc))
-        raise
+        target.error(str(exc))
     lists = {}
     for action in target._actions:
         if action.dest not in values:

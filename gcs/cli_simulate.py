@@ -6,6 +6,7 @@ recorded data (and, with --split-tlog, its tlog split per vehicle).
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,7 @@ from gcs.cli_outdir import (
     write_outputs,
 )
 from gcs.report.console import progress_printer
-from gcs.report.rundir import TLOG, RunDirError, load_run_dir
+from gcs.report.rundir import SUMMARY, TLOG, RunDirError, load_run_dir
 from gcs.report.tlogsplit import TlogSplitError, split_tlog
 from gcs.sim import InProcessConfig, PositionsError, load_positions, random_positions
 from gcs.sim.inprocess import run_inprocess
@@ -106,5 +107,21 @@ def split_report(run_dir: Path) -> None:
     unread = (f"; the last {split.unread_bytes} bytes are no whole record, not read"
               if split.unread_bytes else "")
     say(f"{tlog}: {split.records} frames, {len(split.files)} vehicles{unread}")
-    for path, frames in split.files.values():
-        say(f"{path} ({frames} frames)")
+    shared = _shared_sysids(run_dir)
+    for sysid, (path, frames) in split.files.items():
+        also = (f"; vehicles {', '.join(map(str, shared[sysid]))} share it: the tlog records "
+                "no network" if len(shared.get(sysid, [])) > 1 else "")
+        say(f"{path} ({frames} frames{also})")
+
+
+def _shared_sysids(run_dir: Path) -> dict[int, list[int]]:
+    """sysid -> the vehicle ids that have it, from summary.json's `vehicle_identities` (empty
+    when the summary is missing or has none)."""
+    try:
+        identities = json.loads((run_dir / SUMMARY).read_text()).get("vehicle_identities")
+        by_sysid: dict[int, list[int]] = {}
+        for vid, who in dict(identities or {}).items():
+            by_sysid.setdefault(int(who["sysid"]), []).append(int(vid))
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return {}
+    return {sysid: sorted(ids) for sysid, ids in by_sysid.items()}

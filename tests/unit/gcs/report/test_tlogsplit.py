@@ -5,6 +5,7 @@ or to everyone, in order and with their stamps."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -149,3 +150,17 @@ def test_report_without_a_tlog_is_one_line(tmp_path: Path,
     err = capsys.readouterr().err
     assert err == (f"link-gcs: error: {tmp_path} has no telemetry.tlog (only runs over "
                    "MAVLink record one)\n")
+
+
+def test_report_names_the_vehicles_that_share_a_sysid(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    write_fleet_tlog(run / "telemetry.tlog")
+    identities = {"1": {"network": 0, "sysid": 1}, "2": {"network": 0, "sysid": 2},
+                  "1001": {"network": 1, "sysid": 1}}
+    (run / "summary.json").write_text(json.dumps({"vehicle_identities": identities}))
+    split_report(run)
+    out = capsys.readouterr().out.splitlines()
+    assert out[1].endswith("frames; vehicles 1, 1001 share it: the tlog records no network)")
+    assert "share" not in out[2]

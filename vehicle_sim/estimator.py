@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 FloatArray = NDArray[np.float64]
 
@@ -63,6 +64,8 @@ class EstimatorNoise:
     fix_rate_hz: float = 8.0  # GNSS fixes per second
     ekf_tau_s: float = 2.0  # the estimate's lag behind the fixes
     seed: int = 1
+    #: The GPS_FIX_TYPE GPS_RAW_INT reports (None: the personality's own, 3D or RTK fixed).
+    fix_type: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("gnss_noise_m", "gnss_drift_m", "gnss_vel_noise_m_s"):
@@ -100,6 +103,11 @@ class EstimatorNoise:
                  * (1.0 + beta * phi) / (1.0 - beta * phi))
         return math.sqrt(white + drift)
 
+    def reported_h_acc_mm(self) -> int:
+        """GPS_RAW_INT's h_acc (mm): the predicted position error per axis (what the station
+        reads as sigma), 0 without noise (the estimate is then the truth)."""
+        return round(self.predicted_position_std_m() * 1000.0) if self.active else 0
+
     def predicted_velocity_std_m_s(self) -> float:
         """Stationary std (per axis) of the velocity estimate's error."""
         alpha = 1.0 - math.exp(-self.fix_interval_s / self.ekf_tau_s)
@@ -120,6 +128,16 @@ PX4_SIH = EstimatorNoise(
     fix_rate_hz=8.0,
     ekf_tau_s=2.0,
 )
+#: An RTK fixed receiver (GPS_FIX_TYPE_RTK_FIXED, as a u-blox F9P with a base reports it):
+#: centimetre-level fixes, 1 cm white noise and a slow 2 cm drift (60 s), through PX4 SIH's
+#: fix rate and EKF lag: an estimate error of ~0.02 m per axis, h_acc ~20 mm.
+RTK = dataclasses.replace(
+    PX4_SIH,
+    gnss_noise_m=0.01,
+    gnss_drift_m=0.02,
+    gnss_drift_tau_s=60.0,
+    fix_type=mavlink.GPS_FIX_TYPE_RTK_FIXED,
+)
 #: `custom`: PX4 SIH's fix rate, EKF lag and velocity noise, and only the position noise and
 #: drift given on the command line.
 CUSTOM_BASE = dataclasses.replace(PX4_SIH, gnss_noise_m=0.0, gnss_drift_m=0.0)
@@ -127,6 +145,7 @@ CUSTOM_BASE = dataclasses.replace(PX4_SIH, gnss_noise_m=0.0, gnss_drift_m=0.0)
 PRESETS: dict[str, EstimatorNoise | None] = {
     "off": None,
     "px4-sih": PX4_SIH,
+    "rtk": RTK,
     "custom": CUSTOM_BASE,
 }
 

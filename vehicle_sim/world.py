@@ -309,6 +309,14 @@ class World:
         g = self._geodetic_all(plus_horizontal(pos, est.fix_error_m[row:row + 1]))[0]
         return float(g[0]), float(g[1]), float(g[2])
 
+    def gnss_accuracy(self) -> tuple[int | None, int]:
+        """What GPS_RAW_INT reports of the fixes' quality: the estimator noise model's fix type
+        (None: the personality's own) and h_acc (mm; 0 with the noise off)."""
+        noise = self.cfg.estimator
+        if noise is None:
+            return None, 0
+        return noise.fix_type, noise.reported_h_acc_mm()
+
     def ned_of(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
         """The world NED position (m) of a latitude, longitude and altitude AMSL."""
         lat0, lon0, alt0 = self.cfg.home

@@ -24,6 +24,13 @@ _QUIET_DEFAULTS: dict[str, object] = {"approach_floor_m_s": None, "position_sigm
 
 
 
+def pair_sigma(sigma_a_m: float, sigma_b_m: float) -> float:
+    """The sigma of a pair of independently estimated vehicles, each with its own 1-sigma
+    error per axis: sqrt((a^2 + b^2) / 2), so that sqrt(2) x it is the std of their relative
+    position per axis, exactly (docs/estimators.md, "The link rule")."""
+    return math.sqrt((sigma_a_m * sigma_a_m + sigma_b_m * sigma_b_m) / 2.0)
+
+
 @dataclass(frozen=True)
 class ParamRange:
     """The values one guidance number takes: finite, from lo (excluded if lo_open) to hi."""
@@ -126,6 +133,21 @@ class GuidanceParams:
         if self.position_sigma_m is None:
             return self.delta
         return max(self.delta, self.proximity_sigmas * math.sqrt(2.0) * self.position_sigma_m)
+
+    def relative_error_m(self, pair_sigma_m: float) -> float:
+        """proximity_sigmas x sqrt(2) x the pair's reported sigma: how far apart two estimates
+        may be while the truth is within (`pair_sigma`)."""
+        return self.proximity_sigmas * math.sqrt(2.0) * pair_sigma_m
+
+    def distance_confirms(self, pair_sigma_m: float) -> bool:
+        """Whether an estimated distance within delta can confirm a link: the pair's relative
+        error (`relative_error_m`) is within delta (RTK-grade accuracy, or none reported)."""
+        return self.relative_error_m(pair_sigma_m) <= self.delta
+
+    def standoff_m(self, pair_sigma_m: float) -> float:
+        """The separation a pair without a latch links and flies at when a distance cannot
+        confirm its link: max(link_distance_m, relative_error_m), never closer."""
+        return max(self.link_distance_m, self.relative_error_m(pair_sigma_m))
 
     @property
     def sweep_radius_m(self) -> float:

@@ -98,6 +98,9 @@ def config_meta(cfg: RunConfig, fleet: Sequence[VehicleTrack]) -> dict[str, Any]
         "autopilots": {str(t.vehicle_id): t.autopilot.value if t.autopilot else None
                        for t in fleet},
         "on_failsafe": cfg.on_failsafe.value,
+        # The horizontal accuracy each vehicle reported (GPS_RAW_INT), its last before the end.
+        "position_accuracy": {str(t.vehicle_id): t.accuracy and t.accuracy.as_dict()
+                              for t in fleet},
     }
 
 

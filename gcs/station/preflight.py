@@ -10,7 +10,9 @@ frame they are flown in.
   and ArduPilot each the way they honour), then each vehicle must have sent them, and have a
   3D fix, a home position, passing pre-arm checks and a position; what never came is named;
 - `sample_origins`: each vehicle's local origin in the common frame (the first vehicle's home),
-  averaged over ORIGIN_SAMPLES fixes.
+  averaged over ORIGIN_SAMPLES fixes;
+- `accuracy_line`: the horizontal accuracy the vehicles report (GPS_RAW_INT) and what it
+  lets a distance confirm, said once (nothing when every vehicle reports 0 or none).
 
 One sysid, one vehicle: until the vehicles fly offboard, a second source claiming a mission
 vehicle's sysid fails the mission (`refuse_conflicts`); later it is reported (gcs.station.
@@ -22,6 +24,8 @@ from __future__ import annotations
 
 import asyncio
 
+from gcs.guidance import GuidanceParams
+from gcs.guidance.params import pair_sigma
 from gcs.loopclock import wall_s
 from gcs.mavlink.transport import Address, VehicleKey
 from gcs.station.config import RunConfig, StationError, first_ten
@@ -29,7 +33,7 @@ from gcs.station.frame import CommonFrame
 from gcs.station.station import Station
 from gcs.station.streams import StreamRequests
 from gcs.station.takeover import refuse_taken_now
-from gcs.station.vehicles import GPS_3D_FIX, GlobalFix, VehicleTrack
+from gcs.station.vehicles import GPS_3D_FIX, GlobalFix, PositionAccuracy, VehicleTrack
 
 ORIGIN_SAMPLES = 10
 #: How often the wait for the fleet looks at the vehicle table (wall s).
@@ -132,3 +136,24 @@ class Preflight:
                 and (t.global_fix is None or t.local_fix is None)):
             why.append("no valid position")
         return f"{t.name}: {', '.join(why)}" if why else None
+
+
+def accuracy_line(fleet: list[VehicleTrack], params: GuidanceParams) -> str | None:
+    """The preflight's account of the reported accuracy (docs/estimators.md): the largest
+    sigma of the fleet, where it was read, and how pairs link with it; None when every
+    vehicle reports 0 or none (the links are then the paper's, by distance within delta)."""
+    reported = [t.accuracy for t in fleet if t.accuracy is not None]
+    worst: PositionAccuracy | None = max(reported, key=lambda a: a.sigma_m, default=None)
+    if worst is None or worst.sigma_m <= 0.0:
+        return None
+    sigma = pair_sigma(worst.sigma_m, worst.sigma_m)
+    where = worst.source.value
+    if len(reported) > 1:
+        where += f", the largest of {len(reported)} vehicles"
+    head = f"position accuracy: sigma {worst.sigma_m:.3g} m ({where}, fix type {worst.fix_type})"
+    if params.distance_confirms(sigma):
+        return (f"{head}: pairs link by distance within delta "
+                f"{params.link_distance_m:g} m")
+    return (f"{head}, too coarse to confirm {params.delta:g} m: pairs with a latch link on "
+            f"its capture, pairs without a latch link at a {params.standoff_m(sigma):.2f} m "
+            "standoff")

@@ -63,7 +63,7 @@ from gcs.station.frame import CommonFrame
 from gcs.station.latches import LatchCoordinator
 from gcs.station.operator import OperatorCommand, StationState, install_signal_handlers
 from gcs.station.policy import FailsafePolicy
-from gcs.station.preflight import Preflight, refuse_conflicts
+from gcs.station.preflight import Preflight, accuracy_line, refuse_conflicts
 from gcs.station.setpoints import Setpoints
 from gcs.station.sightings import Sightings
 from gcs.station.station import Station
@@ -226,6 +226,9 @@ class MissionRunner:
         self.frame = CommonFrame(reference)
         self.setpoints = Setpoints(self.station, self.frame, self.cfg.altitude_m)
         await self.checks.sample_origins(self.fleet, self.frame)
+        accuracy = accuracy_line(self.fleet, self.cfg.guidance)
+        if accuracy is not None:
+            self.say(accuracy)
         self.record(PreflightOk(self.now_s(), vehicles=[t.vehicle_id for t in self.fleet],
                                 reference=[reference.lat_deg, reference.lon_deg,
                                            reference.alt_m]))

@@ -8,6 +8,7 @@ simulated seconds at reception (`received_s`); positions are kept in the vehicle
 
 from __future__ import annotations
 
+import enum
 import math
 from collections import deque
 from collections.abc import Callable
@@ -31,6 +32,59 @@ MAX_STATUSTEXT_CHUNKS = 20
 MAX_PENDING_STATUSTEXTS = 4
 #: A vehicle's time_boot_ms going back by more than this (s) means it rebooted.
 REBOOT_BACKSTEP_S = 1.0
+#: GPS_RAW_INT's "unknown" of its uint16 fields (eph).
+GPS_UNKNOWN_U16 = 0xFFFF
+
+
+class AccuracySource(enum.Enum):
+    """Where a vehicle's horizontal position accuracy was read (summary.json, the preflight)."""
+
+    H_ACC = "GPS_RAW_INT h_acc"  # the receiver's 1-sigma, mm (MAVLink 2 extension)
+    EPH = "GPS_RAW_INT eph"  # HDOP x 100, read as centimetres: a rough figure
+    NONE = "not reported"
+
+
+@dataclass(frozen=True)
+class PositionAccuracy:
+    """A vehicle's reported horizontal position accuracy: sigma_m, 1-sigma per horizontal
+    axis (m; 0 when the vehicle reports none, or reports 0), from its last GPS_RAW_INT."""
+
+    sigma_m: float
+    source: AccuracySource
+    fix_type: int
+    received_s: float
+
+    def age_s(self, now_s: float) -> float:
+        return now_s - self.received_s
+
+    def as_dict(self) -> dict[str, object]:
+        """summary.json's account of it (docs/run-directory.md, `position_accuracy`)."""
+        return {"sigma_m": round(self.sigma_m, 4), "source": self.source.value,
+                "fix_type": self.fix_type}
+
+
+def accuracy_from_gps_raw(msg: Any, now_s: float) -> PositionAccuracy:
+    """The horizontal accuracy a GPS_RAW_INT reports.
+
+    h_acc (mm) is the receiver's one-sigma horizontal uncertainty: PX4 fills it from its GPS
+    driver's eph (metres), ArduPilot from its receiver's horizontal accuracy (0 when the
+    receiver gives none), and ArduPilot's EKF takes it as each horizontal axis' variance's
+    root; so do we (read as per axis, a radial figure only over-states it). 0 in a message
+    whose other accuracy extensions are filled (v_acc, vel_acc) is a reported zero (link-sim
+    without estimator noise: the estimate is the truth). With no accuracy extension at all
+    (MAVLink 1, or a receiver that gives none), eph: both autopilots send HDOP x 100 there,
+    which the field's older definition called centimetres; it is read so, eph / 100 m, a
+    rough figure (UINT16_MAX: unknown). Neither: sigma 0, `NONE`.
+    """
+    fix = int(msg.fix_type)
+    h_acc_mm = int(getattr(msg, "h_acc", 0) or 0)
+    other_acc = int(getattr(msg, "v_acc", 0) or 0) or int(getattr(msg, "vel_acc", 0) or 0)
+    if h_acc_mm > 0 or other_acc > 0:
+        return PositionAccuracy(h_acc_mm / 1000.0, AccuracySource.H_ACC, fix, now_s)
+    eph_cm = int(msg.eph)
+    if 0 < eph_cm < GPS_UNKNOWN_U16:
+        return PositionAccuracy(eph_cm / 100.0, AccuracySource.EPH, fix, now_s)
+    return PositionAccuracy(0.0, AccuracySource.NONE, fix, now_s)
 
 
 @dataclass
@@ -62,6 +116,8 @@ class VehicleTrack:
     heartbeat_s: float = -math.inf
     last_message_s: float = -math.inf
     gps_fix_type: int = 0
+    #: The horizontal accuracy of its last GPS_RAW_INT (None before one came).
+    accuracy: PositionAccuracy | None = None
     home: GlobalFix | None = None
     global_fix: GlobalFix | None = None
     local_fix: LocalFix | None = None
@@ -175,6 +231,7 @@ class VehicleTable:
 
     def _gps_raw(self, t: VehicleTrack, msg: Any, now: float) -> None:
         t.gps_fix_type = int(msg.fix_type)
+        t.accuracy = accuracy_from_gps_raw(msg, now)
 
     def _global_position(self, t: VehicleTrack, msg: Any, now: float) -> None:
         lat, lon, alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3

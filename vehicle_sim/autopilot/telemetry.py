@@ -183,10 +183,15 @@ def _gps_raw_int(ap: Vehicle) -> OutMsg:
     v = ap.state.vel_ned_m_s
     ground_speed = math.hypot(v[0], v[1])
     cog = _cdeg_heading(math.atan2(v[1], v[0])) if ground_speed > 0.1 else UINT16_MAX
+    # eph, epv: HDOP 0.7 and VDOP 1.0 x 100 (as PX4 SIH); h_acc (mm): the estimator noise
+    # model's error per axis, 0 without noise (the estimate is the truth).
+    fix_type, h_acc_mm = ap.world.gnss_accuracy()
+    if fix_type is None:
+        fix_type = ap.personality.gps_fix_type
     return OutMsg(M.MAVLink_gps_raw_int_message, int(ap.t_s * 1e6),
-                  ap.personality.gps_fix_type, _deg_e7(lat), _deg_e7(lon), _mm(alt), 70, 100,
-                  _cm(ground_speed), cog, ap.personality.gps_satellites, _mm(alt), 300, 500, 50,
-                  0, 0)
+                  fix_type, _deg_e7(lat), _deg_e7(lon), _mm(alt), 70, 100,
+                  _cm(ground_speed), cog, ap.personality.gps_satellites, _mm(alt), h_acc_mm,
+                  500, 50, 0, 0)
 
 
 def _home_position(ap: Vehicle) -> OutMsg:

@@ -59,6 +59,6 @@ def test_help_names_the_options_and_their_ranges(capsys: pytest.CaptureFixture[s
     with pytest.raises(SystemExit):
         cli.main(["fleet", "--help"])
     out = " ".join(capsys.readouterr().out.split())
-    assert "--estimator-noise {off,px4-sih,custom}" in out
+    assert "--estimator-noise {off,px4-sih,rtk,custom}" in out
     assert "--gnss-noise-m M" in out and "(0 to 100 m, default the preset's)" in out
     assert "--gnss-drift-tau-s S" in out and "(0.1 to 3600 s, default the preset's)" in out

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.estimator import PRESETS, PX4_SIH, Estimator, EstimatorNoise
 
@@ -129,3 +130,20 @@ def test_the_px4_sih_preset_predicts_the_documented_wander() -> None:
     assert white.predicted_position_std_m() == pytest.approx(0.035, abs=0.002)
     assert PX4_SIH.predicted_position_std_m() == pytest.approx(0.59, abs=0.01)
     assert PX4_SIH.predicted_velocity_std_m_s() == pytest.approx(0.0124, abs=0.001)
+
+
+def test_the_reported_accuracy_is_the_predicted_error_and_none_without_noise() -> None:
+    """GPS_RAW_INT's h_acc (mm) is the model's predicted error per axis; 0 without noise."""
+    assert PX4_SIH.reported_h_acc_mm() == round(PX4_SIH.predicted_position_std_m() * 1000)
+    assert 580 <= PX4_SIH.reported_h_acc_mm() <= 600
+    assert EstimatorNoise().reported_h_acc_mm() == 0
+    assert PX4_SIH.fix_type is None  # the personality's own fix type
+
+
+def test_the_rtk_preset_is_a_centimetre_fix_of_type_rtk_fixed() -> None:
+    rtk = PRESETS["rtk"]
+    assert rtk is not None
+    assert rtk.fix_type == mavlink.GPS_FIX_TYPE_RTK_FIXED == 6
+    assert rtk.predicted_position_std_m() == pytest.approx(0.02, abs=0.002)
+    assert 18 <= rtk.reported_h_acc_mm() <= 22
+    assert rtk.gnss_drift_tau_s > PX4_SIH.gnss_drift_tau_s  # a slow drift

@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.latch import MAV_CMD_LATCH
 from vehicle_sim.autopilot import telemetry
-from vehicle_sim.estimator import PX4_SIH, EstimatorNoise
+from vehicle_sim.estimator import PRESETS, PX4_SIH, EstimatorNoise
 from vehicle_sim.loopback import LoopbackGcs
 from vehicle_sim.world import World, WorldConfig
 
@@ -233,3 +233,19 @@ def test_gps_raw_int_reports_the_receivers_fix_and_global_position_the_estimate(
     assert east_of_truth(g.latest[(1, "GPS_RAW_INT")], 0) == pytest.approx(5.0, abs=0.05)
     assert east_of_truth(g.latest[(1, "GLOBAL_POSITION_INT")], 0) == pytest.approx(0.0, abs=0.05)
     assert east_of_truth(g.latest[(2, "GPS_RAW_INT")], 1) == pytest.approx(0.0, abs=0.05)
+
+
+@pytest.mark.parametrize(("noise", "fix_type", "h_acc_mm"), [
+    (None, mavlink.GPS_FIX_TYPE_3D_FIX, 0),
+    (PX4_SIH, mavlink.GPS_FIX_TYPE_3D_FIX, PX4_SIH.reported_h_acc_mm()),
+    (PRESETS["rtk"], mavlink.GPS_FIX_TYPE_RTK_FIXED, 20),
+])
+def test_gps_raw_int_reports_the_noise_models_accuracy(
+        noise: EstimatorNoise | None, fix_type: int, h_acc_mm: int) -> None:
+    """h_acc (mm) is the model's error per axis (0 without noise: the estimate is the truth),
+    beside PX4-like HDOP/VDOP and the other accuracies; the RTK preset reports RTK fixed."""
+    g = make([[0.0, 0.0]], noise)
+    g.run(3.0)
+    gps = g.latest[(1, "GPS_RAW_INT")]
+    assert (gps.fix_type, gps.h_acc) == (fix_type, h_acc_mm)
+    assert (gps.eph, gps.epv, gps.v_acc, gps.vel_acc) == (70, 100, 500, 50)

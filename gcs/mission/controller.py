@@ -7,6 +7,12 @@ its agent's command (an ensemble flies as one). A pair that comes within delta i
 once (PAIR_LINKED, with a latch request for the backend); when every pair has linked, the
 next phase starts in the same tick.
 
+A pair is declared linked only on what can be confirmed (docs/estimators.md, "The link
+rule"): by its distance when the pair's reported accuracy (`position_sigmas_m`, the pair's
+sigma `pair_sigma`) lets one, k sqrt(2) sigma <= delta (none reported, RTK grade); else on
+its latch's capture, or, with no latch (UNSUPPORTED, refused), as a standoff link within
+`GuidanceParams.standoff_m`, flown as one agent from there, never closer on estimates.
+
 It also watches safety: the smallest separation between vehicles of different agents that are
 not mates, and collisions (such vehicles closer than collision_radius_m; mates are meant to
 meet, so they are not collisions), each kept as a `Contact` (the pair, when it began, how
@@ -16,7 +22,7 @@ close it came) for the verdict.
 from __future__ import annotations
 
 import enum
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping, Sequence, Set
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -24,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcs.guidance import GuidanceParams, LinkingPlan, Phase, potential, velocity_command
+from gcs.guidance.params import pair_sigma
 from gcs.guidance.phases import Ensemble
 from gcs.guidance.sweep import SWEEP_GAIN_PER_S, SWEEP_MAX_FACTOR, sweep_offset
 from gcs.mission.events import (
@@ -137,6 +144,9 @@ class LinkingController:
         self._latch_requested_t: dict[frozenset[Ensemble], float] = {}
         #: params.sweep_m_s: when each armed pair's sweep began.
         self._sweep_t0: dict[frozenset[Ensemble], float] = {}
+        #: Each vehicle's reported horizontal accuracy (1-sigma per axis, m; the caller keeps
+        #: it current); a vehicle absent reports 0. A pair's decides how it may link.
+        self.position_sigmas_m: Mapping[int, float] = {}
 
     @property
     def vehicle_ids(self) -> tuple[int, ...]:
@@ -198,22 +208,45 @@ class LinkingController:
         self._latch_engaged.add(key)
         self._latch_absent.discard(key)
 
+    def pair_sigma_m(self, a: Ensemble, b: Ensemble) -> float:
+        """The reported sigma of a pair of agents: each agent's is its least accurate
+        member's, the pair's `pair_sigma` of the two."""
+        sigmas = self.position_sigmas_m
+        return pair_sigma(max(sigmas.get(v, 0.0) for v in a), max(sigmas.get(v, 0.0) for v in b))
+
+    def distance_confirms(self, a: Ensemble, b: Ensemble) -> bool:
+        """Whether an estimated distance can confirm this pair's link (else its latch, or a
+        standoff link without one)."""
+        return self.params.distance_confirms(self.pair_sigma_m(a, b))
+
+    def _unconfirmable(self, phase: Phase) -> set[tuple[int, int]]:
+        """The phase's pairs (agent indices) whose distance cannot confirm their link."""
+        if not any(self.position_sigmas_m.values()):
+            return set()
+        return {pair for pair in phase.pairs
+                if not self.distance_confirms(phase.agents[pair[0]], phase.agents[pair[1]])}
+
     def _link_on_latch(self, t_s: float, phase: Phase, distances: FloatArray,
-                       out: TickOutput) -> None:
-        """link_on "latch": request the latch of a pair within the link distance; link a pair
-        whose latch engaged, or, without a latch, one within the link distance."""
+                       out: TickOutput, *, pairs: Set[tuple[int, int]] | None = None,
+                       standoff: bool = False) -> None:
+        """Request the latch of a pair within its link distance; link a pair whose latch
+        engaged, or, without a latch, one within that distance: by "distance" (link_on
+        "latch", within the plan's link distance), or with `standoff` by "standoff" (within
+        `GuidanceParams.standoff_m` of the pair's sigma). `pairs`: only these (None: all)."""
         plan = self.plan
         for k, pair in enumerate(phase.pairs):
-            if pair in plan.linked:
+            if pair in plan.linked or (pairs is not None and pair not in pairs):
                 continue
             a, b = phase.agents[pair[0]], phase.agents[pair[1]]
             key, d = frozenset((a, b)), float(distances[k])
+            reach_m = (self.params.standoff_m(self.pair_sigma_m(a, b)) if standoff
+                       else plan.delta_m)
             by = None
             if key in self._latch_engaged:
                 by = "latch"
-            elif d <= plan.delta_m:
+            elif d <= reach_m:
                 if key in self._latch_absent:
-                    by = "distance"
+                    by = "standoff" if standoff else "distance"
                 elif key not in self._latch_requested:
                     self._latch_requested.add(key)
                     self._latch_requested_t[key] = t_s
@@ -227,8 +260,23 @@ class LinkingController:
                 out.latch_requests.append((a, b))
             if by is not None:
                 plan.mark_linked(pair)
-                out.events.append(PairLinked(t_s, phase=phase.index, pair=[list(a), list(b)],
-                                             distance_m=d, by=by))
+                out.events.append(PairLinked(
+                    t_s, phase=phase.index, pair=[list(a), list(b)], distance_m=d, by=by,
+                    separation_m=reach_m if by == "standoff" else None))
+
+    def _update(self, phase: Phase, agent_pos: FloatArray,
+                unconfirmable: Set[tuple[int, int]]) -> list[tuple[int, int]]:
+        """link_on "distance": the pairs now within the link distance, linked (those whose
+        distance cannot confirm a link left out)."""
+        if not unconfirmable:
+            return self.plan.update(agent_pos)
+        newly = [pair for pair, d in zip(phase.pairs, self.plan.pair_distances(agent_pos),
+                                         strict=True)
+                 if pair not in self.plan.linked and pair not in unconfirmable
+                 and d <= self.plan.delta_m]
+        for pair in newly:
+            self.plan.mark_linked(pair)
+        return newly
 
     def _latch_pending(self) -> bool:
         """Whether a pair of the current phase still waits for its latch."""
@@ -270,9 +318,15 @@ class LinkingController:
         while plan.phase is not None:
             phase = plan.phase
             distances = plan.pair_distances(agent_pos)
+            unconfirmable = self._unconfirmable(phase)
+            if unconfirmable:  # their latch's capture, or a standoff link without a latch
+                self._link_on_latch(t_s, phase, distances, out, pairs=unconfirmable,
+                                    standoff=True)
             if self.link_on == "latch":
-                self._link_on_latch(t_s, phase, distances, out)
-            for pair in (plan.update(agent_pos) if self.link_on == "distance" else ()):
+                self._link_on_latch(t_s, phase, distances, out,
+                                    pairs=set(phase.pairs) - unconfirmable)
+            for pair in (self._update(phase, agent_pos, unconfirmable)
+                         if self.link_on == "distance" else ()):
                 a, b = phase.agents[pair[0]], phase.agents[pair[1]]
                 out.latch_requests.append((a, b))
                 if self.await_latches:

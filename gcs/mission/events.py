@@ -102,7 +102,16 @@ class PairLinked(MissionEvent):
     phase: int
     pair: Pair
     distance_m: float
-    by: str  # "distance": within delta
+    by: str  # "distance": within delta; "latch": its capture; "standoff": no latch (below)
+    #: by "standoff": the separation the pair linked within and is flown at (m); the line
+    #: has the field only then.
+    separation_m: float | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        out = super().to_json()
+        if self.separation_m is None:
+            del out["separation_m"]
+        return out
 
 
 @dataclass(frozen=True)
@@ -367,8 +376,9 @@ def event_from_json(data: dict[str, Any]) -> MissionEvent:
         raise EventFormatError(f"not a mission event: {str(data)[:80]}") from None
     names = [f.name for f in fields(cls) if f.name != "t_s"]
     extra = set(data) - {"t_s", "event", "seq", *names}
-    missing = [n for n in names if n not in data]
+    optional = {f.name for f in fields(cls) if f.default is None}  # left out when None
+    missing = [n for n in names if n not in data and n not in optional]
     if extra or missing or not math.isfinite(t_s):
         raise EventFormatError(f"{cls.kind.value}: fields {sorted(extra)} unexpected, "
                                f"{missing} missing")
-    return cls(t_s, **{n: data[n] for n in names})
+    return cls(t_s, **{n: data[n] for n in names if n in data})

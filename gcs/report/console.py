@@ -46,6 +46,9 @@ def _fmt(event: MissionEvent) -> str | None:  # noqa: PLR0911 - one return per e
         case PhaseStarted():
             return (f"phase {event.phase}/{event.of}: {len(event.agents)} agents, "
                     f"{len(event.pairs)} pair(s)")
+        case PairLinked(pair=[a, b], separation_m=float() as separation_m):
+            return (f"  linked {a} + {b} at {event.distance_m * 100:.1f} cm: a standoff link "
+                    f"(no latch), flown {separation_m:.2f} m apart")
         case PairLinked(pair=[a, b]):
             return f"  linked {a} + {b} at {event.distance_m * 100:.1f} cm"
         case PhaseCompleted():

@@ -26,7 +26,7 @@ import numpy as np
 
 from gcs.mission import LinkingController, MissionEvent
 from gcs.mission.controller import TickSample
-from gcs.mission.events import EventKind, PhaseStarted
+from gcs.mission.events import EventKind, PairLinked, PhaseStarted
 from gcs.mission.verdict import RunOutcome, judge_run
 
 SUMMARY = "summary.json"
@@ -140,8 +140,23 @@ def build_summary(
         "collision_radius_m": controller.collision_radius_m,
         "final_potential": final_potential,
         "guidance": controller.params.as_dict(),
+        "links": links_of(events),
         **meta,
     }
+
+
+def links_of(events: Sequence[MissionEvent]) -> list[dict[str, Any]]:
+    """summary.json's `links`: every pair linked, in order, how (`by`: distance, latch,
+    standoff) and at what estimated distance; a standoff's `separation_m` too."""
+    out: list[dict[str, Any]] = []
+    for e in events:
+        if isinstance(e, PairLinked):
+            link: dict[str, Any] = {"phase": e.phase, "pair": e.pair, "by": e.by,
+                                    "distance_m": round(e.distance_m, 4)}
+            if e.separation_m is not None:
+                link["separation_m"] = round(e.separation_m, 4)
+            out.append(link)
+    return out
 
 
 def unflown_summary(vehicles: Sequence[int], *, state: str, outcome: str, reasons: list[str],

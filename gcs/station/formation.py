@@ -13,6 +13,10 @@ commands) is moved by them. `max_drift_m` is the largest a member strayed from i
 A pair that linked in the open phase is kept together from then on (`kept_together`), not
 only once the phase closes and merges it: over real PX4 SITL the first-linked pair of a phase
 wandered 0.3-1.5 m apart while the other pair was still closing.
+
+A standoff link (`hold_apart`: a pair without a latch whose estimates cannot confirm a closer
+link, docs/estimators.md) is kept at least its separation apart: when the agent forms closer
+than that, its two sides' offsets are moved apart along their line to the separation.
 """
 
 from __future__ import annotations
@@ -38,6 +42,32 @@ class FormationKeeper:
         self._row = {vid: k for k, vid in enumerate(vehicle_ids)}
         self._offsets_m: dict[tuple[int, ...], FloatArray] = {}
         self.max_drift_m = 0.0
+        #: Standoff links: the merged agent -> (one side's members, the separation, m).
+        self._standoffs: dict[tuple[int, ...], tuple[frozenset[int], float]] = {}
+
+    def hold_apart(self, a: Sequence[int], b: Sequence[int], separation_m: float) -> None:
+        """The agents a and b linked as a standoff: keep their centroids separation_m apart."""
+        self._standoffs[tuple(sorted((*a, *b)))] = (frozenset(a), float(separation_m))
+
+    def _reference(self, agent: tuple[int, ...], offset: FloatArray) -> FloatArray:
+        """The offsets an agent forming now is kept at: where its members are, a standoff's
+        two sides moved apart to its separation if they are closer."""
+        ref = offset.copy()
+        standoff = self._standoffs.get(agent)
+        if standoff is None:
+            return ref
+        side_a = np.array([vid in standoff[0] for vid in agent])
+        if side_a.all() or not side_a.any():
+            return ref
+        apart = ref[side_a].mean(axis=0) - ref[~side_a].mean(axis=0)
+        gap = float(np.hypot(*apart))
+        if gap >= standoff[1]:
+            return ref
+        unit = apart / gap if gap > 1e-9 else np.array([1.0, 0.0])
+        shift = (standoff[1] - gap) * unit
+        ref[side_a] += shift * (~side_a).mean()  # the centroid stays where it is
+        ref[~side_a] -= shift * side_a.mean()
+        return ref
 
     def correct(self, agents: Iterable[tuple[int, ...]], positions_ne_m: FloatArray,
                 vel_cmd_ne_m_s: FloatArray) -> FloatArray:
@@ -54,7 +84,9 @@ class FormationKeeper:
             if not np.isfinite(pos).all():
                 continue
             offset = pos - pos.mean(axis=0)
-            ref = self._offsets_m.setdefault(agent, offset.copy())
+            ref = self._offsets_m.get(agent)
+            if ref is None:
+                ref = self._offsets_m[agent] = self._reference(agent, offset)
             error = ref - offset
             self.max_drift_m = max(self.max_drift_m, float(np.hypot(*error.T).max()))
             pull = KEEP_GAIN_1_S * error

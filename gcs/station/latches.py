@@ -165,11 +165,13 @@ class LatchCoordinator:
     def expire(self, now: float) -> None:
         """A latch armed LATCH_ENGAGE_TIMEOUT_S ago and still open: give up waiting (the
         pair stays `unengaged`, and the verdict says so). With link_on "latch" nobody gives
-        up: the pair links on its capture or the phase times out."""
+        up: the pair links on its capture or the phase times out; nor for a pair whose
+        distance cannot confirm its link (its capture is the only confirmation)."""
         if self.controller.link_on == "latch":
             return
         for pair, since in list(self.armed_at_s.items()):
-            if pair in self.engaged or pair in self.given_up:
+            if (pair in self.engaged or pair in self.given_up
+                    or not self.controller.distance_confirms(*pair)):
                 continue
             if now - since > LATCH_ENGAGE_TIMEOUT_S:
                 self.given_up.add(pair)

@@ -19,7 +19,8 @@ One guidance tick, top to bottom (`tick`):
    station that commands it is acted on by the same policy;
 4. paused: every vehicle holds, no guidance;
 5. the guidance: the inputs' age (gcs.station.lateness: a speed bound, or the fleet held when
-   the station is late), the latches, the controller's tick, the formation of linked agents,
+   the station is late), the latches, the vehicles' reported accuracy (what a distance can
+   confirm), the controller's tick, the formation of linked agents,
    and a velocity (or a hold, for stale telemetry) to every vehicle it flies.
 
 The operator's commands are `command` (the table of gcs.station.operator); who has left the
@@ -49,6 +50,7 @@ from gcs.mission.events import (
     MissionPaused,
     MissionResumed,
     OtherGroundStation,
+    PairLinked,
     PhaseStarted,
     StationLate,
     StationStalled,
@@ -614,6 +616,8 @@ class FleetSupervisor:
         latches.expire(now)
         for vid in self.take_rejoined():
             ctrl.plan.rejoin_vehicle(vid)
+        ctrl.position_sigmas_m = {t.vehicle_id: t.accuracy.sigma_m for t in self.fleet
+                                  if t.accuracy is not None}
         tick = ctrl.tick(now, self.positions_ne_m)
         self._take(tick, latches, out)
         if ctrl.finished:
@@ -638,6 +642,9 @@ class FleetSupervisor:
             self.record(event)
         out.sample = tick.sample
         for event in tick.events:
+            if isinstance(event, PairLinked) and event.separation_m is not None:
+                assert self.formation is not None
+                self.formation.hold_apart(event.pair[0], event.pair[1], event.separation_m)
             if isinstance(event, PhaseStarted):
                 for mate_a, mate_b in event.pairs:
                     latches.start(tuple(mate_a), tuple(mate_b), self.positions_ne_m,

@@ -162,3 +162,87 @@ def test_an_aborted_mission_counts_to_its_abort() -> None:
     out = ctrl.tick(2.0, np.array([[0.0, 0.0], [3.0, 0.0]]))
     events = [*out.events, ctrl.abort(9.5, "abort from the test")]
     assert linking_time_s(events, [out.sample] if out.sample else []) == 7.5
+
+
+# --- the link rule on the reported accuracy (docs/estimators.md, "The link rule") -----------
+def pair_at(ctrl: LinkingController, t_s: float, d_m: float) -> list:  # type: ignore[type-arg]
+    """One tick of two vehicles d_m apart (north); the pair_linked events."""
+    out = ctrl.tick(t_s, np.array([[0.0, 0.0], [d_m, 0.0]]))
+    return [e for e in out.events if e.kind is EventKind.PAIR_LINKED]
+
+
+def test_sigma_0_links_by_distance_within_delta_as_the_paper() -> None:
+    ctrl = LinkingController([1, 2], GuidanceParams())
+    ctrl.position_sigmas_m = {1: 0.0, 2: 0.0}
+    assert pair_at(ctrl, 0.0, 0.06) == []
+    (linked,) = pair_at(ctrl, 0.1, 0.04)
+    assert (linked.by, linked.separation_m) == ("distance", None)
+    assert "separation_m" not in linked.to_json()
+
+
+def test_rtk_grade_accuracy_links_by_distance() -> None:
+    """sigma 0.02 m, delta 0.05 m, k 1: 1 x sqrt(2) x 0.02 = 0.028 m <= delta."""
+    ctrl = LinkingController([1, 2], GuidanceParams(proximity_sigmas=1.0))
+    ctrl.position_sigmas_m = {1: 0.02, 2: 0.02}
+    assert ctrl.distance_confirms((1,), (2,))
+    (linked,) = pair_at(ctrl, 0.0, 0.04)
+    assert linked.by == "distance"
+
+
+def test_gnss_grade_without_a_latch_is_a_standoff_link_never_closer_on_estimates() -> None:
+    """sigma 0.6 m: no distance confirms 5 cm. An estimate within delta declares nothing (the
+    latch is asked for); without a latch (UNSUPPORTED: latch_settled, never engaged) the pair
+    links within s = max(delta, k sqrt(2) sigma) = 1.697 m, by "standoff", at separation s."""
+    params = GuidanceParams()
+    s_m = max(params.delta, 2.0 * np.sqrt(2.0) * 0.6)
+    assert params.standoff_m(0.6) == pytest.approx(s_m) == pytest.approx(1.697, abs=1e-3)
+    ctrl = LinkingController([1, 2], params)
+    ctrl.position_sigmas_m = {1: 0.6, 2: 0.6}
+    assert not ctrl.distance_confirms((1,), (2,))
+    out = ctrl.tick(0.0, np.array([[0.0, 0.0], [0.03, 0.0]]))
+    assert [e for e in out.events if e.kind is EventKind.PAIR_LINKED] == []
+    assert [list(map(list, r)) for r in out.latch_requests] == [[[1], [2]]]
+    assert pair_at(ctrl, 0.1, 0.01) == []  # never on an estimate alone
+    ctrl = LinkingController([1, 2], params)
+    ctrl.position_sigmas_m = {1: 0.6, 2: 0.6}
+    assert pair_at(ctrl, 0.0, 5.0) == []
+    ctrl.latch_settled((1,), (2,))  # UNSUPPORTED, answered at the phase's start
+    assert pair_at(ctrl, 0.1, s_m + 0.01) == []
+    (linked,) = pair_at(ctrl, 0.2, s_m - 0.01)
+    assert linked.by == "standoff" and linked.separation_m == pytest.approx(s_m)
+    assert linked.to_json()["separation_m"] == pytest.approx(s_m)
+    assert ctrl.finished
+
+
+def test_gnss_grade_with_a_latch_links_only_on_its_capture() -> None:
+    """A pair whose latch is there links on its capture, whatever its estimated distance, in
+    link_on distance as in latch; its latch is asked for within the standoff distance."""
+    for link_on in ("distance", "latch"):
+        ctrl = LinkingController([1, 2], GuidanceParams(link_on=link_on))
+        ctrl.await_latches = True
+        ctrl.position_sigmas_m = {1: 0.6, 2: 0.6}
+        out = ctrl.tick(0.0, np.array([[0.0, 0.0], [1.5, 0.0]]))
+        assert [list(map(list, r)) for r in out.latch_requests] == [[[1], [2]]]
+        assert pair_at(ctrl, 0.1, 0.01) == []  # an estimate within delta confirms nothing
+        ctrl.latch_engaged((1,), (2,))
+        ctrl.latch_settled((1,), (2,))
+        (linked,) = pair_at(ctrl, 0.2, 0.4)
+        assert (linked.by, linked.separation_m) == ("latch", None)
+
+
+def test_the_pairs_sigma_is_the_rms_of_its_agents_least_accurate_members() -> None:
+    ctrl = LinkingController([1, 2, 3, 4], GuidanceParams())
+    ctrl.position_sigmas_m = {1: 0.3, 2: 0.0, 3: 0.4}
+    assert ctrl.pair_sigma_m((1, 2), (3, 4)) == pytest.approx(np.sqrt((0.09 + 0.16) / 2))
+    assert ctrl.pair_sigma_m((2,), (4,)) == 0.0
+
+
+def test_latch_pairs_at_sigma_0_are_unaffected() -> None:
+    ctrl = LinkingController([1, 2], GuidanceParams(link_on="latch"))
+    ctrl.position_sigmas_m = {1: 0.0, 2: 0.0}
+    out = ctrl.tick(0.0, np.array([[0.0, 0.0], [0.04, 0.0]]))
+    assert [list(map(list, r)) for r in out.latch_requests] == [[[1], [2]]]
+    assert [e for e in out.events if e.kind is EventKind.PAIR_LINKED] == []
+    ctrl.latch_engaged((1,), (2,))
+    (linked,) = pair_at(ctrl, 0.1, 0.04)
+    assert linked.by == "latch"

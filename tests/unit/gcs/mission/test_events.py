@@ -126,6 +126,18 @@ def test_readers_use_attributes() -> None:
     assert event_from_json({"seq": 3, **started.to_json()}) == started
 
 
+def test_a_standoff_link_names_its_separation_and_round_trips() -> None:
+    line = ('{"t_s": 40.5, "event": "pair_linked", "phase": 1, "pair": [[1], [2]], '
+            '"distance_m": 1.66, "by": "standoff", "separation_m": 1.67}')
+    event = event_from_json(json.loads(line))
+    assert isinstance(event, PairLinked) and event.separation_m == 1.67
+    assert json.dumps(event.to_json()) == line
+    printed: list[str] = []
+    progress_printer(quiet=False, out=printed.append)(event)
+    assert printed == ["[   40.5 s]   linked [1] + [2] at 166.0 cm: a standoff link (no latch), "
+                       "flown 1.67 m apart"]
+
+
 @pytest.mark.parametrize("data", [
     {"t_s": 1.0, "event": "no_such_kind"},
     {"event": "mission_paused"},

@@ -46,3 +46,22 @@ def test_a_pair_linked_in_the_open_phase_is_kept_as_the_agent_it_becomes() -> No
     assert kept_together(agents, {(2, 3)}) == [(3, 4), (1,), (2,)]
     assert kept_together([(1, 5), (2,), (3, 4)], {(0, 2)}) == [(1, 3, 4, 5), (2,)]
     assert kept_together(agents, set()) == agents
+
+
+def test_a_standoff_link_is_kept_its_separation_apart_never_closer() -> None:
+    """Linked 1.0 m apart at a 1.7 m standoff: the two are pushed apart to 1.7 m, the
+    centroid kept; linked beyond it, kept where they were."""
+    keeper = FormationKeeper([1, 2, 3, 4])
+    keeper.hold_apart([1], [2], 1.7)
+    vel = np.zeros((4, 2))
+    pos = np.array([[0.0, 0.0], [1.0, 0.0], [10.0, 0.0], [12.0, 0.0]])
+    out = keeper.correct([(1, 2), (3, 4)], pos, vel)
+    assert out[0, 0] == pytest.approx(-KEEP_GAIN_1_S * 0.35)  # 0.35 m each way, apart
+    assert out[1, 0] == pytest.approx(KEEP_GAIN_1_S * 0.35)
+    np.testing.assert_allclose(out[:2].mean(axis=0), 0.0)
+    keeper.hold_apart([3], [4], 1.7)  # told after the agent formed: its offsets stand
+    np.testing.assert_allclose(out[2:], 0.0)
+    keeper2 = FormationKeeper([1, 2])
+    keeper2.hold_apart([1], [2], 1.7)
+    far = np.array([[0.0, 0.0], [2.0, 0.0]])
+    np.testing.assert_allclose(keeper2.correct([(1, 2)], far, np.zeros((2, 2))), 0.0)

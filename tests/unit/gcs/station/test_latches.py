@@ -55,6 +55,8 @@ class FakeStation:
 class FakeController:
     def __init__(self, link_on: str = "distance") -> None:
         self.link_on = link_on
+        #: Whether an estimated distance confirms a link (the pair's reported accuracy).
+        self.confirms = True
         self.settled: list[tuple[tuple[int, ...], tuple[int, ...]]] = []
         self.engaged: list[tuple[tuple[int, ...], tuple[int, ...]]] = []
 
@@ -63,6 +65,9 @@ class FakeController:
 
     def latch_engaged(self, a: tuple[int, ...], b: tuple[int, ...]) -> None:
         self.engaged.append((a, b))
+
+    def distance_confirms(self, a: tuple[int, ...], b: tuple[int, ...]) -> bool:
+        return self.confirms
 
 
 class Run:
@@ -192,6 +197,15 @@ def test_the_engage_timeout_counts_from_the_first_arm() -> None:
 
 def test_with_link_on_latch_nobody_gives_up() -> None:
     run = Run(link_on="latch")
+    run.start(LatchAction.ARM)
+    run.latches.expire(1000.0)
+    assert run.events == [] and run.controller.settled == []
+
+
+def test_nobody_gives_up_on_a_pair_whose_distance_cannot_confirm_its_link() -> None:
+    """Its capture is the only confirmation the pair has (docs/estimators.md)."""
+    run = Run()
+    run.controller.confirms = False
     run.start(LatchAction.ARM)
     run.latches.expire(1000.0)
     assert run.events == [] and run.controller.settled == []

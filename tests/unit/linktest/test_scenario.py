@@ -183,7 +183,7 @@ BAD = [
     ("an unknown autopilot", '[fleet]\nautopilot = "betaflight"\n' + MINIMAL,
      "bad.scenario.toml: fleet.autopilot: must be one of px4, ardupilot, got 'betaflight'"),
     ("an unknown estimator noise", '[fleet]\nestimator_noise = "loud"\n' + MINIMAL,
-     "bad.scenario.toml: fleet.estimator_noise: must be one of off, px4-sih, custom"),
+     "bad.scenario.toml: fleet.estimator_noise: must be one of off, px4-sih, rtk, custom"),
     ("loss above 100 %", "[fleet]\nloss_pct = 101\n" + MINIMAL,
      "bad.scenario.toml: fleet.loss_pct: must be at most 100, got 101"),
     ("a negative seed", "[fleet]\nseed = -1\n" + MINIMAL,

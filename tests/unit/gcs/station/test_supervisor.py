@@ -14,12 +14,13 @@ from gcs.guidance import GuidanceParams
 from gcs.mavlink.transport import VehicleKey
 from gcs.mavlink.urls import Endpoint, EndpointMode
 from gcs.mission import LinkingController, MissionEvent
+from gcs.mission.events import PairLinked
 from gcs.station.config import RunConfig
 from gcs.station.operator import OperatorCommand, StationState
 from gcs.station.others import OtherStations
 from gcs.station.policy import FailsafePolicy
 from gcs.station.supervisor import REENGAGE_WAIT_S, FleetSupervisor, TickActions, TickInput
-from gcs.station.vehicles import LocalFix, VehicleTrack
+from gcs.station.vehicles import AccuracySource, LocalFix, PositionAccuracy, VehicleTrack
 from linkwire.latch import LatchAction
 from linkwire.modes import AutopilotKind, PX4Mode
 
@@ -103,6 +104,24 @@ def test_a_fresh_fleet_gets_the_guidance_velocity_and_its_pair_an_approach(
     assert out.sample is not None and out.progress is not None
     assert "phase_started" in run.kinds()
     assert [a for _, _, a in run.latches.started] == [LatchAction.APPROACH]
+
+
+def test_the_reported_accuracy_reaches_the_controller_and_decides_the_link(
+        tmp_path: Path) -> None:
+    """The vehicles' GPS_RAW_INT sigma decides the link: at 0.6 m and no latch the pair links
+    by standoff within 1.70 m."""
+    run = Run(tmp_path)
+    for t in run.fleet:
+        t.accuracy = PositionAccuracy(0.6, AccuracySource.H_ACC, 3, 0.0)
+    run.tick()
+    ctrl = run.sup.controller
+    assert ctrl is not None and ctrl.position_sigmas_m == {1: 0.6, 2: 0.6}
+    ctrl.latch_settled((1,), (2,))  # no latch (UNSUPPORTED)
+    run.positions = np.array([[0.0, 0.0], [1.0, 0.0]])  # within the standoff on estimates
+    run.tick()
+    (linked,) = [e for e in run.events if isinstance(e, PairLinked)]
+    assert linked.by == "standoff" and linked.separation_m == pytest.approx(1.697, abs=1e-3)
+    assert ctrl.finished
 
 
 def test_stale_telemetry_holds_that_vehicle_and_says_so_once(tmp_path: Path) -> None:

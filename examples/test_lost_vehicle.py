@@ -25,12 +25,12 @@ LOST_TIMEOUT_S = 3.0  # silent this long (simulated s) and the station drops a v
 
 async def scenario(out_dir: Path) -> tuple[Outcome, float]:
     """Fly 4 PX4 vehicles; cut vehicle 2's link 5 s into phase 1. Returns the outcome and
-    the simulated time of the cut."""
+    the time of the cut on the station's clock (the one its events carry)."""
     async with SimFleet(count=4, seed=1) as fleet, \
             Mission(fleet, out_dir=out_dir, lost_timeout_s=LOST_TIMEOUT_S) as mission:
         await mission.until("phase_started", phase=1)  # takes off, enters offboard, links
         await asyncio.sleep(5.0)  # 5 simulated seconds (the virtual clock)
-        cut_at_s = fleet.time_s
+        cut_at_s = mission.time_s
         fleet.vehicle(LOST).inject(Fault.LINK_DOWN)  # both directions silent from now on
         return await mission.run_to_end(timeout_sim_s=600), cut_at_s
 

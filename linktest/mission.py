@@ -235,6 +235,14 @@ class Mission:
         self._require_entered("listen_port")
         return self._runner.station.transport.local_port(0)
 
+    @property
+    def time_s(self) -> float:
+        """The station's clock (simulated s since the fleet was first heard): the time its
+        events carry. The fleet's own clock (`SimFleet.time_s`) runs the same, from when the
+        fleet started."""
+        self._require_entered("time_s")
+        return self._runner.now_s()
+
     # --- waiting -------------------------------------------------------------------------
     def _wall_s(self, sim_s: float) -> float:
         return sim_s / self.cfg.speed

@@ -51,8 +51,10 @@ class StationClock:
     """The mission's clock: simulated seconds since the fleet was first heard.
 
     It stands at 0 while the station waits for its fleet (that wait is a wall-clock one, said
-    in wall seconds), and starts with the first message a vehicle that moves it stamped. At
-    --speed 1 (real vehicles) it then runs with the wall clock. At any other speed it follows
+    in wall seconds), and starts with the first message of a vehicle that moves it (`start`:
+    a heartbeat will do). At --speed 1 (real vehicles) it then runs with the wall clock; at
+    any other speed at --speed times the wall clock until a message stamps the vehicles' own
+    time, and from then on it follows
     the simulated time that the mission's vehicles stamp on their messages (time_boot_ms):
     each vehicle's stamps are mapped onto the clock by an offset fixed at its first message
     and again after each reboot the vehicle table saw (so fleets booted at different times, and
@@ -94,10 +96,7 @@ class StationClock:
         often the vehicle table saw that vehicle's boot time go back; `received_wall_s` when
         the kernel received it (the loop's clock; None: now). A stamp read late from a queue
         is then placed at its receipt, not at its reading."""
-        if self._ref is None:  # the fleet's first message: the clock starts at 0
-            wall = self._wall()
-            self.started_wall_s = wall if received_wall_s is None else min(received_wall_s, wall)
-            self._ref = (0.0, self.started_wall_s)
+        self.start(received_wall_s)
         if not self.follows_vehicles:
             return
         stamp = time_boot_ms / 1000.0
@@ -117,12 +116,19 @@ class StationClock:
             wall = self._wall()
             self._ref = (clock_s, wall if received_wall_s is None else min(received_wall_s, wall))
 
+    def start(self, received_wall_s: float | None = None) -> None:
+        """A message of the fleet arrived (when the kernel received it; None: now): the clock
+        starts at 0 then, if it has not yet."""
+        if self.started_wall_s is None:
+            wall = self._wall()
+            self.started_wall_s = wall if received_wall_s is None else min(received_wall_s, wall)
+
     def now_s(self) -> float:
         wall = self._wall()
-        if self._ref is None:
+        if self.started_wall_s is None:
             t = 0.0  # waiting for the fleet
-        elif not self.follows_vehicles:
-            t = self._ref[0] + (wall - self._ref[1])
+        elif self._ref is None or not self.follows_vehicles:  # no stamp to follow (yet)
+            t = (wall - self.started_wall_s) * self.speed
         else:
             at_s, received = self._ref
             t = at_s + min((wall - received) * self.speed, MAX_LEAD_S)
@@ -291,9 +297,11 @@ class Station:
             gap = received_wall - self.last_fleet_message_wall
             self.longest_fleet_gap_wall_s = max(self.longest_fleet_gap_wall_s, gap)
             self.last_fleet_message_wall = max(self.last_fleet_message_wall, received_wall)
-            stamp = getattr(msg, "time_boot_ms", None)
-            if stamp is not None and msg.get_srcComponent() == 1:
-                self.clock.observe(key, int(stamp), track.reboots, received_wall)
+            if msg.get_srcComponent() == 1:
+                self.clock.start(received_wall)
+                stamp = getattr(msg, "time_boot_ms", None)
+                if stamp is not None:
+                    self.clock.observe(key, int(stamp), track.reboots, received_wall)
         if msg.get_type() == "COMMAND_ACK" and self.others.vehicle_ack(key, msg,
                                                                       self.clock.now_s()):
             self.commands.on_ack(key, msg)

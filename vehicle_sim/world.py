@@ -339,6 +339,10 @@ class World:
     def latch_leader_sysid(self, row: int) -> int:
         return self.sysid(min(self.group_rows(row)))
 
+    def has_vehicle(self, sysid: int) -> bool:
+        """Whether a vehicle of this sysid flies in this world (this link-sim process)."""
+        return self.row_of(sysid) is not None
+
     def latch_command(self, row: int, mate_sysid: int,
                       action: LatchAction) -> tuple[bool, str]:
         """Arm, approach or release the latch of vehicle `row` towards a mate;

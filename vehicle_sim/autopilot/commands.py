@@ -94,6 +94,12 @@ def _latch(ap: Vehicle, cmd: Command) -> Result:
         return Result.DENIED
     if ap.failures.latch_refused:
         return Result.DENIED
+    if not ap.world.has_vehicle(int(mate)):
+        # A fleet split over several link-sim processes: each is a world of its own, and no
+        # latch reaches across (the station then flies the pair as a virtual link).
+        ap.statustext(mavlink.MAV_SEVERITY_WARNING, f"Latch: vehicle {int(mate)} is not in "
+                      "this link-sim process: no latch to it")
+        return Result.UNSUPPORTED
     ok, text = ap.world.latch_command(ap.row, int(mate), LatchAction(int(action)))
     if text:
         ap.statustext(mavlink.MAV_SEVERITY_INFO if ok else mavlink.MAV_SEVERITY_WARNING, text)

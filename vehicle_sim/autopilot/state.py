@@ -89,6 +89,8 @@ class Readiness:
 class WorldAccess(Protocol):
     """What an autopilot asks of the world that simulates it."""
 
+    def has_vehicle(self, sysid: int) -> bool: ...
+
     def latch_command(self, row: int, mate_sysid: int,
                       action: LatchAction) -> tuple[bool, str]: ...
 

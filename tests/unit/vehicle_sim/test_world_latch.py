@@ -46,7 +46,8 @@ def latch_value(g: LoopbackGcs, sysid: int) -> int:
 
 def test_latch_command_is_validated() -> None:
     g, _ = make([[0, 0], [0, 3]])
-    assert g.command(1, MAV_CMD_LATCH, 99, 1) == DENIED  # no such mate
+    # A mate of another world (a fleet split over link-sim processes): no latch reaches it.
+    assert g.command(1, MAV_CMD_LATCH, 99, 1) == mavlink.MAV_RESULT_UNSUPPORTED
     assert g.command(1, MAV_CMD_LATCH, 1, 1) == DENIED  # itself
     assert g.command(1, MAV_CMD_LATCH, 2, 0.5) == DENIED  # bad param2
     assert g.command(1, MAV_CMD_LATCH, 2, 3) == DENIED

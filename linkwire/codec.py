@@ -19,8 +19,10 @@ messages with pymavlink's on every message type of the dialect.
 - `frame`, `trimmed`: one unsigned frame with MAVLink 2's trailing-zero trimming, byte for
   byte what pymavlink's `pack` writes.
 - `LinkCodec`: the codec of the traffic with one peer: the lean path for unsigned traffic,
-  pymavlink's parser for the rest (and for signing), each datagram standing alone, every drop
-  counted in `CodecStats` by `DropReason`.
+  pymavlink's parser for the rest (and for signing), every drop counted in `CodecStats` by
+  `DropReason`. On a datagram link (UDP) each datagram stands alone; on a byte stream (TCP,
+  serial: `stream=True`) a frame may arrive in pieces, and what a read ends inside of is kept
+  for the next read.
 """
 
 from __future__ import annotations
@@ -234,7 +236,8 @@ class DropReason(StrEnum):
     UNSIGNED = "unsigned"
     #: A wrong or replayed signature.
     SIGNATURE = "signature"
-    #: A datagram that ends inside a frame (never joined to the next datagram).
+    #: A datagram that ends inside a frame (never joined to the next datagram), or a byte
+    #: stream's partial frame thrown away when its link closed.
     TRUNCATED = "truncated"
 
 
@@ -269,8 +272,13 @@ class LinkCodec:
 
     One pymavlink `MAVLink(None, ...)` per peer, so sequence numbers and partial frames never
     mix between peers. Without a signing key, datagrams take the lean path (`read_datagram`
-    over `plans`) first; everything else goes through pymavlink's robust parser, each
-    datagram on its own, and every drop is counted. With a key every outgoing frame is signed
+    over `plans`) first; everything else goes through pymavlink's robust parser, and every
+    drop is counted. On a datagram link (the default) each datagram stands alone: a frame cut
+    off at its end is dropped (`truncated`). With `stream=True` (TCP, serial) `parse` takes
+    whatever a read gave: the bytes of a frame not yet complete stay in the parser for the
+    next read, garbage between frames is dropped as `bad_data`, and the lean path is taken
+    only for a read that starts and ends on frame boundaries; `reset` forgets a partial frame
+    (a reconnected stream starts afresh). With a key every outgoing frame is signed
     and unsigned (except `accept_unsigned` ids) or wrongly signed incoming frames are dropped.
     A frame of an id the dialect lacks is passed on as pymavlink's UNKNOWN message (a router
     records or forwards it), or with `drop_unknown_ids` dropped and counted.
@@ -278,7 +286,9 @@ class LinkCodec:
 
     def __init__(self, sysid: int, compid: int, *, signing_key: bytes | None = None,
                  link_id: int = 0, accept_unsigned: Collection[int] = (),
-                 plans: Mapping[int, Plan] = PLANS, drop_unknown_ids: bool = False) -> None:
+                 plans: Mapping[int, Plan] = PLANS, drop_unknown_ids: bool = False,
+                 stream: bool = False) -> None:
+        self.stream = stream
         self.mav: Any = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
         self.stats = CodecStats()
@@ -297,26 +307,27 @@ class LinkCodec:
                 (lambda _mav, msg_id: msg_id in accepted) if accepted else None)
 
     def parse(self, data: bytes) -> list[Any]:
-        """Every valid MAVLink 2 message of one datagram; the rest is counted as dropped."""
+        """Every valid MAVLink 2 message of one datagram (of one read, on a stream: with the
+        partial frame the previous reads left); the rest is counted as dropped."""
         stats = self.stats
         stats.datagrams_in += 1
-        if self.lean:
+        mav = self.mav
+        if self.lean and not (self.stream and mav.buf_len() > 0):
             lean = read_datagram(data, self.plans)
             if lean is not None:
                 stats.messages_in += len(lean)
                 return lean
-        mav = self.mav
         try:
             msgs = mav.parse_buffer(data) or []
         except Exception:
             stats.drop(DropReason.UNPARSEABLE)
             msgs = None
-        if msgs is not None and mav.buf_len() > 0:
-            stats.drop(DropReason.TRUNCATED)
-        # Each datagram stands alone: a frame cut off at its end is never joined to the next.
-        mav.buf = bytearray()
-        mav.buf_index = 0
-        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+            self._forget_partial()
+        if not self.stream:
+            if msgs is not None and mav.buf_len() > 0:
+                stats.drop(DropReason.TRUNCATED)
+            # Each datagram stands alone: a frame cut off at its end is never joined to the next.
+            self._forget_partial()
         if msgs is None:
             return []
         good = []
@@ -331,6 +342,19 @@ class LinkCodec:
                 good.append(msg)
         stats.messages_in += len(good)
         return good
+
+    def reset(self) -> None:
+        """Forget a partial frame (counted `truncated`): a stream whose link closed and
+        reopened starts at a frame boundary, not inside the frame the old link cut off."""
+        if self.mav.buf_len() > 0:
+            self.stats.drop(DropReason.TRUNCATED)
+        self._forget_partial()
+
+    def _forget_partial(self) -> None:
+        mav = self.mav
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
 
     def encode(self, msg: Any) -> bytes:
         """One frame of a pymavlink message object, with this peer's next sequence number

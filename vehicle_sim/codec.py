@@ -9,7 +9,8 @@ lean writer (header, zero-trimmed payload, CRC with the message's CRC extra), ab
 times cheaper than pymavlink's `pack`; when signing is on pymavlink packs and signs.
 
 Incoming datagrams are parsed per channel, each on its own (a truncated frame at the end of a
-datagram is dropped, never joined to the next), every drop counted by
+datagram is dropped, never joined to the next; on a TCP or serial channel, a byte stream, it is
+kept for the next read), every drop counted by
 `linkwire.codec.DropReason` in the channel's `rx`. On an unsigned channel a datagram of whole,
 valid MAVLink 2 frames of the messages link-sim handles (`LEAN_DECODE_IDS`) is read by the lean
 reader; anything else goes to pymavlink's parser whole. A vehicle drops (and counts) frames of
@@ -117,7 +118,9 @@ class SigningConfig:
 class ChannelCodec:
     """Encoder and parser of one vehicle channel (one peer at a time)."""
 
-    def __init__(self, sysid: int, compid: int, signing: SigningConfig | None = None) -> None:
+    def __init__(self, sysid: int, compid: int, signing: SigningConfig | None = None, *,
+                 stream: bool = False) -> None:
+        """`stream`: the channel is a byte stream (TCP, serial): a frame may come in pieces."""
         self.sysid = sysid
         self.compid = compid
         self.signing = signing
@@ -125,7 +128,8 @@ class ChannelCodec:
             sysid, compid,
             signing_key=None if signing is None else signing.secret_key,
             link_id=0 if signing is None else signing.link_id,
-            accept_unsigned=UNSIGNED_ALLOWED_IDS, plans=LEAN_PLANS, drop_unknown_ids=True)
+            accept_unsigned=UNSIGNED_ALLOWED_IDS, plans=LEAN_PLANS, drop_unknown_ids=True,
+            stream=stream)
         #: What arrived on the channel and what was dropped, by reason.
         self.rx: CodecStats = self.link.stats
 

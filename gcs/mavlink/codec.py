@@ -2,7 +2,8 @@
 station's identity.
 
 One codec per peer address (gcs/mavlink/transport.py keeps the table), so sequence numbers and
-partial frames never mix between vehicles. Parsing is robust and every drop is counted by
+partial frames never mix between vehicles; a TCP or serial peer's codec keeps a partial frame
+between reads (`stream=True`). Parsing is robust and every drop is counted by
 `linkwire.codec.DropReason` (`unparseable`, `bad_data`, `mavlink1`, `truncated`, and with a
 signing key `unsigned` and `signature`); frames of message ids the dialect lacks are passed on
 as pymavlink's UNKNOWN messages (the tlog records them; the forwarder passes them on). With a
@@ -29,5 +30,9 @@ class PeerCodec(LinkCodec):
         sysid: int = GCS_SYSID,
         compid: int = GCS_COMPID,
         link_id: int = 0,
+        *,
+        stream: bool = False,
     ) -> None:
-        super().__init__(sysid, compid, signing_key=signing_key, link_id=link_id)
+        """`stream`: the peer is a byte stream (TCP, serial), see `LinkCodec`."""
+        super().__init__(sysid, compid, signing_key=signing_key, link_id=link_id,
+                         stream=stream)

@@ -599,3 +599,100 @@ def test_encoded_frames_decode_back_on_the_other_side() -> None:
                           for m in sorted(LEAN_DECODE_IDS))
     back = ChannelCodec(4, 1).parse_datagram(to_vehicle)
     assert sorted(m.get_msgId() for m in back) == sorted(LEAN_DECODE_IDS)
+
+
+# --- a byte stream (TCP, serial): frames in pieces, several per read, garbage between -------
+
+def _stream_frames(count: int, seed: int) -> list[bytes]:
+    """count frames of the types both programs exchange, some with strings or arrays."""
+    rng = random.Random(seed)
+    ids = sorted(LEAN_DECODE_IDS | {mavlink.MAVLINK_MSG_ID_STATUSTEXT,
+                                   mavlink.MAVLINK_MSG_ID_ATTITUDE})
+    return _frames([rng.choice(ids) for _ in range(count)], rng)
+
+
+@pytest.mark.parametrize("signing", [False, True])
+def test_a_stream_joins_a_frame_split_at_every_byte_boundary(signing: bool) -> None:
+    key = bytes(range(32)) if signing else None
+    msg = mavlink.MAVLink_attitude_message(1, 0.1, 0.2, 0.3, 0, 0, 0)
+    data = frame_of(msg, sysid=3, compid=1, key=key)
+    for cut in range(1, len(data)):
+        link = LinkCodec(255, 190, signing_key=key, stream=True)
+        first = link.parse(data[:cut])
+        second = link.parse(data[cut:])
+        assert first == [], cut
+        assert len(second) == 1, cut
+        if signing:
+            assert second[0].get_type() == "ATTITUDE" and second[0]._signed
+            assert bytes(second[0].get_msgbuf()) == data
+        else:
+            assert_same_message(second[0], pymavlink_parse(data)[0])
+        assert link.stats.dropped == 0, (cut, link.stats.dropped_by_reason)
+
+
+def test_a_stream_read_one_byte_at_a_time_gives_every_frame() -> None:
+    frames = _stream_frames(40, 11)
+    data = b"".join(frames)
+    link = LinkCodec(255, 190, stream=True)
+    got = [msg for k in range(len(data)) for msg in link.parse(data[k:k + 1])]
+    assert_same_messages(got, pymavlink_parse(data))
+    assert link.stats.messages_in == len(frames) and link.stats.dropped == 0
+
+
+def test_a_stream_reads_several_frames_per_read_cut_anywhere() -> None:
+    frames = _stream_frames(60, 12)
+    data = b"".join(frames)
+    rng = random.Random(13)
+    cuts = sorted(rng.sample(range(1, len(data)), 25))
+    link = LinkCodec(255, 190, stream=True)
+    got = [msg for a, b in zip([0, *cuts], [*cuts, len(data)], strict=True)
+           for msg in link.parse(data[a:b])]
+    assert_same_messages(got, pymavlink_parse(data))
+    assert link.stats.dropped == 0 and link.stats.datagrams_in == len(cuts) + 1
+
+
+def test_a_stream_skips_garbage_between_frames_and_counts_it() -> None:
+    frames = _stream_frames(10, 14)
+    garbage = [b"\x00\x01noise", b"\xfd\x00", b"AT+OK\r\n", b"\xfe\x05\x00"]
+    data = frames[0]
+    for k, f in enumerate(frames[1:]):
+        data += garbage[k % len(garbage)] + f
+    link = LinkCodec(255, 190, stream=True)
+    got = [msg for k in range(0, len(data), 7) for msg in link.parse(data[k:k + 7])]
+    # A garbage byte that looks like a frame start may swallow the next frame, as pymavlink
+    # (the reference) does on a serial line; every frame it gives is a real one.
+    reference = pymavlink_parse(data)
+    assert_same_messages(got, [m for m in reference if m.get_type() != "BAD_DATA"])
+    assert len(got) >= len(frames) - 4
+    assert link.stats.dropped_by_reason.get(DropReason.BAD_DATA, 0) > 0
+
+
+def test_a_datagram_link_still_drops_what_a_datagram_cuts_off() -> None:
+    data = b"".join(_stream_frames(2, 15))
+    link = LinkCodec(255, 190)
+    assert len(link.parse(data[:-3])) == 1
+    assert link.parse(data[-3:]) == []
+    assert link.stats.dropped_by_reason.get("truncated") == 1
+
+
+def test_reset_forgets_a_partial_frame_and_counts_it_truncated() -> None:
+    one, two = _stream_frames(2, 16)
+    link = LinkCodec(255, 190, stream=True)
+    assert link.parse(one[:5]) == []
+    link.reset()
+    assert link.stats.dropped_by_reason == {"truncated": 1}
+    got = link.parse(two)
+    assert_same_messages(got, pymavlink_parse(two))
+
+
+def test_the_station_s_and_the_vehicle_s_stream_codecs_read_alike() -> None:
+    frames = _stream_frames(30, 17)
+    data = b"".join(frames)
+    station = PeerCodec(stream=True)
+    vehicle = ChannelCodec(1, 1, stream=True)
+    step = 13
+    got_station = [m for k in range(0, len(data), step) for m in station.parse(data[k:k + step])]
+    got_vehicle = [m for k in range(0, len(data), step)
+                   for m in vehicle.parse_datagram(data[k:k + step])]
+    assert_same_messages(got_station, pymavlink_parse(data))
+    assert [m.get_msgId() for m in got_vehicle] == [m.get_msgId() for m in got_station]

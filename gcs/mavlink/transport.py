@@ -1,12 +1,18 @@
-"""One asyncio UDP transport for every network, routing by (network, sysid).
+"""One asyncio transport for every network, routing by (network, sysid).
 
 Each endpoint URL is a network (index 0, 1, ...). A `udpin` endpoint listens and learns each
 vehicle's address from what it sends (PX4 SITL's GCS link sends to 14550); a `udpout`
-endpoint sends to a fixed address (and its vehicle answers whoever sent to it). Each remote
-address gets its own `PeerCodec`. A vehicle is keyed by (network, sysid); messages from other
-ground stations (sysid 255 or a MAV_TYPE_GCS heartbeat) are routed to no vehicle: they go to
-`on_ground_station`, with the vehicle whose address they came from, if any (an autopilot
-forwards a ground station's HEARTBEAT between its links: gcs.station.others).
+endpoint sends to a fixed address (and its vehicle answers whoever sent to it). UDP sockets
+are IPv4 or IPv6 as the URL's host is. The byte-stream links (gcs.mavlink.streams) fit the
+same model: a `tcp` client or a serial port is one fixed address (as `udpout`), reopened when
+it drops; a `tcpin` server's connected peers are addresses learnt (as `udpin`'s). Each remote
+address gets its own `PeerCodec` (in stream mode on a stream link: a frame a read cut off is
+completed by the next read; it is forgotten when the stream reopens).
+
+A vehicle is keyed by (network, sysid); messages from other ground stations (sysid 255 or a
+MAV_TYPE_GCS heartbeat) are routed to no vehicle: they go to `on_ground_station`, with the
+vehicle whose address they came from, if any (an autopilot forwards a ground station's HEARTBEAT
+between its links: gcs.station.others).
 
 One sysid, one vehicle: a key's route (its address) is learnt from its autopilot's first
 HEARTBEAT and then kept. A second address claiming the same key (two vehicles with one sysid,
@@ -47,6 +53,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.loopclock import follows_wall_clock, wall_s
 from gcs.mavlink.codec import GCS_SYSID, PeerCodec
+from gcs.mavlink.streams import StreamLink
 from gcs.mavlink.tlog import TlogWriter
 from gcs.mavlink.urls import Endpoint, EndpointMode
 from linkwire.codec import CodecStats
@@ -211,7 +218,11 @@ class MavlinkTransport:
         signing_key: bytes | None = None,
         tlog: TlogWriter | None = None,
         takeover_after_wall_s: float = DEFAULT_TAKEOVER_AFTER_WALL_S,
+        *,
+        say: Callable[[str], None] | None = None,
     ) -> None:
+        """`say` is told, in one line each, that a stream link is down or up again, or that a
+        TCP peer connected or left (gcs.mavlink.streams)."""
         if not endpoints:
             raise ValueError("at least one connection URL is needed")
         self.endpoints = list(endpoints)
@@ -219,7 +230,9 @@ class MavlinkTransport:
         self.signing_key = signing_key
         self.tlog = tlog
         self.takeover_after_wall_s = takeover_after_wall_s
-        self._transports: list[asyncio.DatagramTransport] = []
+        self.say = say or (lambda _line: None)
+        #: Per network, what sends: a UDP socket's transport or a stream link.
+        self._transports: list[asyncio.DatagramTransport | StreamLink] = []
         self._peers: OrderedDict[tuple[int, Address], _Peer] = OrderedDict()
         self._fixed: set[tuple[int, Address]] = set()  # udpout addresses, never forgotten
         self.routes: dict[VehicleKey, Address] = {}
@@ -257,11 +270,14 @@ class MavlinkTransport:
             raise ValueError(f"rcvbuf_bytes must be 1 to 2^31 - 1, got {rcvbuf_bytes}")
         loop = asyncio.get_running_loop()
         for network, ep in enumerate(self.endpoints):
+            if ep.mode.is_stream:
+                await self._open_stream(network, ep)
+                continue
             protocol = _Protocol(self, network)
-            local = (ep.host, ep.port) if ep.mode is EndpointMode.LISTEN else ("0.0.0.0", 0)
+            local = (ep.host, ep.port) if ep.mode is EndpointMode.LISTEN else (ep.any_host, 0)
             try:
                 transport, _ = await loop.create_datagram_endpoint(
-                    functools.partial(_same, protocol), local_addr=local, family=socket.AF_INET
+                    functools.partial(_same, protocol), local_addr=local, family=ep.family
                 )
                 self._transports.append(transport)
                 self.rcvbuf_bytes.append(_set_receive_buffer(transport, rcvbuf_bytes))
@@ -277,6 +293,32 @@ class MavlinkTransport:
                             f"station listening there, use udpout://{ep.host}:{ep.port})")
                 raise EndpointError(f"cannot open {ep}: {exc.strerror or exc}{hint}") from None
 
+    async def _open_stream(self, network: int, ep: Endpoint) -> None:
+        """Open a TCP or serial link (a server binds now, EndpointError when it cannot; a
+        client or serial port (re)opens itself in the background)."""
+        loop = asyncio.get_running_loop()
+
+        def on_data(address: Address, data: bytes) -> None:
+            self.received_wall_s = loop.time()
+            self.received_age_wall_s = 0.0
+            self._on_datagram(network, data, address)
+
+        def on_opened(address: Address) -> None:
+            self._peer(network, address).codec.reset()
+
+        link = StreamLink(ep, on_data, on_opened, self.say)
+        try:
+            await link.open()
+        except OSError as exc:
+            self.close()
+            raise EndpointError(f"cannot open {ep}: {exc.strerror or exc}") from None
+        self._transports.append(link)
+        self.rcvbuf_bytes.append(0)
+        fixed = link.fixed_address
+        if fixed is not None:
+            self._fixed.add((network, fixed))
+            self._peer(network, fixed)
+
     def close(self) -> None:
         for reader in self._readers:
             reader.close()
@@ -286,8 +328,15 @@ class MavlinkTransport:
         self._transports.clear()
 
     def local_port(self, network: int) -> int:
-        sock = self._transports[network].get_extra_info("socket")
+        link = self._transports[network]
+        if isinstance(link, StreamLink):
+            return link.local_port()
+        sock = link.get_extra_info("socket")
         return int(sock.getsockname()[1])
+
+    def stream_links(self) -> list[StreamLink]:
+        """The open TCP and serial links."""
+        return [link for link in self._transports if isinstance(link, StreamLink)]
 
     @property
     def stats(self) -> CodecStats:
@@ -317,7 +366,8 @@ class MavlinkTransport:
             return peer
         if len(self._peers) >= MAX_PEERS:
             self._forget_a_stranger()
-        peer = _Peer(network, address, PeerCodec(self.signing_key))
+        stream = network < len(self.endpoints) and self.endpoints[network].mode.is_stream
+        peer = _Peer(network, address, PeerCodec(self.signing_key, stream=stream))
         self._peers[slot] = peer
         return peer
 

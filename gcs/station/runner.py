@@ -442,7 +442,7 @@ async def run_mission(
                 Station(cfg.endpoints, cfg.speed, cfg.signing_key, tlog, cfg.lost_timeout_s,
                         forward=cfg.forward, forward_commands=cfg.forward_commands,
                         # said at once: a datagram callback runs outside lines_to's task
-                        on_forward_refused=say or log.warning)
+                        on_forward_refused=say or log.warning, on_link=say or log.warning)
             )
             for line in station.opening_lines() if say is not None else ():
                 say(line)  # type: ignore[misc]  # say is not None here

@@ -167,12 +167,15 @@ class Station:
         forward: Sequence[Endpoint] = (),
         forward_commands: bool = False,
         on_forward_refused: Callable[[str], None] | None = None,
+        on_link: Callable[[str], None] | None = None,
     ) -> None:
+        """`on_link` is told, in one line each, that a TCP or serial link is down or up
+        again, or that a peer connected to a tcpin link or left it."""
         self.clock = StationClock(speed)
         self.table = VehicleTable(self.clock.now_s)
         self.transport = MavlinkTransport(endpoints, self._on_message, signing_key, tlog,
                                   takeover_after_wall_s=max(min(lost_timeout_s, 1.0) / speed,
-                                                            0.2))
+                                                            0.2), say=on_link)
         #: Whose stamps move the clock: None = every discovered vehicle; the runner narrows
         #: it to the mission's vehicles once it has chosen them.
         self.clock_keys: set[VehicleKey] | None = None
@@ -210,7 +213,7 @@ class Station:
         if forward:
             self.forwarder = Forwarder(forward, forward_commands=forward_commands,
                                        send_to_vehicles=self._forward_to_vehicles,
-                                       on_refused=on_forward_refused)
+                                       on_refused=on_forward_refused, say=on_link)
             forwarder = self.forwarder
             self.transport.on_vehicle_frame = lambda _key, frame: forwarder.vehicle_frame(frame)
         self.tlog = tlog
@@ -242,9 +245,10 @@ class Station:
     def opening_lines(self) -> list[str]:
         """What to say once the endpoints are open: the port the OS chose for each
         `udpin://HOST:0` (for whoever starts the vehicles), and where the fleet is forwarded."""
-        lines = [f"listening on udp {ep.host}:{self.transport.local_port(network)}"
+        kinds = {EndpointMode.LISTEN: "udp", EndpointMode.TCP_SERVER: "tcp"}
+        lines = [f"listening on {kinds[ep.mode]} {ep.host}:{self.transport.local_port(network)}"
                  for network, ep in enumerate(self.transport.endpoints)
-                 if ep.mode is EndpointMode.LISTEN and ep.port == 0]
+                 if ep.mode in kinds and ep.port == 0]
         if self.forwarder is not None:
             what = ("telemetry and commands" if self.forwarder.forward_commands
                     else "telemetry only")

@@ -19,6 +19,7 @@ from typing import Any
 from gcs.cli_base import EXIT_FAILED, EXIT_INTERRUPTED, PROG, UserError, say, warn
 from gcs.cli_options import DEFAULT_CONNECT, guidance_from
 from gcs.cli_outdir import check_out, claim_out, default_out, report_outcome, write_outputs
+from gcs.mavlink.forward import parse_forward_url
 from gcs.mavlink.transport import EndpointError
 from gcs.mavlink.urls import Endpoint, UrlError, parse_url
 from gcs.mqtt.bridge import MqttEdge, MqttRefusedError
@@ -151,7 +152,7 @@ def endpoints_from(args: argparse.Namespace) -> list[Endpoint]:
 def forward_endpoints_from(args: argparse.Namespace) -> list[Endpoint]:
     """One endpoint per --forward URL (none without); a bad URL is a UserError."""
     try:
-        return [parse_url(u) for u in (getattr(args, "forward", None) or [])]
+        return [parse_forward_url(u) for u in (getattr(args, "forward", None) or [])]
     except UrlError as exc:
         raise UserError(f"--forward: {exc}") from None
 

@@ -1,11 +1,15 @@
 """Forwarding the fleet to a second ground station (`link-gcs run --forward URL`), as QGC
 users chain MAVProxy's `--out` or mavlink-router.
 
-Every frame a mission vehicle sends (admitted by the transport: its own route, never a
-duplicate sysid or a stranger) is sent on, byte for byte, to each forward endpoint, so that
-QGroundControl shows the fleet on its map while the station flies it. A `udpout://HOST:PORT`
-endpoint sends to that address (QGC listens on 14550 by default; use another port when the
-station has it); a `udpin://HOST:PORT` endpoint listens and sends to whoever spoke to it last.
+Every frame a mission vehicle sends (admitted by the transport: its own route, never a duplicate
+sysid or a stranger) is sent on, byte for byte, to each forward endpoint, so that QGroundControl
+shows the fleet on its map while the station flies it. A `udpout://HOST:PORT` endpoint sends to
+that address (QGC listens on 14550 by default; use another port when the station has it); a
+`udpin://HOST:PORT` endpoint listens and sends to whoever spoke to it last. Over TCP, a
+`tcpin://HOST:PORT` endpoint listens (MAVProxy's `--out tcpin:0.0.0.0:5762`: QGroundControl
+connects as a TCP client) and sends to every connected peer; a `tcp://HOST:PORT` endpoint
+connects to a ground station's TCP server and reconnects when it drops (gcs.mavlink.streams). A
+serial forward is refused (`parse_forward_url`): bridge it with MAVProxy or mavlink-router.
 
 What the second ground station sends back is dropped and counted unless `--forward-commands`:
 the mission is the one flying. With it, a message with a target_system goes to that vehicle
@@ -18,14 +22,24 @@ from __future__ import annotations
 
 import asyncio
 import functools
-import socket
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
 from gcs.mavlink.codec import PeerCodec
+from gcs.mavlink.streams import StreamLink
 from gcs.mavlink.transport import EndpointError
-from gcs.mavlink.urls import Endpoint, EndpointMode
+from gcs.mavlink.urls import Endpoint, EndpointMode, UrlError, parse_url
+
+
+def parse_forward_url(text: str) -> Endpoint:
+    """A --forward URL: UDP or TCP (UrlError, one line, for anything else)."""
+    endpoint = parse_url(text)
+    if endpoint.mode is EndpointMode.SERIAL:
+        raise UrlError(f"connection URL {text!r}: a serial port cannot be a forward (forward "
+                       "over udpout://, udpin://, tcpin:// or tcp://, and bridge that to the "
+                       "serial port with MAVProxy or mavlink-router)")
+    return endpoint
 
 Address = tuple[str, int]
 VehicleKey = tuple[int, int]
@@ -70,6 +84,9 @@ class _Target:
     #: Where frames go: the udpout address, or the last address heard on a udpin endpoint.
     peer: Address | None = None
     codec: PeerCodec = field(default_factory=PeerCodec)
+    #: A TCP endpoint's link, and a stream codec per connected peer.
+    link: StreamLink | None = None
+    stream_codecs: dict[Address, PeerCodec] = field(default_factory=dict)
 
 
 class Forwarder:
@@ -82,10 +99,13 @@ class Forwarder:
         forward_commands: bool,
         send_to_vehicles: Callable[[int, bytes], int],
         on_refused: Callable[[str], None] | None = None,
+        say: Callable[[str], None] | None = None,
     ) -> None:
         """`send_to_vehicles(target_sysid, frame)` sends a frame on to the mission vehicles
         with that sysid (0: all) and returns how many it reached; `on_refused` is told once,
-        in one line, that the second ground station's commands are being dropped."""
+        in one line, that the second ground station's commands are being dropped; `say` that
+        a TCP forward is down, up again, or a peer connected or left."""
+        self.say = say or (lambda _line: None)
         self.targets = [_Target(ep, peer=(ep.host, ep.port) if ep.mode is EndpointMode.SEND
                                 else None) for ep in endpoints]
         self.forward_commands = forward_commands
@@ -99,30 +119,61 @@ class Forwarder:
         loop = asyncio.get_running_loop()
         for index, target in enumerate(self.targets):
             ep = target.endpoint
-            local = (ep.host, ep.port) if ep.mode is EndpointMode.LISTEN else ("0.0.0.0", 0)
+            if ep.mode.is_stream:
+                await self._open_stream(index, target)
+                continue
+            local = (ep.host, ep.port) if ep.mode is EndpointMode.LISTEN else (ep.any_host, 0)
             try:
                 transport, _ = await loop.create_datagram_endpoint(
                     functools.partial(_same, _Protocol(self, index)), local_addr=local,
-                    family=socket.AF_INET)
+                    family=ep.family)
             except OSError as exc:
                 self.close()
                 raise EndpointError(f"cannot open --forward {ep}: {exc.strerror or exc}") from None
             target.transport = transport
+
+    async def _open_stream(self, index: int, target: _Target) -> None:
+        def on_data(address: Address, data: bytes) -> None:
+            self._on_datagram(index, data, address)
+
+        def on_opened(address: Address) -> None:
+            target.stream_codecs[address] = PeerCodec(stream=True)
+
+        link = StreamLink(target.endpoint, on_data, on_opened, self.say)
+        try:
+            await link.open()
+        except OSError as exc:
+            self.close()
+            raise EndpointError(f"cannot open --forward {target.endpoint}: "
+                                f"{exc.strerror or exc}") from None
+        target.link = link
 
     def close(self) -> None:
         for target in self.targets:
             if target.transport is not None:
                 target.transport.close()
                 target.transport = None
+            if target.link is not None:
+                target.link.close()
+                target.link = None
 
     def local_port(self, index: int) -> int:
-        transport = self.targets[index].transport
+        target = self.targets[index]
+        if target.link is not None:
+            return target.link.local_port()
+        transport = target.transport
         assert transport is not None, "open() first"
         return int(transport.get_extra_info("socket").getsockname()[1])
 
     def vehicle_frame(self, frame: bytes) -> None:
         """A frame a mission vehicle sent: on to every forward endpoint with a peer."""
         for target in self.targets:
+            link = target.link
+            if link is not None:
+                for address in link.connected():
+                    link.sendto(frame, address)
+                    self.stats.frames_out += 1
+                continue
             if target.transport is None or target.peer is None:
                 continue
             try:
@@ -135,7 +186,8 @@ class Forwarder:
         target = self.targets[index]
         if target.endpoint.mode is EndpointMode.LISTEN:
             target.peer = address  # a udpin endpoint answers whoever spoke last
-        messages = target.codec.parse(data)
+        codec = target.stream_codecs.get(address) if target.link is not None else None
+        messages = (codec or target.codec).parse(data)
         if not messages:
             self.stats.undecodable += 1
         for msg in messages:
@@ -144,9 +196,10 @@ class Forwarder:
                 self.stats.dropped_commands_off += 1
                 if msg.get_type() != "HEARTBEAT" and not self._told and self.on_refused:
                     self._told = True
-                    self.on_refused(f"forward: dropped {msg.get_type()} from {address[0]}:"
-                                    f"{address[1]} (commands are forwarded only with "
-                                    "--forward-commands)")
+                    host, port = address
+                    where = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+                    self.on_refused(f"forward: dropped {msg.get_type()} from {where} "
+                                    "(commands are forwarded only with --forward-commands)")
                 continue
             target_sysid = int(getattr(msg, "target_system", 0) or 0)
             if self.send_to_vehicles(target_sysid, bytes(msg.get_msgbuf())):

@@ -31,6 +31,26 @@ from gcs.mqtt.urls import MqttUrlError, parse_broker_url
     ("udpin:0.0.0.0:14550", Endpoint(EndpointMode.LISTEN, "0.0.0.0", 14550)),
     ("udp:127.0.0.1:14550", Endpoint(EndpointMode.LISTEN, "127.0.0.1", 14550)),
     ("udpout:10.0.0.2:14540", Endpoint(EndpointMode.SEND, "10.0.0.2", 14540)),
+    # IPv6 UDP, in brackets
+    ("udpin://[::1]:14550", Endpoint(EndpointMode.LISTEN, "::1", 14550)),
+    ("udpout://[::1]:14551", Endpoint(EndpointMode.SEND, "::1", 14551)),
+    ("udpin://[::]:0", Endpoint(EndpointMode.LISTEN, "::", 0)),
+    # TCP: MAVSDK's and pymavlink's forms; tcp connects, tcpin listens
+    ("tcp://127.0.0.1:5760", Endpoint(EndpointMode.TCP_CLIENT, "127.0.0.1", 5760)),
+    ("tcp:localhost:5770", Endpoint(EndpointMode.TCP_CLIENT, "127.0.0.1", 5770)),
+    ("tcp://[::1]:5760", Endpoint(EndpointMode.TCP_CLIENT, "::1", 5760)),
+    ("tcpin://0.0.0.0:5760", Endpoint(EndpointMode.TCP_SERVER, "0.0.0.0", 5760)),
+    ("tcpin:127.0.0.1:0", Endpoint(EndpointMode.TCP_SERVER, "127.0.0.1", 0)),
+    ("tcpin://:5762", Endpoint(EndpointMode.TCP_SERVER, "0.0.0.0", 5762)),
+    # serial: MAVSDK's, serial:DEVICE:BAUD, pymavlink's DEVICE,BAUD; 57600 when none given
+    ("serial:///dev/ttyUSB0:57600", Endpoint(EndpointMode.SERIAL, "/dev/ttyUSB0", 57600)),
+    ("serial:/dev/ttyUSB0:921600", Endpoint(EndpointMode.SERIAL, "/dev/ttyUSB0", 921600)),
+    ("/dev/ttyUSB0,57600", Endpoint(EndpointMode.SERIAL, "/dev/ttyUSB0", 57600)),
+    ("COM3,57600", Endpoint(EndpointMode.SERIAL, "COM3", 57600)),
+    ("serial://COM3:115200", Endpoint(EndpointMode.SERIAL, "COM3", 115200)),
+    ("/dev/ttyACM0", Endpoint(EndpointMode.SERIAL, "/dev/ttyACM0", 57600)),
+    ("serial:/dev/serial/by-path/pci-0:1.0-port0",
+     Endpoint(EndpointMode.SERIAL, "/dev/serial/by-path/pci-0:1.0-port0", 57600)),
 ])
 def test_connection_urls(text: str, expected: Endpoint) -> None:
     assert parse_url(text) == expected
@@ -38,11 +58,14 @@ def test_connection_urls(text: str, expected: Endpoint) -> None:
 
 @pytest.mark.parametrize(("text", "needle"), [
     ("0.0.0.0:14550", "has no scheme"),
-    ("tcp://1.2.3.4:5", "UDP links only, not TCP yet: bridge it"),
-    ("tcp:127.0.0.1:5760", "UDP links only, not TCP yet"),
-    ("tcpin://0.0.0.0:5760", "UDP links only, not TCP yet"),
-    ("serial:///dev/ttyUSB0:57600", "UDP links only, not serial yet"),
-    ("/dev/ttyUSB0,57600", "UDP links only, not serial yet"),
+    ("tcp://:5760", "tcp needs a host to connect to"),
+    ("tcp://1.2.3.4:0", "port 0 is outside 1-65535"),
+    ("tcpin://0.0.0.0:70000", "port 70000 is outside 0-65535"),
+    ("serial:", "names no serial device"),
+    ("/dev/ttyUSB0,fast", "baud rate 'fast' is not a number"),
+    ("/dev/ttyUSB0,", "no baud rate after ','"),
+    ("COM3,9", "baud rate 9 is outside 50-4000000"),
+    ("serial:/dev/tty USB0", "a space or a control character"),
     ("http://1.2.3.4:5", "scheme 'http' is not supported"),
     ("udpin://1.2.3.4", "lacks a port"),
     ("udpin://1.2.3.4:", "lacks a port"),
@@ -66,33 +89,25 @@ def test_bad_connection_urls_are_one_line_errors(text: str, needle: str) -> None
     assert needle in message and repr(text) in message and "\n" not in message
 
 
-@pytest.mark.parametrize("text", ["udpin://[::1]:14550", "udpout://[2001:db8::1]:14540",
-                                  "udpin://[::]:0"])
-def test_ipv6_hosts_are_refused_in_one_line(text: str) -> None:
-    """The transport's sockets are AF_INET: an IPv6 host is refused before anything binds."""
-    with pytest.raises(UrlError) as err:
-        parse_url(text)
-    message = str(err.value)
-    assert message == (f"connection URL {text!r}: IPv6 is not supported (the station's "
-                       "sockets are IPv4 only): use an IPv4 address such as 127.0.0.1")
-
-
-def test_the_link_cli_refuses_an_ipv6_connect_url(capsys: pytest.CaptureFixture[str]) -> None:
-    import gcs.cli  # noqa: PLC0415
-
-    status = gcs.cli.main(["run", "--count", "1", "--connect", "udpin://[::1]:14550"])
-    err = capsys.readouterr().err
-    assert status == 2 and len(err.splitlines()) == 1 and "IPv6 is not supported" in err
+@pytest.mark.parametrize(("text", "shown"), [
+    ("udpin://[::1]:14550", "udpin://[::1]:14550"),
+    ("udpout:[2001:db8::1]:14540", "udpout://[2001:db8::1]:14540"),
+    ("tcp:localhost:5760", "tcp://127.0.0.1:5760"),
+    ("/dev/ttyUSB0,57600", "serial:/dev/ttyUSB0:57600"),
+])
+def test_an_endpoint_is_shown_as_a_url_that_parses_back(text: str, shown: str) -> None:
+    assert str(parse_url(text)) == shown
+    assert parse_url(shown) == parse_url(text)
 
 
 def test_a_bad_forward_url_is_one_line_before_anything_binds(
         capsys: pytest.CaptureFixture[str]) -> None:
     import gcs.cli  # noqa: PLC0415
 
-    status = gcs.cli.main(["run", "--count", "1", "--forward", "tcp://127.0.0.1:14551"])
+    status = gcs.cli.main(["run", "--count", "1", "--forward", "/dev/ttyUSB0,57600"])
     err = capsys.readouterr().err
     assert status == 2 and len(err.splitlines()) == 1, err
-    assert "--forward" in err and "UDP links only, not TCP yet" in err
+    assert "--forward" in err and "serial" in err
 
 
 @pytest.mark.parametrize(("text", "lowest", "expected"), [

@@ -51,6 +51,7 @@ COUNT = RangedInt(1, MAX_SYSID)
 INSTANCE = RangedInt(0, MAX_SYSID - 1)
 SEED = RangedInt(0, 2**32 - 1)
 PORT = RangedInt(0, 65535)
+BAUD = RangedInt(50, 4_000_000)
 SPEED = RangedFloat(0.1, 100.0, infinite=("max", "inf"))
 CAPTURE_DISTANCE_M = RangedFloat(0.0, 10.0, "m", lo_open=True)
 COLLISION_RADIUS_M = RangedFloat(0.0, 10.0, "m")
@@ -86,6 +87,15 @@ def _home(text: str) -> tuple[float, float, float]:
     if not (-90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(alt)):
         raise argparse.ArgumentTypeError(f"not a latitude, longitude and altitude: {text!r}")
     return lat, lon, alt
+
+
+def _serial_list(text: str) -> tuple[str, ...]:
+    devices = tuple(p.strip() for p in text.split(",") if p.strip())
+    if not devices:
+        raise argparse.ArgumentTypeError("expected pty or DEVICE[,DEVICE...]")
+    if "pty" in devices and devices != ("pty",):
+        raise argparse.ArgumentTypeError("pty stands alone (one pty per vehicle)")
+    return devices
 
 
 def _sysid_list(text: str) -> frozenset[int]:
@@ -135,6 +145,19 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--api-local-base-port", type=PORT, default=14580, metavar="P",
                        help=_help("API link of instance i binds P+i; 0 = ephemeral", PORT, 14580))
         p.add_argument("--no-api-links", action="store_true", help="GCS links only")
+        gcs_link = p.add_mutually_exclusive_group()
+        gcs_link.add_argument(
+            "--tcp-base-port", type=PORT, default=None, metavar="P",
+            help="GCS link of instance i: a TCP server on --bind:P+10*i, as ArduPilot SITL's "
+            "(5760, 5770, ...; a ground station connects tcp://HOST:PORT); 0 = ports the OS "
+            "chooses, printed per vehicle (default: UDP to --gcs-host:--gcs-port)")
+        gcs_link.add_argument(
+            "--serial", type=_serial_list, default=None, metavar="pty|DEVICE[,DEVICE...]",
+            help="GCS links over serial lines: pty = a pseudo-terminal per vehicle, its path "
+            "printed (a ground station opens it as serial:PATH:57600); or one device per "
+            "vehicle")
+        p.add_argument("--baud", type=BAUD, default=57600,
+                       help=_help("the --serial devices' baud rate", BAUD, 57600))
         if p is fleet:
             p.add_argument("--first-instance", type=INSTANCE, default=0, metavar="K",
                            help=_help("number this fleet's vehicles from instance K (sysid K+1)",
@@ -255,6 +278,9 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
         api_base_port=args.api_base_port,
         api_local_base_port=args.api_local_base_port,
         api_channels=not args.no_api_links,
+        tcp_base_port=args.tcp_base_port,
+        serial=args.serial,
+        baud=args.baud,
     )
     problems = plan.check(first, count)
     if problems:
@@ -277,9 +303,16 @@ def _configure(args: argparse.Namespace) -> tuple[World, FleetServer, str]:
             f"instance {skipped[0]}'s API port {plan.api_remote_port(skipped[0])} is the GCS "
             "port: that vehicle has no API link (move the range with --api-base-port)"
         )
+    gcs_text = f"GCS link -> {plan.gcs_host}:{plan.gcs_port}"
+    if plan.tcp_base_port is not None:
+        gcs_text = (f"GCS links: TCP servers on {plan.bind_host}:{plan.tcp_base_port}+10*i"
+                    if plan.tcp_base_port else "GCS links: TCP servers (ports above)")
+    elif plan.serial is not None:
+        gcs_text = ("GCS links: serial ptys (paths above)" if plan.serial == ("pty",)
+                    else f"GCS links: serial {','.join(plan.serial)} at {plan.baud} baud")
     ready = (
         f"{PROG}: {count} {label} vehicle{'s' if count != 1 else ''} ready, {sysids}, "
-        f"GCS link -> {plan.gcs_host}:{plan.gcs_port}, {api_text}"
+        f"{gcs_text}, {api_text}"
     )
     if args.speed != 1.0:
         ready += ", speed " + ("max" if math.isinf(args.speed) else f"{args.speed:g}x")
@@ -320,6 +353,8 @@ async def _serve(world: World, server: FleetServer, ready: str, duration: float 
         await server.open()
     except OSError as exc:
         raise UsageError(str(exc)) from None
+    for line in server.link_lines():
+        print(f"{PROG}: {line}", flush=True)
     print(ready, flush=True)
     try:
         await server.run(stop, duration)

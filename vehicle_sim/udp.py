@@ -1,5 +1,8 @@
 """The asyncio adapter: UDP endpoints of every vehicle, and the loop that paces the world.
 
+(A vehicle's GCS channel may instead be a TCP server or a serial line, as an ArduPilot SITL's
+or a telemetry radio's: `ChannelPlan.tcp_base_port`, `ChannelPlan.serial`, vehicle_sim.streams.)
+
 Each vehicle has two MAVLink channels, as PX4 SITL: the GCS channel (sends to the GCS port,
 14550 by default) and the offboard-API channel (sends to api_base_port + instance, 14540 + i by
 default). A channel answers whoever last sent it a valid MAVLink message. Another system's
@@ -29,6 +32,7 @@ from vehicle_sim.autopilot.core import Autopilot
 from vehicle_sim.channels import ALL_CHANNELS, Channel
 from vehicle_sim.codec import ChannelCodec, OutMsg, SigningConfig
 from vehicle_sim.faults import ChannelFaults, FaultConfig
+from vehicle_sim.streams import TCP_INSTANCE_STRIDE, SerialLink, StreamSink, TcpServerLink
 from vehicle_sim.world import World
 
 #: Ticks stepped back to back before yielding to the event loop when behind.
@@ -50,6 +54,18 @@ class ChannelPlan:
     api_base_port: int = 14540
     api_local_base_port: int = 14580  # 0 = ephemeral
     api_channels: bool = True
+    #: The GCS channels as TCP servers on tcp_base_port + 10 x instance (0: ephemeral), as
+    #: ArduPilot SITL's; None: UDP to gcs_host:gcs_port.
+    tcp_base_port: int | None = None
+    #: The GCS channels over serial lines: "pty" (one made per vehicle) or one device per
+    #: vehicle, at `baud`; None: not serial.
+    serial: tuple[str, ...] | None = None
+    baud: int = 57600
+
+    def tcp_port(self, instance: int) -> int:
+        """Where instance's GCS channel listens with `tcp_base_port` (0: the OS chooses)."""
+        base = self.tcp_base_port or 0
+        return 0 if base == 0 else base + TCP_INSTANCE_STRIDE * instance
 
     def gcs_local_port(self, instance: int) -> int:
         return 0 if self.gcs_local_base_port == 0 else self.gcs_local_base_port + instance
@@ -70,6 +86,14 @@ class ChannelPlan:
         """Port problems of this plan (empty when fine), as one-line messages."""
         problems: list[str] = []
         instances = range(first_instance, first_instance + count)
+        if self.tcp_base_port:
+            last = first_instance + count - 1
+            if self.tcp_port(last) > 65535:
+                problems.append(f"instance {last}'s TCP port {self.tcp_port(last)} "
+                                f"(--tcp-base-port + 10 x instance) is outside 1-65535")
+        if self.serial is not None and self.serial != ("pty",) and len(self.serial) != count:
+            problems.append(f"--serial names {len(self.serial)} device(s) for {count} "
+                            "vehicle(s): one per vehicle, or pty")
         local: dict[int, str] = {}
         for i in instances:
             for port, what in (
@@ -125,15 +149,18 @@ class VehicleChannel(asyncio.DatagramProtocol):
         default_remote: tuple[str, int],
         signing: SigningConfig | None,
         faults: ChannelFaults | None,
+        stream: bool = False,
     ) -> None:
+        """`stream`: the channel is a byte stream (TCP, serial): `stream_link` sends it."""
         self.server = server
         self.autopilot = autopilot
         self.channel = channel
         #: Whom it sends to (None: nobody yet, quiet until someone talks to it).
         self.remote: tuple[str, int] | None = default_remote
-        self.codec = ChannelCodec(autopilot.sysid, 1, signing)
+        self.codec = ChannelCodec(autopilot.sysid, 1, signing, stream=stream)
         self.faults = faults
         self.transport: asyncio.DatagramTransport | None = None
+        self.stream_link: StreamSink | None = None
         #: Valid MAVLink messages that reached the autopilot here (after the channel's faults),
         #: and messages it sent here (before them).
         self.messages_received = 0
@@ -157,6 +184,10 @@ class VehicleChannel(asyncio.DatagramProtocol):
 
     def error_received(self, exc: Exception) -> None:
         self.server.stats.send_errors += 1
+
+    def stream_restarted(self) -> None:
+        """A new stream peer (a TCP reconnect): forget a partial frame the old one left."""
+        self.codec.link.reset()
 
     # the channel -------------------------------------------------------------------------------
     def _receive(self, data: bytes, addr: Any) -> None:
@@ -184,7 +215,7 @@ class VehicleChannel(asyncio.DatagramProtocol):
 
     def send_msgs(self, msgs: list[OutMsg]) -> None:
         transport = self.transport
-        if transport is None or transport.is_closing():
+        if self.stream_link is None and (transport is None or transport.is_closing()):
             return
         stats = self.server.stats
         for dgram in self.codec.encode_datagrams(msgs):
@@ -204,6 +235,9 @@ class VehicleChannel(asyncio.DatagramProtocol):
         self.server.stats.datagrams_sent += 1
 
     def _sendto(self, dgram: bytes) -> None:
+        if self.stream_link is not None:
+            self.stream_link.write(dgram)  # dropped (and counted) while nobody is connected
+            return
         transport = self.transport
         if transport is None or transport.is_closing() or self.remote is None:
             return
@@ -272,8 +306,14 @@ class FleetServer:
                     if self.faults.applies_to(ap.sysid)
                     else None
                 )
+                stream = channel is Channel.GCS and (plan.tcp_base_port is not None
+                                                     or plan.serial is not None)
                 endpoint = VehicleChannel(self, ap, channel=channel, default_remote=remote,
-                                          signing=signing, faults=faults)
+                                          signing=signing, faults=faults, stream=stream)
+                if stream:
+                    await self._open_stream(endpoint, row, instance)
+                    vehicle_channels.append(endpoint)
+                    continue
                 try:
                     await loop.create_datagram_endpoint(
                         _factory(endpoint), local_addr=(plan.bind_host, local_port)
@@ -287,11 +327,46 @@ class FleetServer:
                 vehicle_channels.append(endpoint)
             self.channels.append(vehicle_channels)
 
+    async def _open_stream(self, endpoint: VehicleChannel, row: int, instance: int) -> None:
+        """Open a vehicle's GCS channel as a TCP server or a serial line (OSError naming it)."""
+        plan = self.plan
+        if plan.serial is None:
+            tcp = TcpServerLink(endpoint)
+            port = plan.tcp_port(instance)
+            try:
+                await tcp.open(plan.bind_host, port)
+            except OSError as exc:
+                self.close()
+                raise OSError(f"cannot listen on TCP {plan.bind_host}:{port} for sysid "
+                              f"{endpoint.autopilot.sysid}: {exc.strerror or exc}") from None
+            endpoint.stream_link = tcp
+            return
+        serial = SerialLink(endpoint, self.log)
+        try:
+            if plan.serial == ("pty",):
+                serial.open_pty()
+            else:
+                serial.open_device(plan.serial[row], plan.baud)
+        except OSError as exc:
+            self.close()
+            raise OSError(f"cannot open serial {serial.path or plan.serial[row]} for sysid "
+                          f"{endpoint.autopilot.sysid}: {exc.strerror or exc}") from None
+        endpoint.stream_link = serial
+
+    def link_lines(self) -> list[str]:
+        """Where each stream GCS channel is (a TCP server's port, a pty's path), one line per
+        vehicle, for whoever connects the ground station."""
+        return [f"sysid {endpoint.autopilot.sysid} GCS link: {endpoint.stream_link.describe()}"
+                for vehicle_channels in self.channels for endpoint in vehicle_channels
+                if endpoint.stream_link is not None]
+
     def close(self) -> None:
         for vehicle_channels in self.channels:
             for endpoint in vehicle_channels:
                 if endpoint.transport is not None:
                     endpoint.transport.close()
+                if endpoint.stream_link is not None:
+                    endpoint.stream_link.close()
 
     def later(self, delay_wall_s_sim: float, fn: Callable[..., None], *args: Any) -> None:
         """Run fn after a simulated delay (converted to wall time by the speed)."""

@@ -148,9 +148,10 @@ def build_parser() -> argparse.ArgumentParser:
         gcs_link = p.add_mutually_exclusive_group()
         gcs_link.add_argument(
             "--tcp-base-port", type=PORT, default=None, metavar="P",
-            help="GCS link of instance i: a TCP server on --bind:P+10*i, as ArduPilot SITL's "
-            "(5760, 5770, ...; a ground station connects tcp://HOST:PORT); 0 = ports the OS "
-            "chooses, printed per vehicle (default: UDP to --gcs-host:--gcs-port)")
+            help=_help("GCS link of instance i: a TCP server on --bind:P+10*i, as ArduPilot "
+                       "SITL's (5760, 5770, ...; a ground station connects tcp://HOST:PORT); "
+                       "0 = ports the OS chooses, printed per vehicle", PORT,
+                       "UDP to --gcs-host:--gcs-port"))
         gcs_link.add_argument(
             "--serial", type=_serial_list, default=None, metavar="pty|DEVICE[,DEVICE...]",
             help="GCS links over serial lines: pty = a pseudo-terminal per vehicle, its path "

@@ -79,7 +79,8 @@ def _parsers(parser: argparse.ArgumentParser,
 
 INTS = (RangedInt,)
 RANGED = (RangedInt, RangedFloat)
-NOT_NUMBERS = (Path, vehicle_sim.cli._home, vehicle_sim.cli._sysid_list)
+NOT_NUMBERS = (Path, vehicle_sim.cli._home, vehicle_sim.cli._sysid_list,
+               vehicle_sim.cli._serial_list)
 COMMANDS: list[tuple[str, Main, argparse.ArgumentParser]] = [
     ("link-gcs", gcs.cli.main, gcs.cli.build_parser()),
     ("link-demo", gcs.demo.main, gcs.demo.build_parser()),

@@ -16,8 +16,8 @@ GOOD = "[fleet]\ncount = 2\n[expect]\nlinked = true\n"
     (["--count", "2"], "--count needs --connect URL"),
     (["--connect", "udpin://127.0.0.1:0", "--link-speed", "5"],
      "--link-speed is link-sim's pace; --connect flies in real time"),
-    (["--connect", "tcp://127.0.0.1:5760"], "--connect: connection URL 'tcp://127.0.0.1:5760': "
-     "the station opens UDP links only, not TCP yet"),
+    (["--connect", "tcp://:5760"], "--connect: connection URL 'tcp://:5760': tcp needs a host "
+     "to connect to"),
     (["--connect", "127.0.0.1:14550"], "--connect: connection URL '127.0.0.1:14550' has no "
      "scheme"),
     (["--connect", "udpin://127.0.0.1:0", "--count", "255"],

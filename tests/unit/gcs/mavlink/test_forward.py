@@ -217,3 +217,51 @@ def test_an_endpoint_that_cannot_open_is_one_line_naming_it_and_closes_the_other
     assert str(exc.value).startswith(f"cannot open --forward udpin://{HOST}:{taken}: ")
     assert "\n" not in str(exc.value)
     assert [t.transport for t in fwd.targets] == [None, None]
+
+
+def test_a_tcpin_forward_sends_to_every_connected_ground_station_and_hears_them() -> None:
+    """QGroundControl's TCP comm link connects to `--forward tcpin://HOST:0`: the vehicles'
+    frames reach it byte for byte; its commands, cut anywhere, are heard whole and sent on."""
+    async def go() -> None:
+        vehicles = Vehicles()
+        said: list[str] = []
+        fwd = Forwarder([Endpoint(EndpointMode.TCP_SERVER, HOST, 0)], forward_commands=True,
+                        send_to_vehicles=vehicles.send, say=said.append)
+        await fwd.open()
+        try:
+            reader, writer = await asyncio.open_connection(HOST, fwd.local_port(0))
+
+            async def connected() -> None:
+                while not said:
+                    await asyncio.sleep(0.01)
+            await asyncio.wait_for(connected(), RECV_TIMEOUT_S)
+            frame = heartbeat(VEHICLE)
+            fwd.vehicle_frame(frame)
+            got = await asyncio.wait_for(reader.readexactly(len(frame)), RECV_TIMEOUT_S)
+            assert got == frame and fwd.stats.frames_out == 1
+            command = command_long(2)
+            writer.write(command[:4])
+            await writer.drain()
+            await asyncio.sleep(0.02)
+            writer.write(command[4:])
+            await writer.drain()
+
+            await vehicles.wait()
+            assert vehicles.sent == [(2, command)]
+            assert said[0].startswith("link tcpin://127.0.0.1:0: peer 127.0.0.1:")
+            writer.close()
+        finally:
+            fwd.close()
+
+    asyncio.run(go())
+
+
+def test_a_serial_forward_is_refused_in_one_line() -> None:
+    from gcs.mavlink.forward import parse_forward_url  # noqa: PLC0415
+    from gcs.mavlink.urls import UrlError  # noqa: PLC0415
+
+    with pytest.raises(UrlError, match="a serial port cannot be a forward") as err:
+        parse_forward_url("/dev/ttyUSB0,57600")
+    assert "\n" not in str(err.value) and "'/dev/ttyUSB0,57600'" in str(err.value)
+    assert parse_forward_url("tcpin:0.0.0.0:5762").mode is EndpointMode.TCP_SERVER
+    assert parse_forward_url("udpout://[::1]:14551").host == "::1"

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.integration.gcs_fixtures import LINK_GCS, SPEED, Program, read_summary
+from tests.integration.gcs_fixtures import LINK_GCS, SPEED, Program, read_events, read_summary
 from tests.integration.sim_fixtures import LINK_SIM
 
 pytestmark = pytest.mark.integration
@@ -158,3 +158,5 @@ def test_a_tcp_link_that_drops_mid_mission_is_reconnected_and_the_mission_links(
     assert sum(f"link {relayed} is down" in line for line in lines) == 1, lines
     assert "reconnecting" in down
     assert not [line for line in lines if direct in line and "down" in line]
+    # the reconnect took milliseconds: no vehicle was lost, no failsafe was flown
+    assert not [e for e in read_events(out) if e["event"] in ("failsafe", "vehicle_lost")]

@@ -35,14 +35,21 @@ def open_serial(device: str, baud: int) -> int:
     try:
         port = serial.Serial(device, baud, timeout=0, write_timeout=0, exclusive=None)
     except serial.SerialException as exc:
-        reason = getattr(exc, "strerror", None) or str(exc).rpartition(": ")[2] or str(exc)
-        raise OSError(getattr(exc, "errno", None), reason) from None
+        raise OSError(exc.errno, os_reason(exc)) from None
     except ValueError as exc:
         raise OSError(None, str(exc)) from None
     fd = os.dup(port.fileno())
     port.close()  # the duplicate keeps the configured port open
     os.set_blocking(fd, False)
     return fd
+
+
+def os_reason(exc: OSError) -> str:
+    """An OS error's reason in a few words ("Connection refused", "No such file or
+    directory"), without the call and arguments asyncio and pyserial wrap around it."""
+    if isinstance(exc.errno, int) and exc.errno > 0:
+        return os.strerror(exc.errno)
+    return exc.strerror or str(exc)
 
 
 def open_pty() -> tuple[int, int, str]:
@@ -82,7 +89,7 @@ class FdStream:
         except (BlockingIOError, InterruptedError):
             return
         except OSError as exc:  # EIO: a pty whose other end closed, a radio unplugged
-            self._end(exc.strerror or str(exc))
+            self._end(os_reason(exc))
             return
         if not data:
             self._end("end of file")
@@ -110,7 +117,7 @@ class FdStream:
         except (BlockingIOError, InterruptedError):
             sent = 0
         except OSError as exc:
-            self._end(exc.strerror or str(exc))
+            self._end(os_reason(exc))
             return
         del self.pending[:sent]
         if self.pending:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any, cast
 
 from linkwire.codec import CodecStats, DropReason
+from linkwire.fdstream import os_reason
 from vehicle_sim.autopilot.core import Autopilot
 from vehicle_sim.channels import ALL_CHANNELS, Channel
 from vehicle_sim.codec import ChannelCodec, OutMsg, SigningConfig
@@ -338,7 +339,7 @@ class FleetServer:
             except OSError as exc:
                 self.close()
                 raise OSError(f"cannot listen on TCP {plan.bind_host}:{port} for sysid "
-                              f"{endpoint.autopilot.sysid}: {exc.strerror or exc}") from None
+                              f"{endpoint.autopilot.sysid}: {os_reason(exc)}") from None
             endpoint.stream_link = tcp
             return
         serial = SerialLink(endpoint, self.log)
@@ -350,7 +351,7 @@ class FleetServer:
         except OSError as exc:
             self.close()
             raise OSError(f"cannot open serial {serial.path or plan.serial[row]} for sysid "
-                          f"{endpoint.autopilot.sysid}: {exc.strerror or exc}") from None
+                          f"{endpoint.autopilot.sysid}: {os_reason(exc)}") from None
         endpoint.stream_link = serial
 
     def link_lines(self) -> list[str]:

@@ -30,6 +30,7 @@ from gcs.mavlink.codec import PeerCodec
 from gcs.mavlink.streams import StreamLink
 from gcs.mavlink.transport import EndpointError
 from gcs.mavlink.urls import Endpoint, EndpointMode, UrlError, parse_url
+from linkwire.fdstream import os_reason
 
 
 def parse_forward_url(text: str) -> Endpoint:
@@ -145,7 +146,7 @@ class Forwarder:
         except OSError as exc:
             self.close()
             raise EndpointError(f"cannot open --forward {target.endpoint}: "
-                                f"{exc.strerror or exc}") from None
+                                f"{os_reason(exc)}") from None
         target.link = link
 
     def close(self) -> None:

@@ -23,7 +23,7 @@ import asyncio
 from collections.abc import Callable
 
 from gcs.mavlink.urls import Endpoint, EndpointMode
-from linkwire.fdstream import MAX_PENDING_BYTES, FdStream, open_serial
+from linkwire.fdstream import MAX_PENDING_BYTES, FdStream, open_serial, os_reason
 
 Address = tuple[str, int]
 #: The first wait before reopening a link that is down, doubled per failure up to the most.
@@ -56,7 +56,7 @@ class _TcpProtocol(asyncio.Protocol):
         self.transport = None
         reason = "the peer closed the connection"
         if isinstance(exc, OSError):
-            reason = exc.strerror or str(exc)
+            reason = os_reason(exc)
         self.on_lost(reason)
 
     def write(self, data: bytes) -> bool:
@@ -167,7 +167,7 @@ class StreamLink:
                 await self._open_once()
             except OSError as exc:
                 if not down_since_told:
-                    self.say(f"link {self.endpoint} is down: {exc.strerror or exc}; retrying "
+                    self.say(f"link {self.endpoint} is down: {os_reason(exc)}; retrying "
                              f"every {RECONNECT_MAX_WALL_S:g} s at most")
                     down_since_told = True
                 await asyncio.sleep(wait)

@@ -57,6 +57,7 @@ from gcs.mavlink.streams import StreamLink
 from gcs.mavlink.tlog import TlogWriter
 from gcs.mavlink.urls import Endpoint, EndpointMode
 from linkwire.codec import CodecStats
+from linkwire.fdstream import os_reason
 
 #: A vehicle's mission id is its sysid plus this much per network index (docs/ground-station.md).
 VEHICLE_ID_NETWORK_STRIDE = 1000
@@ -311,7 +312,7 @@ class MavlinkTransport:
             await link.open()
         except OSError as exc:
             self.close()
-            raise EndpointError(f"cannot open {ep}: {exc.strerror or exc}") from None
+            raise EndpointError(f"cannot open {ep}: {os_reason(exc)}") from None
         self._transports.append(link)
         self.rcvbuf_bytes.append(0)
         fixed = link.fixed_address

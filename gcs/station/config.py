@@ -117,6 +117,11 @@ def station_meta(station: Station) -> dict[str, Any]:
                                           for k, v in transport.conflicts.items()},
                     "peers": transport.peer_count, "peers_forgotten": transport.peers_forgotten,
                     "receive_buffer_bytes": transport.rcvbuf_bytes,
+                    **({"stream_links": [
+                        {"url": str(link.endpoint), "opened": link.opened, "lost": link.lost,
+                         "dropped_writes": link.dropped_writes}
+                        for link in transport.stream_links()]}
+                       if transport.stream_links() else {}),
                     **({"forward": station.forwarder.stats.as_dict()}
                        if station.forwarder is not None else {})},
     }

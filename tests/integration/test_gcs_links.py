@@ -158,5 +158,8 @@ def test_a_tcp_link_that_drops_mid_mission_is_reconnected_and_the_mission_links(
     assert sum(f"link {relayed} is down" in line for line in lines) == 1, lines
     assert "reconnecting" in down
     assert not [line for line in lines if direct in line and "down" in line]
+    links = read_summary(out)["mavlink"]["stream_links"]
+    assert [(link["url"], link["opened"], link["lost"]) for link in links] == [
+        (direct, 1, 0), (relayed, 2, 1)], links
     # the reconnect took milliseconds: no vehicle was lost, no failsafe was flown
     assert not [e for e in read_events(out) if e["event"] in ("failsafe", "vehicle_lost")]

@@ -3,9 +3,9 @@
 - UDP: `udpin://HOST:PORT` listens, `udpout://HOST:PORT` sends to; `udp://[HOST]:PORT` listens
   (MAVSDK 1.x's form). pymavlink's `udpin:HOST:PORT`, `udpout:HOST:PORT`, `udp:HOST:PORT`
   (listens, as mavutil reads it) are the same.
-- TCP: `tcp://HOST:PORT` (`tcp:HOST:PORT`) connects to a vehicle's TCP server (ArduPilot SITL
-  listens on 5760 + 10 x instance), reconnecting when it drops; `tcpin://HOST:PORT`
-  (`tcpin:HOST:PORT`) listens, every connected peer its own route.
+- TCP: `tcp://HOST:PORT` (`tcp:HOST:PORT`, MAVSDK 2's `tcpout://HOST:PORT`) connects to a
+  vehicle's TCP server (ArduPilot SITL listens on 5760 + 10 x instance), reconnecting when it
+  drops; `tcpin://HOST:PORT` (`tcpin:HOST:PORT`) listens, every connected peer its own route.
 - Serial: `serial:///dev/ttyUSB0:57600` (MAVSDK), `serial:/dev/ttyUSB0:57600`, and pymavlink's
   `/dev/ttyUSB0,57600` and `COM3,57600`; the baud rate defaults to 57600 (a SiK radio's).
 
@@ -117,7 +117,8 @@ class Endpoint:
 
 
 _MODES = {"udpin": EndpointMode.LISTEN, "udp": EndpointMode.LISTEN, "udpout": EndpointMode.SEND,
-          "tcp": EndpointMode.TCP_CLIENT, "tcpin": EndpointMode.TCP_SERVER}
+          "tcp": EndpointMode.TCP_CLIENT, "tcpout": EndpointMode.TCP_CLIENT,
+          "tcpin": EndpointMode.TCP_SERVER}
 #: Modes that listen: a missing host is every address, port 0 the OS's choice.
 _LISTENING = (EndpointMode.LISTEN, EndpointMode.TCP_SERVER)
 #: A SiK or RFD900 telemetry radio's default, when a serial URL names no baud rate.

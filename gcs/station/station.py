@@ -246,8 +246,9 @@ class Station:
         """What to say once the endpoints are open: the port the OS chose for each
         `udpin://HOST:0` (for whoever starts the vehicles), and where the fleet is forwarded."""
         kinds = {EndpointMode.LISTEN: "udp", EndpointMode.TCP_SERVER: "tcp"}
-        lines = [f"listening on {kinds[ep.mode]} {ep.host}:{self.transport.local_port(network)}"
+        lines = [f"listening on {kinds[ep.mode]} {host}:{self.transport.local_port(network)}"
                  for network, ep in enumerate(self.transport.endpoints)
+                 for host in [f"[{ep.host}]" if ":" in ep.host else ep.host]
                  if ep.mode in kinds and ep.port == 0]
         if self.forwarder is not None:
             what = ("telemetry and commands" if self.forwarder.forward_commands

@@ -39,6 +39,7 @@ from gcs.mqtt.urls import MqttUrlError, parse_broker_url
     ("tcp://127.0.0.1:5760", Endpoint(EndpointMode.TCP_CLIENT, "127.0.0.1", 5760)),
     ("tcp:localhost:5770", Endpoint(EndpointMode.TCP_CLIENT, "127.0.0.1", 5770)),
     ("tcp://[::1]:5760", Endpoint(EndpointMode.TCP_CLIENT, "::1", 5760)),
+    ("tcpout://127.0.0.1:5760", Endpoint(EndpointMode.TCP_CLIENT, "127.0.0.1", 5760)),
     ("tcpin://0.0.0.0:5760", Endpoint(EndpointMode.TCP_SERVER, "0.0.0.0", 5760)),
     ("tcpin:127.0.0.1:0", Endpoint(EndpointMode.TCP_SERVER, "127.0.0.1", 0)),
     ("tcpin://:5762", Endpoint(EndpointMode.TCP_SERVER, "0.0.0.0", 5762)),

@@ -68,7 +68,7 @@ class _Protocol(asyncio.DatagramProtocol):
         self.index = index
 
     def datagram_received(self, data: bytes, addr: tuple[Any, ...]) -> None:
-        self.owner._on_datagram(self.index, data, (str(addr[0]), int(addr[1])))
+        self.owner.receive_datagram(self.index, data, (str(addr[0]), int(addr[1])))
 
     def error_received(self, exc: Exception) -> None:  # nobody listening there (yet)
         self.owner.stats.send_errors += 1
@@ -135,7 +135,7 @@ class Forwarder:
 
     async def _open_stream(self, index: int, target: _Target) -> None:
         def on_data(address: Address, data: bytes) -> None:
-            self._on_datagram(index, data, address)
+            self.receive_datagram(index, data, address)
 
         def on_opened(address: Address) -> None:
             target.stream_codecs[address] = PeerCodec(stream=True)
@@ -183,7 +183,7 @@ class Forwarder:
             except OSError:
                 self.stats.send_errors += 1
 
-    def _on_datagram(self, index: int, data: bytes, address: Address) -> None:
+    def receive_datagram(self, index: int, data: bytes, address: Address) -> None:
         target = self.targets[index]
         if target.endpoint.mode is EndpointMode.LISTEN:
             target.peer = address  # a udpin endpoint answers whoever spoke last

@@ -108,7 +108,7 @@ class _Protocol(asyncio.DatagramProtocol):
         self.network = network
 
     def datagram_received(self, data: bytes, addr: tuple[Any, ...]) -> None:
-        self.owner._on_datagram(self.network, data, (str(addr[0]), int(addr[1])))
+        self.owner.receive_datagram(self.network, data, (str(addr[0]), int(addr[1])))
 
     def error_received(self, exc: Exception) -> None:  # e.g. ICMP port unreachable
         self.owner.send_errors += 1
@@ -302,7 +302,7 @@ class MavlinkTransport:
         def on_data(address: Address, data: bytes) -> None:
             self.received_wall_s = loop.time()
             self.received_age_wall_s = 0.0
-            self._on_datagram(network, data, address)
+            self.receive_datagram(network, data, address)
 
         def on_opened(address: Address) -> None:
             self._peer(network, address).codec.reset()
@@ -387,7 +387,10 @@ class MavlinkTransport:
     def _route_drop(self, reason: str) -> None:
         self.route_drops[reason] = self.route_drops.get(reason, 0) + 1
 
-    def _on_datagram(self, network: int, data: bytes, address: Address) -> None:
+    def receive_datagram(self, network: int, data: bytes, address: Address) -> None:
+        """One datagram (or stream read) of a network from a peer address: decoded, routed by
+        (network, sysid), recorded and handed on; sans I/O, so the routing rules are tested
+        by calling it (the sockets call it too)."""
         peer = self._peer(network, address)
         tlog = self.tlog
         received_us = tlog.stamp_us() if tlog is not None else 0

@@ -1,4 +1,4 @@
-"""The transport's routing rules, sans-I/O (datagrams handed to `_on_datagram`, no socket):
+"""The transport's routing rules, sans-I/O (datagrams handed to `receive_datagram`, no socket):
 one sysid one vehicle, strangers get nothing, MAVLink 1 and unsigned frames counted, the
 peer table bounded; and the station clock's refusal of foreign or jumping stamps."""
 
@@ -35,9 +35,9 @@ def links() -> tuple[MavlinkTransport, list[tuple[Any, str]], list[Any]]:
 def test_the_first_source_of_a_sysid_keeps_it_and_a_second_is_dropped_and_reported() -> None:
     lk, got, conflicts = links()
     real, spoof = mavlink.MAVLink(None, 3, 1), mavlink.MAVLink(None, 3, 1)
-    lk._on_datagram(0, heartbeat(real), A)
-    lk._on_datagram(0, heartbeat(spoof), B)
-    lk._on_datagram(0, heartbeat(spoof), B)
+    lk.receive_datagram(0, heartbeat(real), A)
+    lk.receive_datagram(0, heartbeat(spoof), B)
+    lk.receive_datagram(0, heartbeat(spoof), B)
     assert got == [((0, 3), "HEARTBEAT")]
     assert lk.routes[(0, 3)] == A
     assert conflicts == [((0, 3), A, B)]  # once per address
@@ -51,19 +51,19 @@ def test_a_silent_route_is_taken_over_by_a_new_address_and_said(
     lk.on_route_change = lambda key, old, new: changes.append((old, new))
     clock = [100.0]
     monkeypatch.setattr(transport, "wall_s", lambda: clock[0])
-    lk._on_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), A)
+    lk.receive_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), A)
     clock[0] += lk.takeover_after_wall_s + 0.1
-    lk._on_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), B)
+    lk.receive_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), B)
     assert lk.routes[(0, 3)] == B and changes == [(A, B)]
 
 
 def test_telemetry_before_a_heartbeat_and_mavlink1_are_dropped_and_counted() -> None:
     lk, got, _ = links()
     v2 = mavlink.MAVLink(None, 200, 1)
-    lk._on_datagram(0, bytes(mavlink.MAVLink_attitude_message(
+    lk.receive_datagram(0, bytes(mavlink.MAVLink_attitude_message(
         4_000_000_000, 0, 0, 0, 0, 0, 0).pack(v2)), A)
     v1 = mavlink1.MAVLink(None, 7, 1)
-    lk._on_datagram(0, bytes(mavlink1.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3).pack(v1)), B)
+    lk.receive_datagram(0, bytes(mavlink1.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3).pack(v1)), B)
     assert got == []
     drops = lk.stats.dropped_by_reason
     assert drops == {"no_heartbeat_yet": 1, "mavlink1": 1}
@@ -73,12 +73,12 @@ def test_telemetry_before_a_heartbeat_and_mavlink1_are_dropped_and_counted() -> 
 def test_unsigned_and_wrongly_signed_frames_are_told_apart() -> None:
     lk = MavlinkTransport([parse_url("udpin://127.0.0.1:0")], lambda key, msg: None,
                       signing_key=b"k" * 32)
-    lk._on_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), A)
+    lk.receive_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), A)
     forger = mavlink.MAVLink(None, 3, 1)
     forger.signing.secret_key = b"j" * 32
     forger.signing.sign_outgoing = True
     forger.signing.timestamp = 1
-    lk._on_datagram(0, heartbeat(forger), A)
+    lk.receive_datagram(0, heartbeat(forger), A)
     assert lk.stats.dropped_by_reason == {"unsigned": 1, "signature": 1}
 
 
@@ -86,9 +86,9 @@ def test_the_peer_table_is_bounded_and_strangers_get_no_heartbeat(
         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(transport, "MAX_PEERS", 50)
     lk, _, _ = links()
-    lk._on_datagram(0, heartbeat(mavlink.MAVLink(None, 1, 1)), A)
+    lk.receive_datagram(0, heartbeat(mavlink.MAVLink(None, 1, 1)), A)
     for port in range(6000, 6200):
-        lk._on_datagram(0, b"\x00garbage", ("127.0.0.1", port))
+        lk.receive_datagram(0, b"\x00garbage", ("127.0.0.1", port))
     assert lk.peer_count <= 50 and lk.peers_forgotten >= 150
     assert lk.stats.dropped_by_reason["bad_data"] + lk.stats.dropped_by_reason.get(
         "unparseable", 0) + lk.stats.dropped_by_reason.get("truncated", 0) >= 200
@@ -131,7 +131,7 @@ def test_a_vehicle_key_names_network_and_sysid_and_its_mission_id_round_trips() 
 
 def test_routes_are_keyed_by_vehicle_key() -> None:
     lk, got, _ = links()
-    lk._on_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), A)
+    lk.receive_datagram(0, heartbeat(mavlink.MAVLink(None, 3, 1)), A)
     (key,) = lk.routes
     assert isinstance(key, VehicleKey) and (key.network, key.sysid) == (0, 3)
     assert got == [(key, "HEARTBEAT")]

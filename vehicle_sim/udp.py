@@ -1,7 +1,8 @@
 """The asyncio adapter: UDP endpoints of every vehicle, and the loop that paces the world.
 
 (A vehicle's GCS channel may instead be a TCP server or a serial line, as an ArduPilot SITL's
-or a telemetry radio's: `ChannelPlan.tcp_base_port`, `ChannelPlan.serial`, vehicle_sim.streams.)
+or a telemetry radio's: `ChannelPlan.tcp_base_port`, `ChannelPlan.serial`,
+vehicle_sim.stream_links.)
 
 Each vehicle has two MAVLink channels, as PX4 SITL: the GCS channel (sends to the GCS port,
 14550 by default) and the offboard-API channel (sends to api_base_port + instance, 14540 + i by
@@ -33,7 +34,7 @@ from vehicle_sim.autopilot.core import Autopilot
 from vehicle_sim.channels import ALL_CHANNELS, Channel
 from vehicle_sim.codec import ChannelCodec, OutMsg, SigningConfig
 from vehicle_sim.faults import ChannelFaults, FaultConfig
-from vehicle_sim.streams import TCP_INSTANCE_STRIDE, SerialLink, StreamSink, TcpServerLink
+from vehicle_sim.stream_links import TCP_INSTANCE_STRIDE, SerialLink, StreamSink, TcpServerLink
 from vehicle_sim.world import World
 
 #: Ticks stepped back to back before yielding to the event loop when behind.

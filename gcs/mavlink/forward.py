@@ -8,7 +8,7 @@ that address (QGC listens on 14550 by default; use another port when the station
 `udpin://HOST:PORT` endpoint listens and sends to whoever spoke to it last. Over TCP, a
 `tcpin://HOST:PORT` endpoint listens (MAVProxy's `--out tcpin:0.0.0.0:5762`: QGroundControl
 connects as a TCP client) and sends to every connected peer; a `tcp://HOST:PORT` endpoint
-connects to a ground station's TCP server and reconnects when it drops (gcs.mavlink.streams). A
+connects to a ground station's TCP server and reconnects when it drops (gcs.mavlink.stream_links). A
 serial forward is refused (`parse_forward_url`): bridge it with MAVProxy or mavlink-router.
 
 What the second ground station sends back is dropped and counted unless `--forward-commands`:
@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from gcs.mavlink.codec import PeerCodec
-from gcs.mavlink.streams import StreamLink
+from gcs.mavlink.stream_links import StreamLink
 from gcs.mavlink.transport import EndpointError
 from gcs.mavlink.urls import Endpoint, EndpointMode, UrlError, parse_url
 from linkwire.fdstream import os_reason

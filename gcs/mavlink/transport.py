@@ -3,7 +3,7 @@
 Each endpoint URL is a network (index 0, 1, ...). A `udpin` endpoint listens and learns each
 vehicle's address from what it sends (PX4 SITL's GCS link sends to 14550); a `udpout`
 endpoint sends to a fixed address (and its vehicle answers whoever sent to it). UDP sockets
-are IPv4 or IPv6 as the URL's host is. The byte-stream links (gcs.mavlink.streams) fit the
+are IPv4 or IPv6 as the URL's host is. The byte-stream links (gcs.mavlink.stream_links) fit the
 same model: a `tcp` client or a serial port is one fixed address (as `udpout`), reopened when
 it drops; a `tcpin` server's connected peers are addresses learnt (as `udpin`'s). Each remote
 address gets its own `PeerCodec` (in stream mode on a stream link: a frame a read cut off is
@@ -53,7 +53,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.loopclock import follows_wall_clock, wall_s
 from gcs.mavlink.codec import GCS_SYSID, PeerCodec
-from gcs.mavlink.streams import StreamLink
+from gcs.mavlink.stream_links import StreamLink
 from gcs.mavlink.tlog import TlogWriter
 from gcs.mavlink.urls import Endpoint, EndpointMode
 from linkwire.codec import CodecStats
@@ -223,7 +223,7 @@ class MavlinkTransport:
         say: Callable[[str], None] | None = None,
     ) -> None:
         """`say` is told, in one line each, that a stream link is down or up again, or that a
-        TCP peer connected or left (gcs.mavlink.streams)."""
+        TCP peer connected or left (gcs.mavlink.stream_links)."""
         if not endpoints:
             raise ValueError("at least one connection URL is needed")
         self.endpoints = list(endpoints)

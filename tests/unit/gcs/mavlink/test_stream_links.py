@@ -1,4 +1,4 @@
-"""The station's TCP and serial links (gcs.mavlink.streams through gcs.mavlink.transport), on
+"""The station's TCP and serial links (gcs.mavlink.stream_links through gcs.mavlink.transport), on
 loopback sockets and a pty the tests own: frames cut anywhere are joined, a tcpin peer is a
 route, a tcp client reconnects and says each outage once, a serial port is read and written."""
 
@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.mavlink import streams
+from gcs.mavlink import stream_links as streams
 from gcs.mavlink.transport import EndpointError, MavlinkTransport, VehicleKey
 from gcs.mavlink.urls import parse_url
 from linkwire.codec import LinkCodec

@@ -1,4 +1,4 @@
-"""link-sim's stream GCS links (vehicle_sim.streams through vehicle_sim.udp): the
+"""link-sim's stream GCS links (vehicle_sim.stream_links through vehicle_sim.udp): the
 ArduPilot-SITL port numbering, the plan's checks, and a fleet whose GCS links are TCP servers
 and ptys, read and written on loopback (frames cut anywhere are joined; one ground station
 at a time on a TCP server)."""
@@ -14,7 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from linkwire.codec import LinkCodec
-from vehicle_sim.streams import TcpServerLink
+from vehicle_sim.stream_links import TcpServerLink
 from vehicle_sim.udp import ChannelPlan, FleetServer
 from vehicle_sim.world import World, WorldConfig
 

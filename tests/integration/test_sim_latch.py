@@ -40,7 +40,8 @@ def test_latch_engages_and_the_pair_flies_as_one(tmp_path: Path) -> None:
     with sim_and_gcs("--speed", "10", count=2, tmp=tmp_path, positions=start) as (sim, g):
         offboard(g, [1, 2])
         g.wait(lambda: latch_of(g, 1) == 1 and latch_of(g, 2) == 2, 10, "own LATCH")
-        assert g.command(1, LATCH, 77, 1) == mavlink.MAV_RESULT_DENIED
+        # No vehicle 77 in this process: no latch reaches it (a fleet split over processes).
+        assert g.command(1, LATCH, 77, 1) == mavlink.MAV_RESULT_UNSUPPORTED
         assert g.command(1, LATCH, 2, 1) == mavlink.MAV_RESULT_ACCEPTED
         vel = {1: (0.0, 0.5, 0.0), 2: (0.0, 0.0, 0.0)}
         g.fly_until([1, 2], lambda s: g.setpoint(s, VEL, pos=ALT, vel=vel[s]),

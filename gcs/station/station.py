@@ -65,8 +65,8 @@ class StationClock:
     counted in `jumps` and re-based, not followed: one datagram cannot throw the clock ahead.
     A fleet that cannot keep up with the asked speed slows the mission down instead of
     starving it of fresh telemetry; a stalled fleet stops it. A simulated fleet's clock and
-    this one then agree to within the wait for its first message (link-sim says its own
-    `t=` since it started).
+    this one then agree to within about MAX_LEAD_S (link-sim says its own `t=` since it
+    started).
     """
 
     def __init__(self, speed: float) -> None:

@@ -55,29 +55,22 @@ def fleet_datagrams() -> list[bytes]:
     return grams[:DATAGRAMS]
 
 
-def decode_s(grams: list[bytes], *, lean: bool) -> float:
+def decode_s(grams: list[bytes], *, lean: bool, repeats: int) -> float:
     def run() -> None:
         codec = PeerCodec()
         codec.lean = lean
         for g in grams:
             codec.parse(g)
-    return run_median(run)
+    return median_time_s(run, repeats)
 
 
-def encode_s(msg: Any, *, lean: bool) -> float:
+def encode_s(msg: Any, *, lean: bool, repeats: int) -> float:
     def run() -> None:
         codec = PeerCodec()
         codec.lean = lean
         for _ in range(COMMANDS):
             codec.encode(msg)
-    return run_median(run)
-
-
-REPEATS = [15]
-
-
-def run_median(fn: Any) -> float:
-    return median_time_s(fn, REPEATS[0])
+    return median_time_s(run, repeats)
 
 
 def main() -> None:
@@ -85,15 +78,15 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
-    REPEATS[0] = args.repeats
     grams = fleet_datagrams()
     frames = sum(len(PeerCodec().parse(g)) for g in grams)
     setpoint = mavlink.MAVLink_set_position_target_local_ned_message(
         0, 1, 1, 1, 3555, 0, 0, -10.0, 1.0, -0.5, 0, 0, 0, 0, 0, 0)
     # Each pair back to back, twice, in alternating order: the machine's noise hits both.
     rows: dict[str, dict[str, float]] = {}
-    for name, run in (("decode", lambda lean: decode_s(grams, lean=lean)),
-                      ("encode", lambda lean: encode_s(setpoint, lean=lean))):
+    n = args.repeats
+    for name, run in (("decode", lambda lean: decode_s(grams, lean=lean, repeats=n)),
+                      ("encode", lambda lean: encode_s(setpoint, lean=lean, repeats=n))):
         lean_s = min(run(True), run(True))
         pym_s = min(run(False), run(False))
         rows[name] = {"lean_s": lean_s, "pymavlink_s": pym_s, "ratio": pym_s / lean_s}
